@@ -1,0 +1,64 @@
+//! One error type for the whole core: user input never panics, it returns one of these.
+
+use thiserror::Error;
+
+/// Everything that can go wrong in `ramf-core`.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum Error {
+    /// A parameter is outside its valid range (negative σ, zero steps, ...).
+    #[error("{name}: {reason} (got {value})")]
+    InvalidParameter {
+        name: &'static str,
+        value: f64,
+        reason: &'static str,
+    },
+    /// A vector or matrix has the wrong size.
+    #[error("{what}: expected dimension {expected}, got {got}")]
+    DimensionMismatch {
+        what: &'static str,
+        expected: usize,
+        got: usize,
+    },
+    /// A value is NaN or infinite.
+    #[error("{what}: contains NaN or infinity")]
+    NonFinite { what: &'static str },
+    /// A covariance matrix is not symmetric.
+    #[error("{what}: covariance is not symmetric")]
+    NotSymmetric { what: &'static str },
+    /// A covariance matrix is not positive definite (its Cholesky factorization failed).
+    #[error("{what}: covariance is not positive definite")]
+    NotPositiveDefinite { what: &'static str },
+    /// An estimator name that does not exist.
+    #[error("unknown estimator '{0}' (known: {1})")]
+    UnknownEstimator(String, String),
+    /// A scenario that cannot be simulated or run.
+    #[error("scenario: {0}")]
+    InvalidScenario(String),
+}
+
+/// Result with the core's error type.
+pub type Result<T> = std::result::Result<T, Error>;
+
+/// Checks that `value` is finite and ≥ 0: the rule for every σ, range and count-like input.
+pub fn non_negative(name: &'static str, value: f64) -> Result<f64> {
+    if !value.is_finite() || value < 0.0 {
+        return Err(Error::InvalidParameter {
+            name,
+            value,
+            reason: "must be finite and >= 0",
+        });
+    }
+    Ok(value)
+}
+
+/// Checks that `value` is finite and > 0.
+pub fn positive(name: &'static str, value: f64) -> Result<f64> {
+    if !value.is_finite() || value <= 0.0 {
+        return Err(Error::InvalidParameter {
+            name,
+            value,
+            reason: "must be finite and > 0",
+        });
+    }
+    Ok(value)
+}

@@ -1,0 +1,111 @@
+//! Multivariate Gaussian N(μ, P) with checked construction.
+//!
+//! log N(x; μ, P) = -½ (n ln 2π + ln det P + (x - μ)ᵀ P⁻¹ (x - μ)), evaluated through the
+//! Cholesky factor P = L Lᵀ (never an explicit inverse). Samples are μ + L z, z ~ N(0, I).
+
+use crate::error::{Error, Result};
+use nalgebra::allocator::Allocator;
+use nalgebra::{Cholesky, DefaultAllocator, Dim, OMatrix, OVector};
+use rand::Rng;
+use rand_distr::StandardNormal;
+use std::f64::consts::TAU;
+
+/// Relative tolerance of the symmetry check: |P - Pᵀ| ≤ tol · max(1, max |P|).
+pub const SYMMETRY_TOLERANCE: f64 = 1e-9;
+
+/// Checks that a covariance is finite and symmetric; returns its Cholesky factor if it is
+/// also positive definite.
+pub fn check_covariance<D: Dim>(
+    what: &'static str,
+    cov: &OMatrix<f64, D, D>,
+) -> Result<Cholesky<f64, D>>
+where
+    DefaultAllocator: Allocator<D, D>,
+{
+    if cov.iter().any(|v| !v.is_finite()) {
+        return Err(Error::NonFinite { what });
+    }
+    let scale = cov.amax().max(1.0);
+    if (cov - cov.transpose()).amax() > SYMMETRY_TOLERANCE * scale {
+        return Err(Error::NotSymmetric { what });
+    }
+    Cholesky::new(cov.clone()).ok_or(Error::NotPositiveDefinite { what })
+}
+
+/// A Gaussian belief N(mean, cov) whose covariance is known to be symmetric positive definite.
+#[derive(Debug, Clone)]
+pub struct Gaussian<D: Dim>
+where
+    DefaultAllocator: Allocator<D> + Allocator<D, D>,
+{
+    mean: OVector<f64, D>,
+    cov: OMatrix<f64, D, D>,
+    cholesky: Cholesky<f64, D>,
+}
+
+impl<D: Dim> Gaussian<D>
+where
+    DefaultAllocator: Allocator<D> + Allocator<D, D>,
+{
+    /// N(mean, cov); fails if the sizes differ, a value is not finite, or `cov` is not
+    /// symmetric positive definite.
+    pub fn new(mean: OVector<f64, D>, cov: OMatrix<f64, D, D>) -> Result<Self> {
+        if cov.nrows() != mean.len() {
+            return Err(Error::DimensionMismatch {
+                what: "Gaussian covariance",
+                expected: mean.len(),
+                got: cov.nrows(),
+            });
+        }
+        if mean.iter().any(|v| !v.is_finite()) {
+            return Err(Error::NonFinite {
+                what: "Gaussian mean",
+            });
+        }
+        let cholesky = check_covariance("Gaussian covariance", &cov)?;
+        Ok(Self {
+            mean,
+            cov,
+            cholesky,
+        })
+    }
+
+    /// The mean μ.
+    pub fn mean(&self) -> &OVector<f64, D> {
+        &self.mean
+    }
+
+    /// The covariance P.
+    pub fn cov(&self) -> &OMatrix<f64, D, D> {
+        &self.cov
+    }
+
+    /// The dimension n.
+    pub fn dim(&self) -> usize {
+        self.mean.len()
+    }
+
+    /// Squared Mahalanobis distance dᵀ P⁻¹ d of a residual d = x ⊖ μ.
+    pub fn mahalanobis_squared(&self, residual: &OVector<f64, D>) -> f64 {
+        let solved = self.cholesky.l().solve_lower_triangular(residual);
+        solved.map_or(f64::INFINITY, |v| v.norm_squared())
+    }
+
+    /// log N(x; μ, P) of a residual d = x ⊖ μ, so that callers difference angles themselves.
+    pub fn log_pdf_of_residual(&self, residual: &OVector<f64, D>) -> f64 {
+        let log_det = 2.0 * self.cholesky.l().diagonal().map(f64::ln).sum();
+        -0.5 * (self.dim() as f64 * TAU.ln() + log_det + self.mahalanobis_squared(residual))
+    }
+
+    /// log N(x; μ, P) for a Euclidean x.
+    pub fn log_pdf(&self, x: &OVector<f64, D>) -> f64 {
+        self.log_pdf_of_residual(&(x - &self.mean))
+    }
+
+    /// One draw μ + L z with z ~ N(0, I).
+    pub fn sample<R: Rng + ?Sized>(&self, rng: &mut R) -> OVector<f64, D> {
+        let (rows, cols) = self.mean.shape_generic();
+        let z = OVector::<f64, D>::from_fn_generic(rows, cols, |_, _| rng.sample(StandardNormal));
+        &self.mean + self.cholesky.l() * z
+    }
+}

@@ -1,0 +1,206 @@
+//! Range-bearing sensor z = h(x, f) = (r, b) with an optional mounting offset o:
+//! the sensor pose is s = x ⊕ o, Δ = f - t_s, r = ‖Δ‖, b = atan2(Δ_y, Δ_x) - θ_s.
+//! Inverse model (landmark initialization): f = g(x, z) = t_s + r (cos(θ_s + b), sin(θ_s + b)).
+//!
+//! A landmark is seen when min_range ≤ r ≤ max_range and |b| ≤ field_of_view / 2. A laser
+//! with beams every `beam_resolution` reports the bearing of the nearest beam, a uniform
+//! error of variance res²/12 that the estimators add to σ_b² by default.
+
+use crate::error::{non_negative, positive, Error, Result};
+use crate::geometry::{wrap_angle, Pose2};
+use nalgebra::{Matrix2, Matrix2x3, Vector2};
+use rand::Rng;
+use rand_distr::StandardNormal;
+use std::f64::consts::TAU;
+
+/// One range-bearing observation, with the true landmark index when it is known.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Observation {
+    /// r [m]
+    pub range: f64,
+    /// b [rad], in the sensor frame, wrapped to (-π, π]
+    pub bearing: f64,
+    /// Index of the observed landmark in the ground truth, if known. Estimators use it
+    /// only in known-correspondence mode.
+    pub landmark: Option<usize>,
+}
+
+impl Observation {
+    /// z = (r, b).
+    pub fn z(&self) -> Vector2<f64> {
+        Vector2::new(self.range, self.bearing)
+    }
+}
+
+/// A range-bearing sensor: geometry, noise and beam quantization.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RangeBearing {
+    /// Farthest range seen [m].
+    pub max_range: f64,
+    /// Nearest range seen [m]; landmarks closer are not reported.
+    pub min_range: f64,
+    /// Full angular field of view [rad], centred on the sensor's heading; 2π = all around.
+    pub field_of_view: f64,
+    /// Angle between beams [rad]; 0 for a continuous bearing.
+    pub beam_resolution: f64,
+    /// σ_r [m].
+    pub sigma_range: f64,
+    /// σ_b [rad].
+    pub sigma_bearing: f64,
+    /// Mounting pose o of the sensor in the robot frame.
+    pub offset: Pose2,
+}
+
+impl RangeBearing {
+    /// A sensor with checked parameters (ranges ordered, σ ≥ 0, 0 < FOV ≤ 2π).
+    pub fn new(
+        max_range: f64,
+        min_range: f64,
+        field_of_view: f64,
+        beam_resolution: f64,
+        sigma_range: f64,
+        sigma_bearing: f64,
+        offset: Pose2,
+    ) -> Result<Self> {
+        positive("max_range", max_range)?;
+        non_negative("min_range", min_range)?;
+        if min_range >= max_range {
+            return Err(Error::InvalidParameter {
+                name: "min_range",
+                value: min_range,
+                reason: "must be below max_range",
+            });
+        }
+        positive("field_of_view", field_of_view)?;
+        if field_of_view > TAU + 1e-12 {
+            return Err(Error::InvalidParameter {
+                name: "field_of_view",
+                value: field_of_view,
+                reason: "must be at most 2π",
+            });
+        }
+        if !(offset.x.is_finite() && offset.y.is_finite() && offset.theta.is_finite()) {
+            return Err(Error::NonFinite {
+                what: "sensor offset",
+            });
+        }
+        Ok(Self {
+            max_range,
+            min_range,
+            field_of_view,
+            beam_resolution: non_negative("beam_resolution", beam_resolution)?,
+            sigma_range: non_negative("sigma_range", sigma_range)?,
+            sigma_bearing: non_negative("sigma_bearing", sigma_bearing)?,
+            offset,
+        })
+    }
+
+    /// The sensor pose s = x ⊕ o and ∂t_s/∂θ.
+    fn sensor_pose(&self, x: &Pose2) -> (Pose2, Vector2<f64>) {
+        let s = x.compose(&self.offset);
+        let (sn, cs) = x.theta.sin_cos();
+        let (ox, oy) = (self.offset.x, self.offset.y);
+        (s, Vector2::new(-sn * ox - cs * oy, cs * ox - sn * oy))
+    }
+
+    /// ẑ = h(x, f).
+    pub fn predict(&self, x: &Pose2, f: &Vector2<f64>) -> Vector2<f64> {
+        let (s, _) = self.sensor_pose(x);
+        let d = f - s.position();
+        Vector2::new(d.norm(), wrap_angle(d[1].atan2(d[0]) - s.theta))
+    }
+
+    /// (H_x, H_f) = (∂h/∂x, ∂h/∂f). Undefined at zero range (the caller's min_range > 0
+    /// keeps landmarks away from it).
+    pub fn jacobians(&self, x: &Pose2, f: &Vector2<f64>) -> (Matrix2x3<f64>, Matrix2<f64>) {
+        let (s, dt_dtheta) = self.sensor_pose(x);
+        let d = f - s.position();
+        let q = d.norm_squared();
+        let r = q.sqrt();
+        let h_f = Matrix2::new(d[0] / r, d[1] / r, -d[1] / q, d[0] / q);
+        // Δ depends on x through -t_s(x): ∂Δ/∂x = -[I | ∂t_s/∂θ].
+        let j_t_x = Matrix2x3::new(1.0, 0.0, dt_dtheta[0], 0.0, 1.0, dt_dtheta[1]);
+        let mut h_x = -h_f * j_t_x;
+        h_x[(1, 2)] -= 1.0;
+        (h_x, h_f)
+    }
+
+    /// z ⊖ ẑ with the bearing difference wrapped.
+    pub fn residual(z: &Vector2<f64>, z_hat: &Vector2<f64>) -> Vector2<f64> {
+        Vector2::new(z[0] - z_hat[0], wrap_angle(z[1] - z_hat[1]))
+    }
+
+    /// f = g(x, z): the landmark that would produce z from x.
+    pub fn inverse(&self, x: &Pose2, z: &Vector2<f64>) -> Vector2<f64> {
+        let (s, _) = self.sensor_pose(x);
+        let (sn, cs) = (s.theta + z[1]).sin_cos();
+        s.position() + z[0] * Vector2::new(cs, sn)
+    }
+
+    /// (G_x, G_z) = (∂g/∂x, ∂g/∂z).
+    pub fn inverse_jacobians(&self, x: &Pose2, z: &Vector2<f64>) -> (Matrix2x3<f64>, Matrix2<f64>) {
+        let (s, dt_dtheta) = self.sensor_pose(x);
+        let (sn, cs) = (s.theta + z[1]).sin_cos();
+        let r = z[0];
+        let g_x = Matrix2x3::new(
+            1.0,
+            0.0,
+            dt_dtheta[0] - r * sn,
+            0.0,
+            1.0,
+            dt_dtheta[1] + r * cs,
+        );
+        let g_z = Matrix2::new(cs, -r * sn, sn, r * cs);
+        (g_x, g_z)
+    }
+
+    /// R = diag(σ_r², σ_b² + res²/12 · [quantization]) — the noise an estimator assumes.
+    pub fn noise_covariance(&self, include_quantization: bool) -> Matrix2<f64> {
+        let q = if include_quantization {
+            self.beam_resolution.powi(2) / 12.0
+        } else {
+            0.0
+        };
+        Matrix2::new(
+            self.sigma_range.powi(2),
+            0.0,
+            0.0,
+            self.sigma_bearing.powi(2) + q,
+        )
+    }
+
+    /// Whether a landmark at the true (r, b) lies within range and field of view.
+    pub fn in_view(&self, z: &Vector2<f64>) -> bool {
+        z[0] >= self.min_range
+            && z[0] <= self.max_range
+            && z[1].abs() <= 0.5 * self.field_of_view + 1e-12
+    }
+
+    /// Rounds a bearing to the nearest beam (no-op for a continuous sensor).
+    pub fn quantize_bearing(&self, bearing: f64) -> f64 {
+        if self.beam_resolution > 0.0 {
+            wrap_angle((bearing / self.beam_resolution).round() * self.beam_resolution)
+        } else {
+            wrap_angle(bearing)
+        }
+    }
+
+    /// A simulated reading of landmark f from the true pose x: None if out of view, else
+    /// h(x, f) + N(0, diag(σ_r², σ_b²)) with the bearing quantized to the beams.
+    pub fn observe<R: Rng + ?Sized>(
+        &self,
+        x: &Pose2,
+        f: &Vector2<f64>,
+        rng: &mut R,
+    ) -> Option<Vector2<f64>> {
+        let z = self.predict(x, f);
+        if !self.in_view(&z) {
+            return None;
+        }
+        let n_r: f64 = rng.sample(StandardNormal);
+        let n_b: f64 = rng.sample(StandardNormal);
+        let range = (z[0] + self.sigma_range * n_r).max(0.0);
+        let bearing = self.quantize_bearing(z[1] + self.sigma_bearing * n_b);
+        Some(Vector2::new(range, bearing))
+    }
+}

@@ -1,0 +1,182 @@
+//! The scaled unscented transform (Julier 2002; Van der Merwe 2004, eqs. 3.170-3.173).
+//!
+//! For x ~ N(x̄, P) of dimension n and λ = α²(n + κ) - n, the 2n + 1 sigma points are
+//! X₀ = x̄, Xᵢ = x̄ ± (√((n + λ) P))ᵢ, with weights W₀⁽ᵐ⁾ = λ / (n + λ),
+//! W₀⁽ᶜ⁾ = W₀⁽ᵐ⁾ + 1 - α² + β, Wᵢ⁽ᵐ⁾ = Wᵢ⁽ᶜ⁾ = 1 / (2(n + λ)). Propagated through y = f(x):
+//! ȳ = Σ W⁽ᵐ⁾ Yᵢ, P_yy = Σ W⁽ᶜ⁾ (Yᵢ ⊖ ȳ)(Yᵢ ⊖ ȳ)ᵀ, P_xy = Σ W⁽ᶜ⁾ (Xᵢ ⊖ x̄)(Yᵢ ⊖ ȳ)ᵀ.
+//! The mean and the difference ⊖ are supplied by a [`Space`], so that angles are averaged
+//! and differenced on the circle.
+
+use crate::error::{positive, Error, Result};
+use crate::gaussian::check_covariance;
+use crate::geometry::wrap_angle;
+use nalgebra::{DMatrix, DVector};
+
+/// The scaling parameters (α, β, κ) of the scaled unscented transform.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UnscentedParameters {
+    /// Spread of the sigma points around the mean, 0 < α ≤ 1. Small α keeps the points
+    /// close to the mean, which matters in high dimension (fusion over hundreds of states).
+    pub alpha: f64,
+    /// Prior knowledge of the distribution; β = 2 is optimal for a Gaussian.
+    pub beta: f64,
+    /// Secondary scaling; κ = 0 is the usual choice (Julier's κ = 3 - n for small n).
+    pub kappa: f64,
+}
+
+impl Default for UnscentedParameters {
+    /// α = 1e-3, β = 2, κ = 0: Van der Merwe's defaults.
+    fn default() -> Self {
+        Self {
+            alpha: 1e-3,
+            beta: 2.0,
+            kappa: 0.0,
+        }
+    }
+}
+
+impl UnscentedParameters {
+    /// Checked construction: α > 0, β and κ finite.
+    pub fn new(alpha: f64, beta: f64, kappa: f64) -> Result<Self> {
+        positive("unscented alpha", alpha)?;
+        if !beta.is_finite() || !kappa.is_finite() {
+            return Err(Error::NonFinite {
+                what: "unscented beta/kappa",
+            });
+        }
+        Ok(Self { alpha, beta, kappa })
+    }
+
+    /// λ = α²(n + κ) - n.
+    pub fn lambda(&self, n: usize) -> f64 {
+        let n = n as f64;
+        self.alpha * self.alpha * (n + self.kappa) - n
+    }
+}
+
+/// How points of a vector space are averaged and differenced.
+pub trait Space {
+    /// The weighted mean of `points` (weights sum to one, may be negative).
+    fn mean(&self, points: &[DVector<f64>], weights: &[f64]) -> DVector<f64>;
+    /// The difference a ⊖ b.
+    fn residual(&self, a: &DVector<f64>, b: &DVector<f64>) -> DVector<f64>;
+}
+
+/// ℝⁿ in which the listed components are angles: their mean is taken on the circle and
+/// their differences are wrapped to (-π, π]. `Angles(&[])` is plain Euclidean space.
+#[derive(Debug, Clone, Copy)]
+pub struct Angles<'a>(pub &'a [usize]);
+
+impl Space for Angles<'_> {
+    fn mean(&self, points: &[DVector<f64>], weights: &[f64]) -> DVector<f64> {
+        let reference = &points[0];
+        let mut mean = DVector::zeros(reference.len());
+        for (p, w) in points.iter().zip(weights) {
+            mean += *w * self.residual(p, reference);
+        }
+        mean += reference;
+        for &k in self.0 {
+            mean[k] = wrap_angle(mean[k]);
+        }
+        mean
+    }
+
+    fn residual(&self, a: &DVector<f64>, b: &DVector<f64>) -> DVector<f64> {
+        let mut d = a - b;
+        for &k in self.0 {
+            d[k] = wrap_angle(d[k]);
+        }
+        d
+    }
+}
+
+/// Euclidean space: no angular components.
+pub const EUCLIDEAN: Angles<'static> = Angles(&[]);
+
+/// The 2n + 1 sigma points of N(x̄, P) with their mean and covariance weights.
+#[derive(Debug, Clone)]
+pub struct SigmaPoints {
+    /// X₀ = x̄, then x̄ + columns of √((n+λ)P), then x̄ - columns.
+    pub points: Vec<DVector<f64>>,
+    pub weights_mean: Vec<f64>,
+    pub weights_cov: Vec<f64>,
+}
+
+impl SigmaPoints {
+    /// Sigma points of N(mean, cov); `cov` must be symmetric positive definite.
+    pub fn new(params: &UnscentedParameters, mean: &DVector<f64>, cov: &DMatrix<f64>) -> Result<Self> {
+        let n = mean.len();
+        if cov.nrows() != n || cov.ncols() != n {
+            return Err(Error::DimensionMismatch {
+                what: "sigma point covariance",
+                expected: n,
+                got: cov.nrows(),
+            });
+        }
+        let lambda = params.lambda(n);
+        let spread = n as f64 + lambda;
+        if spread <= 0.0 {
+            return Err(Error::InvalidParameter {
+                name: "unscented n + lambda",
+                value: spread,
+                reason: "must be > 0 (raise alpha or kappa)",
+            });
+        }
+        let root = check_covariance("sigma point covariance", &(cov * spread))?.unpack();
+        let mut points = Vec::with_capacity(2 * n + 1);
+        points.push(mean.clone());
+        points.extend(root.column_iter().map(|c| mean + c));
+        points.extend(root.column_iter().map(|c| mean - c));
+        let w = 0.5 / spread;
+        let mut weights_mean = vec![w; 2 * n + 1];
+        let mut weights_cov = weights_mean.clone();
+        weights_mean[0] = lambda / spread;
+        weights_cov[0] = lambda / spread + 1.0 - params.alpha * params.alpha + params.beta;
+        Ok(Self {
+            points,
+            weights_mean,
+            weights_cov,
+        })
+    }
+
+    /// The mean x̄ the points were built around.
+    pub fn center(&self) -> &DVector<f64> {
+        &self.points[0]
+    }
+}
+
+/// The moments of y = f(x) estimated by the unscented transform.
+#[derive(Debug, Clone)]
+pub struct Transformed {
+    /// ȳ
+    pub mean: DVector<f64>,
+    /// P_yy
+    pub cov: DMatrix<f64>,
+    /// P_xy (input residuals × output residuals)
+    pub cross_cov: DMatrix<f64>,
+}
+
+/// Propagates sigma points through `f`: x-residuals in `input`, y-mean and residuals in `output`.
+pub fn unscented_transform(
+    sigma: &SigmaPoints,
+    f: impl Fn(&DVector<f64>) -> DVector<f64>,
+    input: &dyn Space,
+    output: &dyn Space,
+) -> Transformed {
+    let ys: Vec<DVector<f64>> = sigma.points.iter().map(f).collect();
+    let mean = output.mean(&ys, &sigma.weights_mean);
+    let (nx, ny) = (sigma.center().len(), mean.len());
+    let mut cov = DMatrix::zeros(ny, ny);
+    let mut cross_cov = DMatrix::zeros(nx, ny);
+    for ((x, y), w) in sigma.points.iter().zip(&ys).zip(&sigma.weights_cov) {
+        let dy = output.residual(y, &mean);
+        let dx = input.residual(x, sigma.center());
+        cov += *w * &dy * dy.transpose();
+        cross_cov += *w * dx * dy.transpose();
+    }
+    Transformed {
+        mean,
+        cov,
+        cross_cov,
+    }
+}

@@ -1,0 +1,175 @@
+//! Geometry, Gaussian and unscented-transform properties, each against closed-form values.
+
+use nalgebra::{DMatrix, DVector, Matrix2, Matrix3, Vector2, Vector3};
+use ramf_core::gaussian::Gaussian;
+use ramf_core::geometry::{circular_mean, wrap_angle, Pose2};
+use ramf_core::unscented::{unscented_transform, Angles, SigmaPoints, UnscentedParameters, EUCLIDEAN};
+use ramf_core::Error;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use std::f64::consts::PI;
+
+#[test]
+fn wrap_angle_lands_in_half_open_interval() {
+    assert_eq!(wrap_angle(PI), PI);
+    assert_eq!(wrap_angle(-PI), PI);
+    assert!((wrap_angle(3.0 * PI) - PI).abs() < 1e-12);
+    assert!((wrap_angle(-0.5 * PI - 4.0 * PI) + 0.5 * PI).abs() < 1e-12);
+    for i in -1000..1000 {
+        let a = wrap_angle(i as f64 * 0.0731);
+        assert!(a > -PI && a <= PI);
+        assert!(((i as f64 * 0.0731 - a) / (2.0 * PI)).fract().abs() < 1e-9 || ((i as f64 * 0.0731 - a) / (2.0 * PI)).fract().abs() > 1.0 - 1e-9);
+    }
+}
+
+#[test]
+fn circular_mean_averages_on_the_circle() {
+    let m = circular_mean([179f64.to_radians(), -179f64.to_radians()], &[0.5, 0.5]);
+    assert!((m.abs() - PI).abs() < 1e-12);
+    let m = circular_mean([0.1, 0.3], &[0.75, 0.25]);
+    assert!((m - 0.15).abs() < 1e-3);
+}
+
+#[test]
+fn composition_inverse_and_between() {
+    let a = Pose2::new(1.0, 2.0, 3.0);
+    let b = Pose2::new(-0.5, 4.0, -2.9);
+    let id = a.compose(&a.inverse());
+    assert!(id.to_vector().norm() < 1e-12);
+    let rel = a.between(&b);
+    assert!(a.compose(&rel).residual(&b).norm() < 1e-12);
+    // A point 1 m ahead of a pose facing +y is 1 m above it.
+    let p = Pose2::new(1.0, 1.0, 0.5 * PI).transform_point(&Vector2::new(1.0, 0.0));
+    assert!((p - Vector2::new(1.0, 2.0)).norm() < 1e-12);
+    assert!((Pose2::new(0.0, 0.0, PI - 0.01).residual(&Pose2::new(0.0, 0.0, -PI + 0.01))[2] + 0.02).abs() < 1e-12);
+}
+
+#[test]
+fn gaussian_construction_is_checked() {
+    let m = Vector2::new(0.0, 0.0);
+    assert!(matches!(Gaussian::new(m, Matrix2::new(1.0, 0.5, 0.4, 1.0)), Err(Error::NotSymmetric { .. })));
+    assert!(matches!(Gaussian::new(m, Matrix2::new(1.0, 2.0, 2.0, 1.0)), Err(Error::NotPositiveDefinite { .. })));
+    assert!(matches!(Gaussian::new(m, Matrix2::new(f64::NAN, 0.0, 0.0, 1.0)), Err(Error::NonFinite { .. })));
+    assert!(matches!(
+        Gaussian::new(DVector::zeros(2), DMatrix::identity(3, 3)),
+        Err(Error::DimensionMismatch { .. })
+    ));
+}
+
+#[test]
+fn gaussian_log_pdf_matches_closed_form() {
+    // 2D: log N = -ln(2π) - ½ ln det P - ½ dᵀ P⁻¹ d, with P⁻¹ written out by hand.
+    let p = Matrix2::new(2.0, 0.6, 0.6, 1.0);
+    let g = Gaussian::new(Vector2::new(1.0, -1.0), p).unwrap();
+    let x = Vector2::new(2.0, 0.5);
+    let d = x - Vector2::new(1.0, -1.0);
+    let det: f64 = 2.0 * 1.0 - 0.36;
+    let inv = Matrix2::new(1.0, -0.6, -0.6, 2.0) / det;
+    let expected = -(2.0 * PI).ln() - 0.5 * det.ln() - 0.5 * (d.transpose() * inv * d)[0];
+    assert!((g.log_pdf(&x) - expected).abs() < 1e-12);
+}
+
+#[test]
+fn gaussian_samples_have_its_moments() {
+    // n = 200 000 draws: the sample mean's σ is √(P_ii / n) ≈ 0.003; 5σ bounds.
+    let p = Matrix3::new(4.0, 1.0, 0.5, 1.0, 2.0, -0.3, 0.5, -0.3, 1.0);
+    let mu = Vector3::new(1.0, 2.0, -3.0);
+    let g = Gaussian::new(mu, p).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let n = 200_000;
+    let samples: Vec<Vector3<f64>> = (0..n).map(|_| g.sample(&mut rng)).collect();
+    let mean = samples.iter().sum::<Vector3<f64>>() / n as f64;
+    let cov = samples.iter().map(|s| (s - mean) * (s - mean).transpose()).sum::<Matrix3<f64>>() / (n as f64 - 1.0);
+    for i in 0..3 {
+        assert!((mean[i] - mu[i]).abs() < 5.0 * (p[(i, i)] / n as f64).sqrt());
+        for j in 0..3 {
+            // Var of a sample covariance entry: (P_ij² + P_ii P_jj) / n.
+            let sd = ((p[(i, j)].powi(2) + p[(i, i)] * p[(j, j)]) / n as f64).sqrt();
+            assert!((cov[(i, j)] - p[(i, j)]).abs() < 5.0 * sd, "cov[{i},{j}] = {}", cov[(i, j)]);
+        }
+    }
+}
+
+fn test_gaussian() -> (DVector<f64>, DMatrix<f64>) {
+    (
+        DVector::from_vec(vec![1.0, -2.0, 0.5]),
+        DMatrix::from_row_slice(3, 3, &[2.0, 0.3, 0.1, 0.3, 1.0, -0.2, 0.1, -0.2, 0.5]),
+    )
+}
+
+#[test]
+fn sigma_points_reproduce_mean_and_covariance() {
+    let (mean, cov) = test_gaussian();
+    for params in [
+        UnscentedParameters::default(),
+        UnscentedParameters::new(1.0, 2.0, 0.0).unwrap(),
+        UnscentedParameters::new(0.5, 2.0, 3.0 - 3.0).unwrap(),
+    ] {
+        let sp = SigmaPoints::new(&params, &mean, &cov).unwrap();
+        assert_eq!(sp.points.len(), 7);
+        assert!((sp.weights_mean.iter().sum::<f64>() - 1.0).abs() < 1e-9);
+        let m: DVector<f64> = sp.points.iter().zip(&sp.weights_mean).map(|(p, w)| *w * p).sum();
+        let c: DMatrix<f64> = sp
+            .points
+            .iter()
+            .zip(&sp.weights_mean)
+            .map(|(p, w)| *w * (p - &mean) * (p - &mean).transpose())
+            .sum();
+        // With α = 1e-3 the weights are ~±3e5: the sums cancel to ~1e-10 of the entries.
+        let tol = 1e-12 * sp.weights_mean[0].abs().max(1.0);
+        let (dm, dc) = ((m - &mean).amax(), (c - &cov).amax());
+        assert!(dm < tol && dc < tol, "mean off by {dm}, cov off by {dc}");
+    }
+}
+
+#[test]
+fn unscented_transform_is_exact_for_linear_maps() {
+    let (mean, cov) = test_gaussian();
+    let a = DMatrix::from_row_slice(2, 3, &[1.0, 2.0, 0.0, -1.0, 0.5, 3.0]);
+    let b = DVector::from_vec(vec![0.3, -0.7]);
+    let sp = SigmaPoints::new(&UnscentedParameters::new(1.0, 2.0, 0.0).unwrap(), &mean, &cov).unwrap();
+    let t = unscented_transform(&sp, |x| &a * x + &b, &EUCLIDEAN, &EUCLIDEAN);
+    assert!((t.mean - (&a * &mean + &b)).amax() < 1e-12);
+    assert!((t.cov - &a * &cov * a.transpose()).amax() < 1e-12);
+    assert!((t.cross_cov - &cov * a.transpose()).amax() < 1e-12);
+}
+
+#[test]
+fn unscented_mean_of_a_quadratic_is_exact() {
+    // y = x², x ~ N(μ, σ²): E[y] = μ² + σ² for any α (the UT matches second moments).
+    for alpha in [1e-3, 0.5, 1.0] {
+        let sp = SigmaPoints::new(
+            &UnscentedParameters::new(alpha, 2.0, 0.0).unwrap(),
+            &DVector::from_vec(vec![1.5]),
+            &DMatrix::from_element(1, 1, 0.25),
+        )
+        .unwrap();
+        let t = unscented_transform(&sp, |x| x.map(|v| v * v), &EUCLIDEAN, &EUCLIDEAN);
+        assert!((t.mean[0] - (2.25 + 0.25)).abs() < 1e-6, "alpha {alpha}: {}", t.mean[0]);
+    }
+}
+
+#[test]
+fn unscented_angles_average_across_the_wrap() {
+    // A heading at π with σ = 0.1: sigma points straddle ±π, the mean stays at π (not 0)
+    // and the covariance is 0.01, not (2π)²-sized.
+    let mean = DVector::from_vec(vec![0.0, PI]);
+    let cov = DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, 0.01]));
+    let sp = SigmaPoints::new(&UnscentedParameters::new(1.0, 2.0, 0.0).unwrap(), &mean, &cov).unwrap();
+    let space = Angles(&[1]);
+    let t = unscented_transform(&sp, |x| DVector::from_vec(vec![x[0], wrap_angle(x[1])]), &space, &space);
+    assert!((wrap_angle(t.mean[1] - PI)).abs() < 1e-12);
+    assert!((t.cov[(1, 1)] - 0.01).abs() < 1e-12);
+    assert!((t.cross_cov[(1, 1)] - 0.01).abs() < 1e-12);
+}
+
+#[test]
+fn sigma_points_refuse_bad_input() {
+    let (mean, cov) = test_gaussian();
+    let p = UnscentedParameters::default();
+    assert!(matches!(SigmaPoints::new(&p, &mean, &DMatrix::zeros(3, 3)), Err(Error::NotPositiveDefinite { .. })));
+    assert!(matches!(SigmaPoints::new(&p, &mean, &DMatrix::identity(2, 2)), Err(Error::DimensionMismatch { .. })));
+    assert!(UnscentedParameters::new(0.0, 2.0, 0.0).is_err());
+    let tiny = UnscentedParameters::new(1e-3, 2.0, -3.0).unwrap();
+    assert!(matches!(SigmaPoints::new(&tiny, &mean, &cov), Err(Error::InvalidParameter { .. })));
+}
