@@ -11,6 +11,7 @@ pub mod filters;
 pub mod gaussian;
 pub mod geometry;
 pub mod models;
+pub mod random;
 pub mod sim;
 pub mod unscented;
 

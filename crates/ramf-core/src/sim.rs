@@ -4,8 +4,8 @@
 //! its noise, a sensor. [`World::simulate`] turns it into a [`Scenario`], the data every
 //! estimator runs on: the true path follows the commands exactly, the odometry the
 //! estimators receive is the command plus the model's control noise, and after each step
-//! the sensor scans from the true pose. Motion and sensor noise come from two separate
-//! streams of one seeded generator, so changing one leaves the other's draws unchanged.
+//! the sensor scans from the true pose. Motion and sensor noise come from separate
+//! [`Stream`]s of the seed.
 //!
 //! The paper's world (Chung & Huang §V; RAMF.md §7): 81 landmarks on a 20 m grid over
 //! [-80, 80]², a circle of 5 m steps turning 5° (72 steps a lap, 2 laps), a laser with
@@ -15,8 +15,8 @@ use crate::error::{positive, Error, Result};
 use crate::geometry::{wrap_angle, Pose2};
 use crate::models::{Control, MotionModel, Observation, PaperStep, RangeBearing};
 use nalgebra::Vector2;
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
+use crate::random::{generator, Stream};
+use rand::Rng;
 use rand_distr::StandardNormal;
 
 /// The commanded path of the robot.
@@ -66,7 +66,8 @@ pub struct Scenario {
     pub name: String,
     /// True landmark positions; an observation's `landmark` indexes this list.
     pub landmarks: Vec<Vector2<f64>>,
-    /// True poses x₀ … x_T (x₀ is known to the estimators).
+    /// True poses x₀ … x_T (x₀ is known to the estimators); only x₀ for recorded data
+    /// without ground truth.
     pub true_poses: Vec<Pose2>,
     /// Measured controls u₁ … u_T; u_k moves x_{k-1} to x_k.
     pub controls: Vec<Control>,
@@ -100,9 +101,9 @@ impl Scenario {
                 self.scans.len()
             )));
         }
-        if !self.true_poses.is_empty() && self.true_poses.len() != t + 1 {
+        if self.true_poses.len() != 1 && self.true_poses.len() != t + 1 {
             return Err(Error::InvalidScenario(format!(
-                "{} controls need {} true poses, got {}",
+                "{} controls need 1 (the start) or {} true poses, got {}",
                 t,
                 t + 1,
                 self.true_poses.len()
@@ -315,10 +316,8 @@ impl World {
         if commands.is_empty() {
             return Err(Error::InvalidScenario("the path gives no steps".into()));
         }
-        let mut motion_rng = ChaCha8Rng::seed_from_u64(seed);
-        motion_rng.set_stream(0);
-        let mut sensor_rng = ChaCha8Rng::seed_from_u64(seed);
-        sensor_rng.set_stream(1);
+        let mut motion_rng = generator(seed, Stream::Motion);
+        let mut sensor_rng = generator(seed, Stream::Sensor);
         let sigmas = self.motion.control_sigmas();
         let mut true_poses = Vec::with_capacity(commands.len() + 1);
         let mut controls = Vec::with_capacity(commands.len());

@@ -2,7 +2,7 @@
 //! dead reckoning against the truth and against its own covariance (NEES χ² bounds).
 
 use nalgebra::Vector2;
-use ramf_core::filters::{build, run, EstimatorOptions};
+use ramf_core::filters::{build, run, EstimatorOptions, Setup};
 use ramf_core::geometry::Pose2;
 use ramf_core::models::{MotionModel, PaperStep, RangeBearing};
 use ramf_core::sim::{paper_world, PaperSim, Path, World};
@@ -126,14 +126,14 @@ fn bad_worlds_are_refused() {
 #[test]
 fn dead_reckoning_is_exact_without_noise() {
     let s = paper_world(PaperSim::Noiseless).simulate(1).unwrap();
-    let mut dr = build("dr", &s, &EstimatorOptions::default()).unwrap();
+    let mut dr = build("dr", &Setup::of(&s), &EstimatorOptions::default()).unwrap();
     let r = run(dr.as_mut(), &s).unwrap();
     assert_eq!(r.poses.len(), 145);
     for (est, truth) in r.poses.iter().zip(&s.true_poses) {
         assert!(est.residual(truth).norm() < 1e-9);
     }
     assert!(r.pose_covs.iter().all(|p| p.amax() == 0.0));
-    assert!(build("nope", &s, &EstimatorOptions::default()).is_err());
+    assert!(build("nope", &Setup::of(&s), &EstimatorOptions::default()).is_err());
 }
 
 #[test]
@@ -146,7 +146,7 @@ fn dead_reckoning_covariance_is_consistent() {
     let mut total = 0.0;
     for seed in 0..n {
         let s = w.simulate(seed).unwrap();
-        let mut dr = build("dr", &s, &EstimatorOptions::default()).unwrap();
+        let mut dr = build("dr", &Setup::of(&s), &EstimatorOptions::default()).unwrap();
         let r = run(dr.as_mut(), &s).unwrap();
         let e = r.poses[144].residual(&s.true_poses[144]);
         total += (e.transpose() * r.pose_covs[144].try_inverse().unwrap() * e)[0];

@@ -1,1 +1,762 @@
+//! PyO3 bindings of ramf-core: the native module `ramf._core`.
+//!
+//! Conversions only: numpy arrays in and out, core errors raised as the exception classes of
+//! `ramf.errors`. No estimation logic lives here.
 
+use nalgebra::{Matrix3, Vector2, Vector3};
+use numpy::ndarray::{Array1, Array2, Array3};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray2};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use ramf_core::filters::{self, Estimator, EstimatorOptions, RunResult, Setup};
+use ramf_core::models::{
+    Ackermann, MotionModel, Observation, Odometry, PaperStep, RangeBearing, Unicycle,
+};
+use ramf_core::sim::{self, PaperSim, Path, Scenario, World};
+use ramf_core::{Error, Pose2};
+use std::sync::Arc;
+
+/// Raises a core error as the matching class of `ramf.errors`.
+fn to_py_err(err: Error) -> PyErr {
+    let class = match err {
+        Error::InvalidScenario(_) => "ScenarioError",
+        Error::NotPositiveDefinite { .. } => "NumericalError",
+        _ => "InputError",
+    };
+    Python::attach(|py| {
+        match py
+            .import("ramf.errors")
+            .and_then(|m| m.getattr(class))
+        {
+            Ok(cls) => PyErr::from_type(cls.cast_into().expect("an exception class"), err.to_string()),
+            Err(e) => e,
+        }
+    })
+}
+
+fn input_error(message: String) -> PyErr {
+    to_py_err(Error::InvalidScenario(message))
+}
+
+trait IntoPy<T> {
+    fn py(self) -> PyResult<T>;
+}
+
+impl<T> IntoPy<T> for ramf_core::Result<T> {
+    fn py(self) -> PyResult<T> {
+        self.map_err(to_py_err)
+    }
+}
+
+fn pose_of(v: [f64; 3]) -> Pose2 {
+    Pose2::new(v[0], v[1], v[2])
+}
+
+fn array_of_pose(x: &Pose2) -> [f64; 3] {
+    [x.x, x.y, x.theta]
+}
+
+/// Reads an (n, k) float array, checking the column count and that every value is finite.
+fn rows<const K: usize>(what: &str, a: &PyReadonlyArray2<'_, f64>) -> PyResult<Vec<[f64; K]>> {
+    let a = a.as_array();
+    if a.ncols() != K {
+        return Err(input_error(format!(
+            "{what}: expected an (n, {K}) array, got shape {:?}",
+            a.shape()
+        )));
+    }
+    if a.iter().any(|v| !v.is_finite()) {
+        return Err(input_error(format!("{what}: contains NaN or infinity")));
+    }
+    Ok(a.rows()
+        .into_iter()
+        .map(|r| std::array::from_fn(|j| r[j]))
+        .collect())
+}
+
+fn matrix_rows<'py, const K: usize>(py: Python<'py>, data: &[[f64; K]]) -> Bound<'py, PyArray2<f64>> {
+    let flat: Vec<f64> = data.iter().flatten().copied().collect();
+    Array2::from_shape_vec((data.len(), K), flat)
+        .expect("rows of K")
+        .into_pyarray(py)
+}
+
+fn stack_3x3<'py>(py: Python<'py>, ms: &[Matrix3<f64>]) -> Bound<'py, PyArray3<f64>> {
+    Array3::from_shape_fn((ms.len(), 3, 3), |(k, i, j)| ms[k][(i, j)]).into_pyarray(py)
+}
+
+fn matrix3<'py>(py: Python<'py>, m: &Matrix3<f64>) -> Bound<'py, PyArray2<f64>> {
+    Array2::from_shape_fn((3, 3), |(i, j)| m[(i, j)]).into_pyarray(py)
+}
+
+/// A motion model x' = f(x, u) with its control noise (σ per control component).
+#[pyclass(name = "MotionModel", module = "ramf._core", frozen)]
+#[derive(Clone)]
+struct PyMotionModel(MotionModel);
+
+#[pymethods]
+impl PyMotionModel {
+    /// The paper's step model, u = (d, α, unused): move d [m], then turn α [rad].
+    #[staticmethod]
+    fn paper_step(sigma_distance: f64, sigma_turn: f64) -> PyResult<Self> {
+        Ok(Self(MotionModel::PaperStep(PaperStep::new(sigma_distance, sigma_turn).py()?)))
+    }
+
+    /// Unicycle, u = (v [m/s], ω [rad/s], Δt [s]), integrated exactly on the arc.
+    #[staticmethod]
+    fn unicycle(sigma_velocity: f64, sigma_angular_velocity: f64) -> PyResult<Self> {
+        Ok(Self(MotionModel::Unicycle(
+            Unicycle::new(sigma_velocity, sigma_angular_velocity).py()?,
+        )))
+    }
+
+    /// Odometry, u = (δ_rot1 [rad], δ_trans [m], δ_rot2 [rad]).
+    #[staticmethod]
+    fn odometry(sigma_rotation: f64, sigma_translation: f64) -> PyResult<Self> {
+        Ok(Self(MotionModel::Odometry(
+            Odometry::new(sigma_rotation, sigma_translation).py()?,
+        )))
+    }
+
+    /// Ackermann vehicle with laser offset, u = (v_e [m/s], steering [rad], Δt [s]);
+    /// the defaults are the Victoria Park car.
+    #[staticmethod]
+    #[pyo3(signature = (sigma_speed, sigma_steering, wheelbase=2.83, encoder_offset=0.76, laser_forward=0.95, laser_left=0.5))]
+    fn ackermann(
+        sigma_speed: f64,
+        sigma_steering: f64,
+        wheelbase: f64,
+        encoder_offset: f64,
+        laser_forward: f64,
+        laser_left: f64,
+    ) -> PyResult<Self> {
+        Ok(Self(MotionModel::Ackermann(
+            Ackermann::new(
+                wheelbase,
+                encoder_offset,
+                laser_forward,
+                laser_left,
+                sigma_speed,
+                sigma_steering,
+            )
+            .py()?,
+        )))
+    }
+
+    /// The model's name: paper_step, unicycle, odometry or ackermann.
+    #[getter]
+    fn kind(&self) -> &'static str {
+        self.0.kind()
+    }
+
+    /// σ of each control component (0 for a time step).
+    #[getter]
+    fn control_sigmas(&self) -> [f64; 3] {
+        self.0.control_sigmas().into()
+    }
+
+    /// x' = f(x, u).
+    fn apply(&self, pose: [f64; 3], control: [f64; 3]) -> [f64; 3] {
+        array_of_pose(&self.0.apply(&pose_of(pose), &Vector3::from(control)))
+    }
+
+    /// (J_f_x, J_f_u) at (x, u), each 3 × 3.
+    fn jacobians<'py>(
+        &self,
+        py: Python<'py>,
+        pose: [f64; 3],
+        control: [f64; 3],
+    ) -> (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>) {
+        let (j_x, j_u) = self.0.jacobians(&pose_of(pose), &Vector3::from(control));
+        (matrix3(py, &j_x), matrix3(py, &j_u))
+    }
+
+    fn __repr__(&self) -> String {
+        format!("MotionModel.{:?}", self.0)
+    }
+}
+
+/// A range-bearing sensor: limits, noise σ and beam quantization.
+#[pyclass(name = "RangeBearingSensor", module = "ramf._core", frozen)]
+#[derive(Clone)]
+struct PySensor(RangeBearing);
+
+#[pymethods]
+impl PySensor {
+    #[new]
+    #[pyo3(signature = (*, max_range, sigma_range, sigma_bearing, min_range=0.0, field_of_view=std::f64::consts::TAU, beam_resolution=0.0, offset=[0.0, 0.0, 0.0]))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        max_range: f64,
+        sigma_range: f64,
+        sigma_bearing: f64,
+        min_range: f64,
+        field_of_view: f64,
+        beam_resolution: f64,
+        offset: [f64; 3],
+    ) -> PyResult<Self> {
+        Ok(Self(
+            RangeBearing::new(
+                max_range,
+                min_range,
+                field_of_view,
+                beam_resolution,
+                sigma_range,
+                sigma_bearing,
+                pose_of(offset),
+            )
+            .py()?,
+        ))
+    }
+
+    #[getter]
+    fn max_range(&self) -> f64 {
+        self.0.max_range
+    }
+    #[getter]
+    fn min_range(&self) -> f64 {
+        self.0.min_range
+    }
+    #[getter]
+    fn field_of_view(&self) -> f64 {
+        self.0.field_of_view
+    }
+    #[getter]
+    fn beam_resolution(&self) -> f64 {
+        self.0.beam_resolution
+    }
+    #[getter]
+    fn sigma_range(&self) -> f64 {
+        self.0.sigma_range
+    }
+    #[getter]
+    fn sigma_bearing(&self) -> f64 {
+        self.0.sigma_bearing
+    }
+    #[getter]
+    fn offset(&self) -> [f64; 3] {
+        array_of_pose(&self.0.offset)
+    }
+
+    /// ẑ = h(x, f) = (range, bearing).
+    fn predict(&self, pose: [f64; 3], landmark: [f64; 2]) -> [f64; 2] {
+        self.0.predict(&pose_of(pose), &Vector2::from(landmark)).into()
+    }
+
+    /// f = g(x, z): the landmark that would produce z = (range, bearing) from x.
+    fn inverse(&self, pose: [f64; 3], z: [f64; 2]) -> [f64; 2] {
+        self.0.inverse(&pose_of(pose), &Vector2::from(z)).into()
+    }
+
+    fn __repr__(&self) -> String {
+        format!("RangeBearingSensor({:?})", self.0)
+    }
+}
+
+/// A commanded path: a circle, waypoints, or explicit controls.
+#[pyclass(name = "Path", module = "ramf._core", frozen)]
+#[derive(Clone)]
+struct PyPath(Path);
+
+#[pymethods]
+impl PyPath {
+    /// Steps of `step_length` [m] on a circle, counter-clockwise from its lowest point.
+    #[staticmethod]
+    #[pyo3(signature = (center, radius, step_length, laps=1.0, dt=1.0))]
+    fn circle(center: [f64; 2], radius: f64, step_length: f64, laps: f64, dt: f64) -> Self {
+        Self(Path::Circle {
+            center: Vector2::from(center),
+            radius,
+            step_length,
+            laps,
+            dt,
+        })
+    }
+
+    /// Steps towards each waypoint (an (n, 2) array) in turn, turning at most `max_turn` [rad].
+    #[staticmethod]
+    #[pyo3(signature = (points, step_length, max_turn, laps=1, dt=1.0))]
+    fn waypoints(
+        points: PyReadonlyArray2<'_, f64>,
+        step_length: f64,
+        max_turn: f64,
+        laps: usize,
+        dt: f64,
+    ) -> PyResult<Self> {
+        let points = rows::<2>("waypoints", &points)?;
+        Ok(Self(Path::Waypoints {
+            points: points.into_iter().map(Vector2::from).collect(),
+            step_length,
+            max_turn,
+            laps,
+            dt,
+        }))
+    }
+
+    /// Explicit commands (a (T, 3) array) from `initial_pose`.
+    #[staticmethod]
+    fn controls(initial_pose: [f64; 3], controls: PyReadonlyArray2<'_, f64>) -> PyResult<Self> {
+        let controls = rows::<3>("controls", &controls)?;
+        Ok(Self(Path::Controls {
+            initial_pose: pose_of(initial_pose),
+            controls: controls.into_iter().map(Vector3::from).collect(),
+        }))
+    }
+
+    fn __repr__(&self) -> String {
+        match &self.0 {
+            Path::Controls { controls, .. } => format!("Path.controls({} steps)", controls.len()),
+            other => format!("Path.{other:?}"),
+        }
+    }
+}
+
+/// A world to simulate: landmarks, path, motion model and sensor.
+#[pyclass(name = "World", module = "ramf._core", frozen)]
+struct PyWorld(World);
+
+#[pymethods]
+impl PyWorld {
+    #[new]
+    #[pyo3(signature = (name, landmarks, path, motion, sensor, steps=None))]
+    fn new(
+        name: String,
+        landmarks: PyReadonlyArray2<'_, f64>,
+        path: &PyPath,
+        motion: &PyMotionModel,
+        sensor: &PySensor,
+        steps: Option<usize>,
+    ) -> PyResult<Self> {
+        let landmarks = rows::<2>("landmarks", &landmarks)?;
+        Ok(Self(World {
+            name,
+            landmarks: landmarks.into_iter().map(Vector2::from).collect(),
+            path: path.0.clone(),
+            motion: motion.0,
+            sensor: sensor.0,
+            steps,
+        }))
+    }
+
+    /// Simulates the world: true path, noisy odometry, scans.
+    fn simulate(&self, py: Python<'_>, seed: u64) -> PyResult<PyScenario> {
+        let scenario = py.detach(|| self.0.simulate(seed)).py()?;
+        Ok(PyScenario(Arc::new(scenario)))
+    }
+
+    #[getter]
+    fn name(&self) -> &str {
+        &self.0.name
+    }
+}
+
+/// The paper's world: `sim` is 0 (noise-free, Fig. 7), 1 (Sim I) or 2 (Sim II).
+#[pyfunction]
+fn paper_world(sim: u8) -> PyResult<PyWorld> {
+    let sim = match sim {
+        0 => PaperSim::Noiseless,
+        1 => PaperSim::One,
+        2 => PaperSim::Two,
+        _ => {
+            return Err(to_py_err(Error::InvalidParameter {
+                name: "sim",
+                value: sim as f64,
+                reason: "must be 0 (noise-free), 1 or 2",
+            }))
+        }
+    };
+    Ok(PyWorld(sim::paper_world(sim)))
+}
+
+/// A scenario: ground truth and what the estimators see, as numpy arrays.
+#[pyclass(name = "Scenario", module = "ramf._core", frozen)]
+struct PyScenario(Arc<Scenario>);
+
+#[pymethods]
+impl PyScenario {
+    /// A scenario from recorded data. `observations` is (M, 4): step k (1-based: taken
+    /// after control k), range, bearing, true landmark index (-1 if unknown).
+    #[staticmethod]
+    #[pyo3(signature = (name, initial_pose, controls, observations, motion, sensor, landmarks=None, true_poses=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn from_arrays(
+        name: String,
+        initial_pose: [f64; 3],
+        controls: PyReadonlyArray2<'_, f64>,
+        observations: PyReadonlyArray2<'_, f64>,
+        motion: &PyMotionModel,
+        sensor: &PySensor,
+        landmarks: Option<PyReadonlyArray2<'_, f64>>,
+        true_poses: Option<PyReadonlyArray2<'_, f64>>,
+    ) -> PyResult<Self> {
+        let controls: Vec<Vector3<f64>> = rows::<3>("controls", &controls)?
+            .into_iter()
+            .map(Vector3::from)
+            .collect();
+        let landmarks: Vec<Vector2<f64>> = match landmarks {
+            Some(l) => rows::<2>("landmarks", &l)?.into_iter().map(Vector2::from).collect(),
+            None => Vec::new(),
+        };
+        let mut scans = vec![Vec::new(); controls.len()];
+        for (i, [step, range, bearing, id]) in rows::<4>("observations", &observations)?
+            .into_iter()
+            .enumerate()
+        {
+            let k = step as usize;
+            if step.fract() != 0.0 || step < 1.0 || k > controls.len() {
+                return Err(input_error(format!(
+                    "observations row {i}: step {step} is not an integer in 1..={}",
+                    controls.len()
+                )));
+            }
+            let landmark = if id < 0.0 { None } else { Some(id as usize) };
+            scans[k - 1].push(Observation {
+                range,
+                bearing,
+                landmark,
+            });
+        }
+        let true_poses = match true_poses {
+            Some(t) => rows::<3>("true_poses", &t)?.into_iter().map(pose_of).collect(),
+            None => vec![pose_of(initial_pose)],
+        };
+        if true_poses[0].residual(&pose_of(initial_pose)).norm() > 1e-9 {
+            return Err(input_error("true_poses[0] differs from initial_pose".into()));
+        }
+        let scenario = Scenario {
+            name,
+            landmarks,
+            true_poses,
+            controls,
+            scans,
+            motion: motion.0,
+            sensor: sensor.0,
+        };
+        scenario.validate().py()?;
+        Ok(Self(Arc::new(scenario)))
+    }
+
+    #[getter]
+    fn name(&self) -> &str {
+        &self.0.name
+    }
+
+    /// Number of steps T.
+    #[getter]
+    fn steps(&self) -> usize {
+        self.0.steps()
+    }
+
+    /// True landmark positions, (K, 2).
+    #[getter]
+    fn landmarks<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        let l: Vec<[f64; 2]> = self.0.landmarks.iter().map(|f| [f[0], f[1]]).collect();
+        matrix_rows(py, &l)
+    }
+
+    /// True poses x₀ … x_T, (T + 1, 3); only x₀ for data without ground truth.
+    #[getter]
+    fn true_poses<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        let p: Vec<[f64; 3]> = self.0.true_poses.iter().map(array_of_pose).collect();
+        matrix_rows(py, &p)
+    }
+
+    /// The known start pose x₀.
+    #[getter]
+    fn initial_pose(&self) -> [f64; 3] {
+        array_of_pose(&self.0.initial_pose())
+    }
+
+    /// Measured controls u₁ … u_T, (T, 3).
+    #[getter]
+    fn controls<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        let u: Vec<[f64; 3]> = self.0.controls.iter().map(|u| (*u).into()).collect();
+        matrix_rows(py, &u)
+    }
+
+    /// Every observation, (M, 4): step (1-based), range, bearing, true landmark (-1: unknown).
+    #[getter]
+    fn observations<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        let o: Vec<[f64; 4]> = self
+            .0
+            .scans
+            .iter()
+            .enumerate()
+            .flat_map(|(k, scan)| {
+                scan.iter().map(move |z| {
+                    [
+                        (k + 1) as f64,
+                        z.range,
+                        z.bearing,
+                        z.landmark.map_or(-1.0, |id| id as f64),
+                    ]
+                })
+            })
+            .collect();
+        matrix_rows(py, &o)
+    }
+
+    #[getter]
+    fn motion(&self) -> PyMotionModel {
+        PyMotionModel(self.0.motion)
+    }
+
+    #[getter]
+    fn sensor(&self) -> PySensor {
+        PySensor(self.0.sensor)
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Scenario('{}', steps={}, landmarks={})",
+            self.0.name,
+            self.0.steps(),
+            self.0.landmarks.len()
+        )
+    }
+}
+
+/// What a batch run produced, as numpy arrays.
+#[pyclass(name = "RunResult", module = "ramf._core", frozen)]
+struct PyRunResult(RunResult);
+
+#[pymethods]
+impl PyRunResult {
+    /// The estimator's name.
+    #[getter]
+    fn estimator(&self) -> &str {
+        &self.0.estimator
+    }
+
+    /// Pose means x̂₀ … x̂_T, (T + 1, 3).
+    #[getter]
+    fn poses<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        let p: Vec<[f64; 3]> = self.0.poses.iter().map(array_of_pose).collect();
+        matrix_rows(py, &p)
+    }
+
+    /// Pose covariances P₀ … P_T, (T + 1, 3, 3).
+    #[getter]
+    fn pose_covs<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray3<f64>> {
+        stack_3x3(py, &self.0.pose_covs)
+    }
+
+    /// The final map's landmark ids, (K,).
+    #[getter]
+    fn landmark_ids<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<i64>> {
+        Array1::from_iter(self.0.last.landmarks.iter().map(|l| l.id as i64)).into_pyarray(py)
+    }
+
+    /// The final map's landmark means, (K, 2).
+    #[getter]
+    fn landmark_means<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        let m: Vec<[f64; 2]> = self.0.last.landmarks.iter().map(|l| [l.mean[0], l.mean[1]]).collect();
+        matrix_rows(py, &m)
+    }
+
+    /// The final map's landmark covariances, (K, 2, 2).
+    #[getter]
+    fn landmark_covs<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray3<f64>> {
+        let l = &self.0.last.landmarks;
+        Array3::from_shape_fn((l.len(), 2, 2), |(k, i, j)| l[k].cov[(i, j)]).into_pyarray(py)
+    }
+
+    /// For each observation (in `Scenario.observations` order), the map landmark id it was
+    /// associated with, or -1 where it was not used, (M,).
+    #[getter]
+    fn associations<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<i64>> {
+        Array1::from_iter(
+            self.0
+                .associations
+                .iter()
+                .flatten()
+                .map(|a| a.map_or(-1, |id| id as i64)),
+        )
+        .into_pyarray(py)
+    }
+
+    /// Wall time of each step [s], (T,).
+    #[getter]
+    fn step_seconds<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        Array1::from_vec(self.0.step_seconds.clone()).into_pyarray(py)
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "RunResult('{}', steps={}, landmarks={})",
+            self.0.estimator,
+            self.0.step_seconds.len(),
+            self.0.last.landmarks.len()
+        )
+    }
+}
+
+fn options(seed: u64, particles: usize, known_correspondences: bool) -> PyResult<EstimatorOptions> {
+    if particles == 0 {
+        return Err(to_py_err(Error::InvalidParameter {
+            name: "particles",
+            value: 0.0,
+            reason: "must be at least 1",
+        }));
+    }
+    Ok(EstimatorOptions {
+        seed,
+        particles,
+        known_correspondences,
+    })
+}
+
+/// Runs the estimator `name` over the whole scenario (the loop runs in Rust, GIL released).
+#[pyfunction]
+#[pyo3(signature = (scenario, name, *, seed=0, particles=200, known_correspondences=false))]
+fn run(
+    py: Python<'_>,
+    scenario: &PyScenario,
+    name: &str,
+    seed: u64,
+    particles: usize,
+    known_correspondences: bool,
+) -> PyResult<PyRunResult> {
+    let options = options(seed, particles, known_correspondences)?;
+    let scenario = Arc::clone(&scenario.0);
+    let result = py
+        .detach(|| {
+            let mut estimator = filters::build(name, &Setup::of(&scenario), &options)?;
+            filters::run(estimator.as_mut(), &scenario)
+        })
+        .py()?;
+    Ok(PyRunResult(result))
+}
+
+/// The estimator names `run` and `Filter` accept.
+#[pyfunction]
+fn estimators() -> Vec<&'static str> {
+    filters::ESTIMATORS.to_vec()
+}
+
+/// One estimator driven step by step: `predict(control)`, `update(observations)`, `estimate()`.
+#[pyclass(name = "Filter", module = "ramf._core")]
+struct PyFilter(Box<dyn Estimator>);
+
+#[pymethods]
+impl PyFilter {
+    #[new]
+    #[pyo3(signature = (name, motion, sensor, initial_pose, *, seed=0, particles=200, known_correspondences=false))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        name: &str,
+        motion: &PyMotionModel,
+        sensor: &PySensor,
+        initial_pose: [f64; 3],
+        seed: u64,
+        particles: usize,
+        known_correspondences: bool,
+    ) -> PyResult<Self> {
+        let setup = Setup {
+            motion: motion.0,
+            sensor: sensor.0,
+            initial_pose: pose_of(initial_pose),
+        };
+        let options = options(seed, particles, known_correspondences)?;
+        Ok(Self(filters::build(name, &setup, &options).py()?))
+    }
+
+    #[getter]
+    fn name(&self) -> &'static str {
+        self.0.name()
+    }
+
+    /// Time update with one measured control u = (u₀, u₁, u₂).
+    fn predict(&mut self, control: [f64; 3]) -> PyResult<()> {
+        let u = Vector3::from(control);
+        if u.iter().any(|v| !v.is_finite()) {
+            return Err(to_py_err(Error::NonFinite { what: "control" }));
+        }
+        self.0.predict(&u).py()
+    }
+
+    /// Measurement update with one scan: an (m, 2) array of (range, bearing) or (m, 3) with
+    /// the true landmark index (-1 unknown). Returns the map id each observation updated (-1: none).
+    fn update<'py>(
+        &mut self,
+        py: Python<'py>,
+        observations: PyReadonlyArray2<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray1<i64>>> {
+        let a = observations.as_array();
+        let scan: Vec<Observation> = match a.ncols() {
+            2 => rows::<2>("observations", &observations)?
+                .into_iter()
+                .map(|[range, bearing]| Observation {
+                    range,
+                    bearing,
+                    landmark: None,
+                })
+                .collect(),
+            3 => rows::<3>("observations", &observations)?
+                .into_iter()
+                .map(|[range, bearing, id]| Observation {
+                    range,
+                    bearing,
+                    landmark: (id >= 0.0).then_some(id as usize),
+                })
+                .collect(),
+            _ => {
+                return Err(input_error(format!(
+                    "observations: expected an (m, 2) or (m, 3) array, got shape {:?}",
+                    a.shape()
+                )))
+            }
+        };
+        if scan.iter().any(|z| z.range < 0.0) {
+            return Err(input_error("observations: negative range".into()));
+        }
+        let report = self.0.update(&scan).py()?;
+        Ok(Array1::from_iter(
+            report.associations.iter().map(|a| a.map_or(-1, |id| id as i64)),
+        )
+        .into_pyarray(py))
+    }
+
+    /// The pose belief: (mean (3,), covariance (3, 3)).
+    fn pose<'py>(&self, py: Python<'py>) -> ([f64; 3], Bound<'py, PyArray2<f64>>) {
+        let (x, p) = self.0.pose();
+        (array_of_pose(&x), matrix3(py, &p))
+    }
+
+    /// The belief with its map: a dict of numpy arrays (pose, pose_cov, landmark_ids,
+    /// landmark_means, landmark_covs).
+    fn estimate<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let e = self.0.estimate();
+        let d = PyDict::new(py);
+        d.set_item("pose", Array1::from_vec(array_of_pose(&e.pose).to_vec()).into_pyarray(py))?;
+        d.set_item("pose_cov", matrix3(py, &e.pose_cov))?;
+        d.set_item(
+            "landmark_ids",
+            Array1::from_iter(e.landmarks.iter().map(|l| l.id as i64)).into_pyarray(py),
+        )?;
+        let means: Vec<[f64; 2]> = e.landmarks.iter().map(|l| [l.mean[0], l.mean[1]]).collect();
+        d.set_item("landmark_means", matrix_rows(py, &means))?;
+        d.set_item(
+            "landmark_covs",
+            Array3::from_shape_fn((e.landmarks.len(), 2, 2), |(k, i, j)| e.landmarks[k].cov[(i, j)])
+                .into_pyarray(py),
+        )?;
+        Ok(d)
+    }
+}
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add_class::<PyMotionModel>()?;
+    m.add_class::<PySensor>()?;
+    m.add_class::<PyPath>()?;
+    m.add_class::<PyWorld>()?;
+    m.add_class::<PyScenario>()?;
+    m.add_class::<PyRunResult>()?;
+    m.add_class::<PyFilter>()?;
+    m.add_function(wrap_pyfunction!(paper_world, m)?)?;
+    m.add_function(wrap_pyfunction!(run, m)?)?;
+    m.add_function(wrap_pyfunction!(estimators, m)?)?;
+    Ok(())
+}

@@ -10,7 +10,7 @@ pub use dead_reckoning::DeadReckoning;
 
 use crate::error::{Error, Result};
 use crate::geometry::Pose2;
-use crate::models::{Control, Observation};
+use crate::models::{Control, MotionModel, Observation, RangeBearing};
 use crate::sim::Scenario;
 use nalgebra::{Matrix2, Matrix3, Vector2};
 use std::time::Instant;
@@ -41,7 +41,7 @@ pub struct UpdateReport {
 }
 
 /// A recursive estimator of the robot pose (and, for SLAM, the map).
-pub trait Estimator: Send {
+pub trait Estimator: Send + Sync {
     /// The name used on the command line.
     fn name(&self) -> &'static str;
     /// Time update with the measured control u_k.
@@ -57,7 +57,8 @@ pub trait Estimator: Send {
 /// Options shared by every estimator, with the defaults of RAMF.md.
 #[derive(Debug, Clone, PartialEq)]
 pub struct EstimatorOptions {
-    /// Seeds the estimator's own random generator (particle filters).
+    /// Seeds the estimator's own random generator (particle filters), on
+    /// [`Stream::Estimator`](crate::random::Stream::Estimator).
     pub seed: u64,
     /// Number of particles (particle filters only).
     pub particles: usize,
@@ -78,18 +79,30 @@ impl Default for EstimatorOptions {
 /// The estimator names `build` accepts.
 pub const ESTIMATORS: &[&str] = &["dr"];
 
-/// Builds the estimator called `name` for the scenario's models and known start pose.
-pub fn build(
-    name: &str,
-    scenario: &Scenario,
-    options: &EstimatorOptions,
-) -> Result<Box<dyn Estimator>> {
+/// What every estimator is built from: the models it assumes and the known start pose.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Setup {
+    pub motion: MotionModel,
+    pub sensor: RangeBearing,
+    pub initial_pose: Pose2,
+}
+
+impl Setup {
+    /// The models and start pose of a scenario.
+    pub fn of(scenario: &Scenario) -> Self {
+        Self {
+            motion: scenario.motion,
+            sensor: scenario.sensor,
+            initial_pose: scenario.initial_pose(),
+        }
+    }
+}
+
+/// Builds the estimator called `name` (one of [`ESTIMATORS`]).
+pub fn build(name: &str, setup: &Setup, options: &EstimatorOptions) -> Result<Box<dyn Estimator>> {
     let _ = options;
     match name {
-        "dr" => Ok(Box::new(DeadReckoning::new(
-            scenario.motion,
-            scenario.initial_pose(),
-        ))),
+        "dr" => Ok(Box::new(DeadReckoning::new(setup.motion, setup.initial_pose))),
         _ => Err(Error::UnknownEstimator(name.into(), ESTIMATORS.join(", "))),
     }
 }

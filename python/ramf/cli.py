@@ -1,0 +1,167 @@
+"""The command line: ``ramf run`` (and ``ramf`` alone, which runs the paper's Sim II).
+
+Exit status: 0 on success, 2 for bad usage or bad input (one line naming what was wrong),
+1 for an internal error (set RAMF_DEBUG=1 for the traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tomllib
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from . import PAPER_COMPARISON, __version__, estimators
+from .errors import InputError, RamfError
+
+EPILOG = """\
+examples:
+  ramf                                     the paper's Sim II with the default filters
+  ramf run paper-sim1 --filters dr --seed 3
+  ramf run my_world.toml --out runs/mine --no-plot
+  ramf run paper-sim2 --json               print summary.json instead of the table
+
+scenarios: paper-sim1, paper-sim2 (default), paper-noiseless, or a scenario file *.toml
+(its format: python -c "import ramf.scenarios; help(ramf.scenarios)").
+"""
+
+RUN_CONFIG_KEYS = {
+    "scenario": str,
+    "filters": (str, list),
+    "seed": int,
+    "particles": int,
+    "known_correspondences": bool,
+    "out": str,
+    "plot": bool,
+}
+
+
+def default_filters() -> list[str]:
+    """The paper's comparison (dr, ukf, fastslam1, ramf), as far as it is implemented."""
+    available = estimators()
+    return [f for f in PAPER_COMPARISON if f in available]
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="ramf",
+        description="Planar landmark SLAM: RAMF and its baselines on the paper's simulations.",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--version", action="version", version=f"ramf {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    r = sub.add_parser(
+        "run",
+        help="run filters on one scenario; write summary.json, figure.png, trajectories, maps",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    r.add_argument("scenario", nargs="?", default=None,
+                   help="paper-sim1 | paper-sim2 | paper-noiseless | FILE.toml (default paper-sim2)")
+    r.add_argument("--filters", default=None,
+                   help=f"comma list of {', '.join(estimators())} "
+                        f"(default: {','.join(default_filters())})")
+    r.add_argument("--seed", type=int, default=None,
+                   help="seeds the simulation and every filter (default 1)")
+    r.add_argument("--particles", type=int, default=None,
+                   help="particles of the particle filters (default 200)")
+    r.add_argument("--known-correspondences", action="store_true", default=None,
+                   help="give the filters the true landmark ids (no data association)")
+    r.add_argument("--config", type=Path, default=None,
+                   help="TOML file with any of: " + ", ".join(RUN_CONFIG_KEYS)
+                        + " (command-line options win)")
+    r.add_argument("--out", type=Path, default=None,
+                   help="output folder (default runs/<scenario>-seed<N>/)")
+    r.add_argument("--json", action="store_true", help="print summary.json instead of the table")
+    r.add_argument("--no-plot", action="store_true", help="do not draw figure.png")
+    return p
+
+
+def read_run_config(path: Path) -> dict[str, Any]:
+    """The run options of a --config file, checked key by key."""
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as e:
+        raise InputError(f"{path}: cannot read file ({e.strerror})") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise InputError(f"{path}: invalid TOML: {e}") from None
+    for key, value in data.items():
+        if key not in RUN_CONFIG_KEYS:
+            raise InputError(f"{path}: {key}: unknown key (known: {', '.join(RUN_CONFIG_KEYS)})")
+        expected = RUN_CONFIG_KEYS[key]
+        if isinstance(value, bool) and expected is int or not isinstance(value, expected):
+            raise InputError(f"{path}: {key}: wrong type {type(value).__name__}")
+    return data
+
+
+def command_run(args: argparse.Namespace) -> int:
+    from .experiment import parse_filters, run_experiment
+    from .output import table
+    from .scenarios import scenario_by_name
+
+    config = read_run_config(args.config) if args.config else {}
+
+    def option(name: str, default: Any) -> Any:
+        value = getattr(args, name)
+        return value if value is not None else config.get(name, default)
+
+    seed = option("seed", 1)
+    particles = option("particles", 200)
+    if seed < 0:
+        raise InputError(f"--seed: must be >= 0, got {seed}")
+    if particles < 1:
+        raise InputError(f"--particles: must be >= 1, got {particles}")
+    filters = parse_filters(option("filters", default_filters()))
+    name = option("scenario", "paper-sim2")
+    scenario = scenario_by_name(name, seed)
+    out = option("out", None)
+    out = Path(out) if out is not None else Path("runs") / f"{Path(name).stem}-seed{seed}"
+    summary = run_experiment(
+        scenario,
+        filters,
+        seed=seed,
+        particles=particles,
+        known_correspondences=bool(option("known_correspondences", False)),
+        out=out,
+        plot=not args.no_plot and config.get("plot", True),
+    )
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(f"{scenario.name}, seed {seed}: {scenario.steps} steps, "
+              f"{len(scenario.landmarks)} landmarks")
+        print(table(summary["filters"]))
+        print(f"written to {out}/")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0].startswith("--") and argv[0] not in ("--help", "--version"):
+        argv = ["run", *argv]
+    args = parser().parse_args(argv)
+    if args.command is None:
+        args = parser().parse_args(["run"])
+    try:
+        return command_run(args)
+    except RamfError as e:
+        print(f"ramf: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("ramf: interrupted", file=sys.stderr)
+        return 130
+    except Exception as e:  # an internal error: one line unless debugging
+        if os.environ.get("RAMF_DEBUG"):
+            raise
+        print(f"ramf: internal error: {type(e).__name__}: {e} (RAMF_DEBUG=1 for details)",
+              file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,190 @@
+"""Accuracy, consistency and association metrics of a run against its ground truth.
+
+- ATE: RMSE of the estimated positions against the true ones, unaligned (the start pose is
+  known, so no alignment is owed) and after the least-squares SE(2) alignment (Umeyama
+  1991, without scale: the alignment minimising Σ‖R pᵢ + t - qᵢ‖²).
+- Map RMSE over matched landmarks, unaligned and SE(2)-aligned on the map itself. An
+  estimated landmark is matched to the majority true id of the observations associated with
+  it (each true landmark keeps the estimate with most votes); without ids, by the
+  minimum-distance assignment (Hungarian, scipy) gated at half the smallest true
+  inter-landmark spacing, beyond which a match would be ambiguous.
+- Association errors: associated observations whose landmark's majority id is another one.
+- Pose NEES eᵀ P⁻¹ e with e = (Δx, Δy, wrapped Δθ), over the steps with a non-singular P.
+
+Every metric that does not apply (no ground truth, no map, no covariance) is ``None``.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from typing import Any
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from . import _core
+
+Array = np.ndarray
+
+
+def wrap_angle(a: Array) -> Array:
+    """Wraps angles to (-π, π]."""
+    w = np.mod(a, 2 * np.pi)
+    return np.where(w > np.pi, w - 2 * np.pi, w)
+
+
+def align_se2(source: Array, target: Array) -> tuple[Array, Array]:
+    """(R, t) minimising Σ‖R sᵢ + t - tᵢ‖² over rotations R and translations t (Umeyama)."""
+    source, target = np.asarray(source, float), np.asarray(target, float)
+    if len(source) < 2:
+        return np.eye(2), (target.mean(0) - source.mean(0)) if len(source) else np.zeros(2)
+    mu_s, mu_t = source.mean(0), target.mean(0)
+    cov = (target - mu_t).T @ (source - mu_s)
+    u, _, vt = np.linalg.svd(cov)
+    d = np.diag([1.0, np.sign(np.linalg.det(u @ vt)) or 1.0])
+    rotation = u @ d @ vt
+    return rotation, mu_t - rotation @ mu_s
+
+
+def rmse(a: Array, b: Array) -> float:
+    """sqrt(mean ‖aᵢ - bᵢ‖²)."""
+    return float(np.sqrt(np.mean(np.sum((np.asarray(a) - np.asarray(b)) ** 2, axis=1))))
+
+
+def aligned_rmse(estimate: Array, truth: Array) -> float:
+    """RMSE after the best SE(2) alignment of ``estimate`` onto ``truth``."""
+    rotation, t = align_se2(estimate, truth)
+    return rmse(estimate @ rotation.T + t, truth)
+
+
+def pose_nees(poses: Array, covs: Array, truth: Array) -> Array:
+    """NEES of each pose whose covariance is positive definite (others are skipped)."""
+    e = poses - truth
+    e[:, 2] = wrap_angle(e[:, 2])
+    out = []
+    for ek, pk in zip(e, covs, strict=True):
+        try:
+            chol = np.linalg.cholesky(pk)
+        except np.linalg.LinAlgError:
+            continue
+        z = np.linalg.solve(chol, ek)
+        out.append(float(z @ z))
+    return np.asarray(out)
+
+
+def majority_ids(result: _core.RunResult, scenario: _core.Scenario) -> dict[int, int]:
+    """For each estimated landmark id, the most frequent true id among its observations."""
+    truth_ids = scenario.observations[:, 3].astype(np.int64)
+    votes: dict[int, Counter[int]] = {}
+    for est, true in zip(result.associations, truth_ids, strict=True):
+        if est >= 0 and true >= 0:
+            votes.setdefault(int(est), Counter())[int(true)] += 1
+    # Ties go to the smaller true id, so the result does not depend on dict order.
+    return {
+        est: min(c.items(), key=lambda kv: (-kv[1], kv[0]))[0] for est, c in votes.items()
+    }
+
+
+def match_landmarks(result: _core.RunResult, scenario: _core.Scenario) -> list[tuple[int, int]]:
+    """Pairs (row in result.landmark_means, row in scenario.landmarks), one-to-one."""
+    ids = result.landmark_ids
+    truth = scenario.landmarks
+    if len(ids) == 0 or len(truth) == 0:
+        return []
+    majority = majority_ids(result, scenario)
+    if majority:
+        row_of = {int(i): r for r, i in enumerate(ids)}
+        votes = Counter(int(a) for a in result.associations if a >= 0)
+        best: dict[int, int] = {}
+        for est, true in majority.items():
+            if est not in row_of:
+                continue
+            if true not in best or (votes[est], -est) > (votes[best[true]], -best[true]):
+                best[true] = est
+        return sorted((row_of[est], true) for true, est in best.items())
+    means = result.landmark_means
+    d = np.linalg.norm(means[:, None, :] - truth[None, :, :], axis=2)
+    gate = gate_distance(truth)
+    rows, cols = linear_sum_assignment(np.where(d <= gate, d, 1e9))
+    return [(int(r), int(c)) for r, c in zip(rows, cols, strict=True) if d[r, c] <= gate]
+
+
+def gate_distance(truth: Array) -> float:
+    """Half the smallest distance between two true landmarks (infinite for one landmark)."""
+    if len(truth) < 2:
+        return float("inf")
+    d = np.linalg.norm(truth[:, None, :] - truth[None, :, :], axis=2)
+    d[np.diag_indices_from(d)] = np.inf
+    return 0.5 * float(d.min())
+
+
+def association_errors(result: _core.RunResult, scenario: _core.Scenario) -> int | None:
+    """Observations assigned to a landmark whose majority true id is another one."""
+    truth_ids = scenario.observations[:, 3].astype(np.int64)
+    used = (result.associations >= 0) & (truth_ids >= 0)
+    if not used.any():
+        return None
+    majority = majority_ids(result, scenario)
+    return int(
+        sum(
+            majority[int(est)] != int(true)
+            for est, true in zip(result.associations[used], truth_ids[used], strict=True)
+        )
+    )
+
+
+def _finite_or_none(x: float | None) -> float | None:
+    return None if x is None or not np.isfinite(x) else float(x)
+
+
+def evaluate(result: _core.RunResult, scenario: _core.Scenario) -> dict[str, Any]:
+    """The metrics of one run, with the keys of summary.json (INTERFACE.md).
+
+    Keys: ``ate_rmse_m``, ``ate_rmse_aligned_m``, ``heading_rmse_deg``, ``map_rmse_m``,
+    ``map_rmse_aligned_m``, ``landmarks_estimated``, ``landmarks_matched``,
+    ``association_errors``, ``nees_pose_mean``, ``nees_pose_median``, ``runtime_s``,
+    ``step_mean_us``.
+    """
+    truth = scenario.true_poses
+    poses = result.poses
+    has_truth = len(truth) == len(poses)
+    out: dict[str, Any] = dict.fromkeys(
+        [
+            "ate_rmse_m",
+            "ate_rmse_aligned_m",
+            "heading_rmse_deg",
+            "map_rmse_m",
+            "map_rmse_aligned_m",
+        ]
+    )
+    if has_truth:
+        out["ate_rmse_m"] = rmse(poses[:, :2], truth[:, :2])
+        out["ate_rmse_aligned_m"] = aligned_rmse(poses[:, :2], truth[:, :2])
+        dtheta = wrap_angle(poses[:, 2] - truth[:, 2])
+        out["heading_rmse_deg"] = float(np.degrees(np.sqrt(np.mean(dtheta**2))))
+
+    estimated = len(result.landmark_ids)
+    pairs = match_landmarks(result, scenario) if estimated else []
+    if pairs:
+        est = result.landmark_means[[r for r, _ in pairs]]
+        true = scenario.landmarks[[c for _, c in pairs]]
+        out["map_rmse_m"] = rmse(est, true)
+        out["map_rmse_aligned_m"] = aligned_rmse(est, true) if len(pairs) >= 2 else None
+    out["landmarks_estimated"] = estimated
+    out["landmarks_matched"] = len(pairs) if estimated else 0
+    out["association_errors"] = association_errors(result, scenario)
+
+    nees = pose_nees(poses, result.pose_covs, truth) if has_truth else np.empty(0)
+    out["nees_pose_mean"] = _finite_or_none(float(nees.mean())) if nees.size else None
+    out["nees_pose_median"] = _finite_or_none(float(np.median(nees))) if nees.size else None
+
+    seconds = result.step_seconds
+    out["runtime_s"] = float(seconds.sum())
+    out["step_mean_us"] = float(seconds.mean() * 1e6) if seconds.size else None
+    return out
+
+
+def landmarks_observed(scenario: _core.Scenario) -> int | None:
+    """How many distinct true landmarks the scans saw (None without ids)."""
+    ids = scenario.observations[:, 3]
+    return int(np.unique(ids[ids >= 0]).size) if (ids >= 0).any() else None

@@ -1,0 +1,89 @@
+"""Figures in the paper's style: true landmarks ``o``, estimated landmarks ``+`` with 2σ
+ellipses, estimated path ``•``, true path as a line. The only module importing matplotlib.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from . import _core
+
+TITLES = {
+    "dr": "path without correction",
+    "ekf": "EKF-SLAM",
+    "ukf": "UKF-SLAM",
+    "fastslam1": "FastSLAM 1.0",
+    "fastslam2": "FastSLAM 2.0",
+    "ramf": "RAMF",
+    "ramf-paper": "RAMF (as printed)",
+    "gtsam": "smoothing (GTSAM)",
+}
+
+CHI2_2DOF_95 = 5.991  # the 2σ-equivalent ellipse of a 2-D Gaussian holds 95%
+
+
+def ellipse_points(mean: np.ndarray, cov: np.ndarray, scale2: float = CHI2_2DOF_95) -> np.ndarray:
+    """Points of the ellipse (x - μ)ᵀ P⁻¹ (x - μ) = scale2."""
+    vals, vecs = np.linalg.eigh(0.5 * (cov + cov.T))
+    t = np.linspace(0, 2 * np.pi, 40)
+    circle = np.stack([np.cos(t), np.sin(t)])
+    return (vecs @ (np.sqrt(np.maximum(vals, 0) * scale2)[:, None] * circle)).T + mean
+
+
+def figure(
+    scenario: _core.Scenario,
+    results: Sequence[_core.RunResult],
+    metrics: Mapping[str, Mapping[str, object]] | None = None,
+    path: str | Path | None = None,
+):
+    """One panel per result (two columns, as the paper's Fig. 9); saved to ``path`` if given.
+
+    Returns the matplotlib figure.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = max(len(results), 1)
+    cols = 1 if n == 1 else 2
+    rows = (n + cols - 1) // cols
+    fig, axes = plt.subplots(rows, cols, figsize=(5.2 * cols, 5.0 * rows), squeeze=False)
+    truth = scenario.true_poses
+    landmarks = scenario.landmarks
+    for ax, result in zip(axes.flat, results, strict=False):
+        if len(landmarks):
+            ax.plot(landmarks[:, 0], landmarks[:, 1], "o", mfc="none", mec="k", ms=6,
+                    label="true landmarks")
+        if len(truth) > 1:
+            ax.plot(truth[:, 0], truth[:, 1], "-", color="0.6", lw=1, label="true path")
+        poses = result.poses
+        ax.plot(poses[:, 0], poses[:, 1], ".", color="tab:blue", ms=4, label="estimated path")
+        means = result.landmark_means
+        if len(means):
+            for m, c in zip(means, result.landmark_covs, strict=True):
+                e = ellipse_points(m, c)
+                ax.plot(e[:, 0], e[:, 1], "-", color="tab:red", lw=0.6)
+            ax.plot(means[:, 0], means[:, 1], "+", color="tab:red", ms=7,
+                    label="estimated landmarks")
+        title = TITLES.get(result.estimator, result.estimator)
+        m = (metrics or {}).get(result.estimator, {})
+        if m.get("ate_rmse_m") is not None:
+            title += f"  (ATE {m['ate_rmse_m']:.2f} m)"
+        ax.set_title(title)
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.grid(True, lw=0.3)
+    for ax in list(axes.flat)[len(results):]:
+        ax.set_visible(False)
+    axes.flat[0].legend(loc="upper right", fontsize=7)
+    fig.suptitle(scenario.name)
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+    return fig
