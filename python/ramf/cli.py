@@ -61,22 +61,41 @@ def parser() -> argparse.ArgumentParser:
         epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    r.add_argument("scenario", nargs="?", default=None,
-                   help="paper-sim1 | paper-sim2 | paper-noiseless | FILE.toml (default paper-sim2)")
-    r.add_argument("--filters", default=None,
-                   help=f"comma list of {', '.join(estimators())} "
-                        f"(default: {','.join(default_filters())})")
-    r.add_argument("--seed", type=int, default=None,
-                   help="seeds the simulation and every filter (default 1)")
-    r.add_argument("--particles", type=int, default=None,
-                   help="particles of the particle filters (default 200)")
-    r.add_argument("--known-correspondences", action="store_true", default=None,
-                   help="give the filters the true landmark ids (no data association)")
-    r.add_argument("--config", type=Path, default=None,
-                   help="TOML file with any of: " + ", ".join(RUN_CONFIG_KEYS)
-                        + " (command-line options win)")
-    r.add_argument("--out", type=Path, default=None,
-                   help="output folder (default runs/<scenario>-seed<N>/)")
+    r.add_argument(
+        "scenario",
+        nargs="?",
+        default=None,
+        help="paper-sim1 | paper-sim2 | paper-noiseless | FILE.toml (default paper-sim2)",
+    )
+    r.add_argument(
+        "--filters",
+        default=None,
+        help=f"comma list of {', '.join(estimators())} (default: {','.join(default_filters())})",
+    )
+    r.add_argument(
+        "--seed", type=int, default=None, help="seeds the simulation and every filter (default 1)"
+    )
+    r.add_argument(
+        "--particles",
+        type=int,
+        default=None,
+        help="particles of the particle filters (default 200)",
+    )
+    r.add_argument(
+        "--known-correspondences",
+        action="store_true",
+        default=None,
+        help="give the filters the true landmark ids (no data association)",
+    )
+    r.add_argument(
+        "--config",
+        type=Path,
+        default=None,
+        help="TOML file with any of: " + ", ".join(RUN_CONFIG_KEYS) + " (command-line options win)",
+    )
+    r.add_argument(
+        "--out", type=Path, default=None, help="output folder (default runs/<scenario>-seed<N>/)"
+    )
     r.add_argument("--json", action="store_true", help="print summary.json instead of the table")
     r.add_argument("--no-plot", action="store_true", help="do not draw figure.png")
     return p
@@ -133,8 +152,10 @@ def command_run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
-        print(f"{scenario.name}, seed {seed}: {scenario.steps} steps, "
-              f"{len(scenario.landmarks)} landmarks")
+        print(
+            f"{scenario.name}, seed {seed}: {scenario.steps} steps, "
+            f"{len(scenario.landmarks)} landmarks"
+        )
         print(table(summary["filters"]))
         print(f"written to {out}/")
     return 0
@@ -158,8 +179,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Exception as e:  # an internal error: one line unless debugging
         if os.environ.get("RAMF_DEBUG"):
             raise
-        print(f"ramf: internal error: {type(e).__name__}: {e} (RAMF_DEBUG=1 for details)",
-              file=sys.stderr)
+        print(
+            f"ramf: internal error: {type(e).__name__}: {e} (RAMF_DEBUG=1 for details)",
+            file=sys.stderr,
+        )
         return 1
 
 

@@ -45,8 +45,13 @@ def run_experiment(
     Returns the summary (the content of summary.json).
     """
     results = [
-        run(scenario, name, particles=particles, seed=seed,
-            known_correspondences=known_correspondences)
+        run(
+            scenario,
+            name,
+            particles=particles,
+            seed=seed,
+            known_correspondences=known_correspondences,
+        )
         for name in filters
     ]
     metrics = {r.estimator: evaluate(r, scenario) for r in results}

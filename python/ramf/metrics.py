@@ -80,9 +80,7 @@ def majority_ids(result: _core.RunResult, scenario: _core.Scenario) -> dict[int,
         if est >= 0 and true >= 0:
             votes.setdefault(int(est), Counter())[int(true)] += 1
     # Ties go to the smaller true id, so the result does not depend on dict order.
-    return {
-        est: min(c.items(), key=lambda kv: (-kv[1], kv[0]))[0] for est, c in votes.items()
-    }
+    return {est: min(c.items(), key=lambda kv: (-kv[1], kv[0]))[0] for est, c in votes.items()}
 
 
 def match_landmarks(result: _core.RunResult, scenario: _core.Scenario) -> list[tuple[int, int]]:

@@ -56,8 +56,15 @@ def figure(
     landmarks = scenario.landmarks
     for ax, result in zip(axes.flat, results, strict=False):
         if len(landmarks):
-            ax.plot(landmarks[:, 0], landmarks[:, 1], "o", mfc="none", mec="k", ms=6,
-                    label="true landmarks")
+            ax.plot(
+                landmarks[:, 0],
+                landmarks[:, 1],
+                "o",
+                mfc="none",
+                mec="k",
+                ms=6,
+                label="true landmarks",
+            )
         if len(truth) > 1:
             ax.plot(truth[:, 0], truth[:, 1], "-", color="0.6", lw=1, label="true path")
         poses = result.poses
@@ -67,8 +74,9 @@ def figure(
             for m, c in zip(means, result.landmark_covs, strict=True):
                 e = ellipse_points(m, c)
                 ax.plot(e[:, 0], e[:, 1], "-", color="tab:red", lw=0.6)
-            ax.plot(means[:, 0], means[:, 1], "+", color="tab:red", ms=7,
-                    label="estimated landmarks")
+            ax.plot(
+                means[:, 0], means[:, 1], "+", color="tab:red", ms=7, label="estimated landmarks"
+            )
         title = TITLES.get(result.estimator, result.estimator)
         m = (metrics or {}).get(result.estimator, {})
         if m.get("ate_rmse_m") is not None:
@@ -78,7 +86,7 @@ def figure(
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
         ax.grid(True, lw=0.3)
-    for ax in list(axes.flat)[len(results):]:
+    for ax in list(axes.flat)[len(results) :]:
         ax.set_visible(False)
     axes.flat[0].legend(loc="upper right", fontsize=7)
     fig.suptitle(scenario.name)

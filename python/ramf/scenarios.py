@@ -224,9 +224,10 @@ class _Reader:
     def grid(self, name: str, v: Any) -> np.ndarray:
         if not isinstance(v, dict) or set(v) != {"x", "y", "spacing"}:
             raise self.fail(name, "expected { x = [min, max], y = [min, max], spacing = s }")
-        (x0, x1), (y0, y1) = self.array(f"{name}.x", v["x"], 2)[0], self.array(
-            f"{name}.y", v["y"], 2
-        )[0]
+        (x0, x1), (y0, y1) = (
+            self.array(f"{name}.x", v["x"], 2)[0],
+            self.array(f"{name}.y", v["y"], 2)[0],
+        )
         s = self.value(f"{name}.spacing", v["spacing"], Key("number", positive=True))
         if x1 < x0 or y1 < y0:
             raise self.fail(name, "each range must be [min, max] with min <= max")
@@ -249,13 +250,14 @@ class _Reader:
 
 def _world(data: dict[str, Any], source: str, default_name: str) -> _core.World:
     r = _Reader(source)
-    for section in ("landmarks", "path", "motion", "sensor"):
+    tables = ("landmarks", "path", "motion", "sensor")
+    for key, value in data.items():
+        if isinstance(value, dict) and key not in tables:
+            raise r.fail(f"[{key}]", f"unknown table (known: {', '.join(tables)})")
+    for section in tables:
         if section not in data:
             raise r.fail(f"[{section}]", "missing required table")
-    top = r.table({k: v for k, v in data.items() if not isinstance(v, dict)}, "", "")
-    for key, value in data.items():
-        if isinstance(value, dict) and key not in ("landmarks", "path", "motion", "sensor"):
-            raise r.fail(f"[{key}]", "unknown table (known: landmarks, path, motion, sensor)")
+    top = r.table({k: v for k, v in data.items() if k not in tables}, "", "")
 
     if not isinstance(data["landmarks"], dict):
         raise r.fail("[landmarks]", "expected a table")
@@ -285,7 +287,9 @@ def _world(data: dict[str, Any], source: str, default_name: str) -> _core.World:
     )
     m = r.table(data["motion"], "motion", f"motion.{model}")
     if model == "paper_step":
-        motion = _core.MotionModel.paper_step(m["sigma_distance"], math.radians(m["sigma_turn_deg"]))
+        motion = _core.MotionModel.paper_step(
+            m["sigma_distance"], math.radians(m["sigma_turn_deg"])
+        )
     elif model == "unicycle":
         motion = _core.MotionModel.unicycle(
             m["sigma_velocity"], math.radians(m["sigma_angular_velocity_deg"])

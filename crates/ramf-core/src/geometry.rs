@@ -24,7 +24,9 @@ pub fn circular_mean(angles: impl IntoIterator<Item = f64>, weights: &[f64]) -> 
     let (s, c) = angles
         .into_iter()
         .zip(weights)
-        .fold((0.0, 0.0), |(s, c), (a, w)| (s + w * a.sin(), c + w * a.cos()));
+        .fold((0.0, 0.0), |(s, c), (a, w)| {
+            (s + w * a.sin(), c + w * a.cos())
+        });
     s.atan2(c)
 }
 

@@ -14,8 +14,8 @@
 use crate::error::{positive, Error, Result};
 use crate::geometry::{wrap_angle, Pose2};
 use crate::models::{Control, MotionModel, Observation, PaperStep, RangeBearing};
-use nalgebra::Vector2;
 use crate::random::{generator, Stream};
+use nalgebra::Vector2;
 use rand::Rng;
 use rand_distr::StandardNormal;
 
@@ -109,7 +109,11 @@ impl Scenario {
                 self.true_poses.len()
             )));
         }
-        if self.controls.iter().any(|u| u.iter().any(|v| !v.is_finite())) {
+        if self
+            .controls
+            .iter()
+            .any(|u| u.iter().any(|v| !v.is_finite()))
+        {
             return Err(Error::NonFinite { what: "controls" });
         }
         for (k, scan) in self.scans.iter().enumerate() {
@@ -122,7 +126,8 @@ impl Scenario {
                         z.bearing
                     )));
                 }
-                if let Some(id) = z.landmark {
+                // Ids index the true landmarks where their positions are known.
+                if let (Some(id), false) = (z.landmark, self.landmarks.is_empty()) {
                     if id >= self.landmarks.len() {
                         return Err(Error::InvalidScenario(format!(
                             "scan {}: landmark id {} but only {} landmarks",
@@ -334,11 +339,13 @@ impl World {
                 .iter()
                 .enumerate()
                 .filter_map(|(id, f)| {
-                    self.sensor.observe(&x, f, &mut sensor_rng).map(|z| Observation {
-                        range: z[0],
-                        bearing: z[1],
-                        landmark: Some(id),
-                    })
+                    self.sensor
+                        .observe(&x, f, &mut sensor_rng)
+                        .map(|z| Observation {
+                            range: z[0],
+                            bearing: z[1],
+                            landmark: Some(id),
+                        })
                 })
                 .collect();
             scans.push(scan);

@@ -104,7 +104,11 @@ pub struct SigmaPoints {
 
 impl SigmaPoints {
     /// Sigma points of N(mean, cov); `cov` must be symmetric positive definite.
-    pub fn new(params: &UnscentedParameters, mean: &DVector<f64>, cov: &DMatrix<f64>) -> Result<Self> {
+    pub fn new(
+        params: &UnscentedParameters,
+        mean: &DVector<f64>,
+        cov: &DMatrix<f64>,
+    ) -> Result<Self> {
         let n = mean.len();
         if cov.nrows() != n || cov.ncols() != n {
             return Err(Error::DimensionMismatch {

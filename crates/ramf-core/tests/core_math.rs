@@ -3,7 +3,9 @@
 use nalgebra::{DMatrix, DVector, Matrix2, Matrix3, Vector2, Vector3};
 use ramf_core::gaussian::Gaussian;
 use ramf_core::geometry::{circular_mean, wrap_angle, Pose2};
-use ramf_core::unscented::{unscented_transform, Angles, SigmaPoints, UnscentedParameters, EUCLIDEAN};
+use ramf_core::unscented::{
+    unscented_transform, Angles, SigmaPoints, UnscentedParameters, EUCLIDEAN,
+};
 use ramf_core::Error;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -18,7 +20,10 @@ fn wrap_angle_lands_in_half_open_interval() {
     for i in -1000..1000 {
         let a = wrap_angle(i as f64 * 0.0731);
         assert!(a > -PI && a <= PI);
-        assert!(((i as f64 * 0.0731 - a) / (2.0 * PI)).fract().abs() < 1e-9 || ((i as f64 * 0.0731 - a) / (2.0 * PI)).fract().abs() > 1.0 - 1e-9);
+        assert!(
+            ((i as f64 * 0.0731 - a) / (2.0 * PI)).fract().abs() < 1e-9
+                || ((i as f64 * 0.0731 - a) / (2.0 * PI)).fract().abs() > 1.0 - 1e-9
+        );
     }
 }
 
@@ -41,15 +46,28 @@ fn composition_inverse_and_between() {
     // A point 1 m ahead of a pose facing +y is 1 m above it.
     let p = Pose2::new(1.0, 1.0, 0.5 * PI).transform_point(&Vector2::new(1.0, 0.0));
     assert!((p - Vector2::new(1.0, 2.0)).norm() < 1e-12);
-    assert!((Pose2::new(0.0, 0.0, PI - 0.01).residual(&Pose2::new(0.0, 0.0, -PI + 0.01))[2] + 0.02).abs() < 1e-12);
+    assert!(
+        (Pose2::new(0.0, 0.0, PI - 0.01).residual(&Pose2::new(0.0, 0.0, -PI + 0.01))[2] + 0.02)
+            .abs()
+            < 1e-12
+    );
 }
 
 #[test]
 fn gaussian_construction_is_checked() {
     let m = Vector2::new(0.0, 0.0);
-    assert!(matches!(Gaussian::new(m, Matrix2::new(1.0, 0.5, 0.4, 1.0)), Err(Error::NotSymmetric { .. })));
-    assert!(matches!(Gaussian::new(m, Matrix2::new(1.0, 2.0, 2.0, 1.0)), Err(Error::NotPositiveDefinite { .. })));
-    assert!(matches!(Gaussian::new(m, Matrix2::new(f64::NAN, 0.0, 0.0, 1.0)), Err(Error::NonFinite { .. })));
+    assert!(matches!(
+        Gaussian::new(m, Matrix2::new(1.0, 0.5, 0.4, 1.0)),
+        Err(Error::NotSymmetric { .. })
+    ));
+    assert!(matches!(
+        Gaussian::new(m, Matrix2::new(1.0, 2.0, 2.0, 1.0)),
+        Err(Error::NotPositiveDefinite { .. })
+    ));
+    assert!(matches!(
+        Gaussian::new(m, Matrix2::new(f64::NAN, 0.0, 0.0, 1.0)),
+        Err(Error::NonFinite { .. })
+    ));
     assert!(matches!(
         Gaussian::new(DVector::zeros(2), DMatrix::identity(3, 3)),
         Err(Error::DimensionMismatch { .. })
@@ -79,13 +97,21 @@ fn gaussian_samples_have_its_moments() {
     let n = 200_000;
     let samples: Vec<Vector3<f64>> = (0..n).map(|_| g.sample(&mut rng)).collect();
     let mean = samples.iter().sum::<Vector3<f64>>() / n as f64;
-    let cov = samples.iter().map(|s| (s - mean) * (s - mean).transpose()).sum::<Matrix3<f64>>() / (n as f64 - 1.0);
+    let cov = samples
+        .iter()
+        .map(|s| (s - mean) * (s - mean).transpose())
+        .sum::<Matrix3<f64>>()
+        / (n as f64 - 1.0);
     for i in 0..3 {
         assert!((mean[i] - mu[i]).abs() < 5.0 * (p[(i, i)] / n as f64).sqrt());
         for j in 0..3 {
             // Var of a sample covariance entry: (P_ij² + P_ii P_jj) / n.
             let sd = ((p[(i, j)].powi(2) + p[(i, i)] * p[(j, j)]) / n as f64).sqrt();
-            assert!((cov[(i, j)] - p[(i, j)]).abs() < 5.0 * sd, "cov[{i},{j}] = {}", cov[(i, j)]);
+            assert!(
+                (cov[(i, j)] - p[(i, j)]).abs() < 5.0 * sd,
+                "cov[{i},{j}] = {}",
+                cov[(i, j)]
+            );
         }
     }
 }
@@ -108,7 +134,12 @@ fn sigma_points_reproduce_mean_and_covariance() {
         let sp = SigmaPoints::new(&params, &mean, &cov).unwrap();
         assert_eq!(sp.points.len(), 7);
         assert!((sp.weights_mean.iter().sum::<f64>() - 1.0).abs() < 1e-9);
-        let m: DVector<f64> = sp.points.iter().zip(&sp.weights_mean).map(|(p, w)| *w * p).sum();
+        let m: DVector<f64> = sp
+            .points
+            .iter()
+            .zip(&sp.weights_mean)
+            .map(|(p, w)| *w * p)
+            .sum();
         let c: DMatrix<f64> = sp
             .points
             .iter()
@@ -127,7 +158,12 @@ fn unscented_transform_is_exact_for_linear_maps() {
     let (mean, cov) = test_gaussian();
     let a = DMatrix::from_row_slice(2, 3, &[1.0, 2.0, 0.0, -1.0, 0.5, 3.0]);
     let b = DVector::from_vec(vec![0.3, -0.7]);
-    let sp = SigmaPoints::new(&UnscentedParameters::new(1.0, 2.0, 0.0).unwrap(), &mean, &cov).unwrap();
+    let sp = SigmaPoints::new(
+        &UnscentedParameters::new(1.0, 2.0, 0.0).unwrap(),
+        &mean,
+        &cov,
+    )
+    .unwrap();
     let t = unscented_transform(&sp, |x| &a * x + &b, &EUCLIDEAN, &EUCLIDEAN);
     assert!((t.mean - (&a * &mean + &b)).amax() < 1e-12);
     assert!((t.cov - &a * &cov * a.transpose()).amax() < 1e-12);
@@ -145,7 +181,11 @@ fn unscented_mean_of_a_quadratic_is_exact() {
         )
         .unwrap();
         let t = unscented_transform(&sp, |x| x.map(|v| v * v), &EUCLIDEAN, &EUCLIDEAN);
-        assert!((t.mean[0] - (2.25 + 0.25)).abs() < 1e-6, "alpha {alpha}: {}", t.mean[0]);
+        assert!(
+            (t.mean[0] - (2.25 + 0.25)).abs() < 1e-6,
+            "alpha {alpha}: {}",
+            t.mean[0]
+        );
     }
 }
 
@@ -155,9 +195,19 @@ fn unscented_angles_average_across_the_wrap() {
     // and the covariance is 0.01, not (2π)²-sized.
     let mean = DVector::from_vec(vec![0.0, PI]);
     let cov = DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, 0.01]));
-    let sp = SigmaPoints::new(&UnscentedParameters::new(1.0, 2.0, 0.0).unwrap(), &mean, &cov).unwrap();
+    let sp = SigmaPoints::new(
+        &UnscentedParameters::new(1.0, 2.0, 0.0).unwrap(),
+        &mean,
+        &cov,
+    )
+    .unwrap();
     let space = Angles(&[1]);
-    let t = unscented_transform(&sp, |x| DVector::from_vec(vec![x[0], wrap_angle(x[1])]), &space, &space);
+    let t = unscented_transform(
+        &sp,
+        |x| DVector::from_vec(vec![x[0], wrap_angle(x[1])]),
+        &space,
+        &space,
+    );
     assert!((wrap_angle(t.mean[1] - PI)).abs() < 1e-12);
     assert!((t.cov[(1, 1)] - 0.01).abs() < 1e-12);
     assert!((t.cross_cov[(1, 1)] - 0.01).abs() < 1e-12);
@@ -167,9 +217,18 @@ fn unscented_angles_average_across_the_wrap() {
 fn sigma_points_refuse_bad_input() {
     let (mean, cov) = test_gaussian();
     let p = UnscentedParameters::default();
-    assert!(matches!(SigmaPoints::new(&p, &mean, &DMatrix::zeros(3, 3)), Err(Error::NotPositiveDefinite { .. })));
-    assert!(matches!(SigmaPoints::new(&p, &mean, &DMatrix::identity(2, 2)), Err(Error::DimensionMismatch { .. })));
+    assert!(matches!(
+        SigmaPoints::new(&p, &mean, &DMatrix::zeros(3, 3)),
+        Err(Error::NotPositiveDefinite { .. })
+    ));
+    assert!(matches!(
+        SigmaPoints::new(&p, &mean, &DMatrix::identity(2, 2)),
+        Err(Error::DimensionMismatch { .. })
+    ));
     assert!(UnscentedParameters::new(0.0, 2.0, 0.0).is_err());
     let tiny = UnscentedParameters::new(1e-3, 2.0, -3.0).unwrap();
-    assert!(matches!(SigmaPoints::new(&tiny, &mean, &cov), Err(Error::InvalidParameter { .. })));
+    assert!(matches!(
+        SigmaPoints::new(&tiny, &mean, &cov),
+        Err(Error::InvalidParameter { .. })
+    ));
 }

@@ -11,7 +11,11 @@ const H: f64 = 1e-6;
 const TOL: f64 = 1e-6;
 
 /// Numeric Jacobian of f: ℝⁿ → ℝᵐ; `angles` lists output components to difference on the circle.
-fn numeric(f: impl Fn(&DVector<f64>) -> DVector<f64>, x: &DVector<f64>, angles: &[usize]) -> DMatrix<f64> {
+fn numeric(
+    f: impl Fn(&DVector<f64>) -> DVector<f64>,
+    x: &DVector<f64>,
+    angles: &[usize],
+) -> DMatrix<f64> {
     let m = f(x).len();
     let mut j = DMatrix::zeros(m, x.len());
     for i in 0..x.len() {
@@ -30,7 +34,10 @@ fn numeric(f: impl Fn(&DVector<f64>) -> DVector<f64>, x: &DVector<f64>, angles: 
 fn assert_close(analytic: &DMatrix<f64>, numeric: &DMatrix<f64>, what: &str) {
     let scale = numeric.amax().max(1.0);
     let err = (analytic - numeric).amax();
-    assert!(err <= TOL * scale, "{what}: |analytic - numeric| = {err:e}\nanalytic {analytic}\nnumeric {numeric}");
+    assert!(
+        err <= TOL * scale,
+        "{what}: |analytic - numeric| = {err:e}\nanalytic {analytic}\nnumeric {numeric}"
+    );
 }
 
 fn to_d<const R: usize, const C: usize>(m: SMatrix<f64, R, C>) -> DMatrix<f64> {
@@ -45,7 +52,11 @@ fn motion_models() -> Vec<(MotionModel, Vec<Vector3<f64>>)> {
     vec![
         (
             MotionModel::PaperStep(PaperStep::new(0.5, 0.03).unwrap()),
-            vec![Vector3::new(5.0, 0.087, 0.0), Vector3::new(1e-9, -1e-9, 0.0), Vector3::new(-2.0, 3.0, 0.0)],
+            vec![
+                Vector3::new(5.0, 0.087, 0.0),
+                Vector3::new(1e-9, -1e-9, 0.0),
+                Vector3::new(-2.0, 3.0, 0.0),
+            ],
         ),
         (
             MotionModel::Unicycle(Unicycle::new(0.1, 0.05).unwrap()),
@@ -59,11 +70,19 @@ fn motion_models() -> Vec<(MotionModel, Vec<Vector3<f64>>)> {
         ),
         (
             MotionModel::Odometry(Odometry::new(0.01, 0.1).unwrap()),
-            vec![Vector3::new(0.1, 1.0, -0.2), Vector3::new(1e-9, 1e-9, 1e-9), Vector3::new(3.1, 2.0, -3.1)],
+            vec![
+                Vector3::new(0.1, 1.0, -0.2),
+                Vector3::new(1e-9, 1e-9, 1e-9),
+                Vector3::new(3.1, 2.0, -3.1),
+            ],
         ),
         (
             MotionModel::Ackermann(Ackermann::victoria_park(0.05, 0.01).unwrap()),
-            vec![Vector3::new(3.0, 0.2, 0.025), Vector3::new(2.0, 1e-9, 0.025), Vector3::new(1e-9, -0.5, 0.1)],
+            vec![
+                Vector3::new(3.0, 0.2, 0.025),
+                Vector3::new(2.0, 1e-9, 0.025),
+                Vector3::new(1e-9, -0.5, 0.1),
+            ],
         ),
     ]
 }
@@ -85,9 +104,24 @@ fn motion_jacobians_match_numeric() {
                 let (j_x, j_u) = model.jacobians(&x, u);
                 let xv = DVector::from_column_slice(x.to_vector().as_slice());
                 let uv = DVector::from_column_slice(u.as_slice());
-                let n_x = numeric(|v| DVector::from_column_slice(model.apply(&pose_of(v), u).to_vector().as_slice()), &xv, &[2]);
+                let n_x = numeric(
+                    |v| {
+                        DVector::from_column_slice(
+                            model.apply(&pose_of(v), u).to_vector().as_slice(),
+                        )
+                    },
+                    &xv,
+                    &[2],
+                );
                 let n_u = numeric(
-                    |v| DVector::from_column_slice(model.apply(&x, &Vector3::new(v[0], v[1], v[2])).to_vector().as_slice()),
+                    |v| {
+                        DVector::from_column_slice(
+                            model
+                                .apply(&x, &Vector3::new(v[0], v[1], v[2]))
+                                .to_vector()
+                                .as_slice(),
+                        )
+                    },
                     &uv,
                     &[2],
                 );
@@ -107,7 +141,10 @@ fn unicycle_integrates_the_exact_arc() {
     let back = m.apply(&x, &Vector3::new(2.0, 0.5, 2.0 * PI / 0.5));
     assert!(back.residual(&x).norm() < 1e-12, "{back:?}");
     let line = m.apply(&x, &Vector3::new(2.0, 0.0, 3.0));
-    assert!((line.position() - (x.position() + 6.0 * Vector2::new(0.3f64.cos(), 0.3f64.sin()))).norm() < 1e-12);
+    assert!(
+        (line.position() - (x.position() + 6.0 * Vector2::new(0.3f64.cos(), 0.3f64.sin()))).norm()
+            < 1e-12
+    );
 }
 
 #[test]
@@ -128,7 +165,11 @@ fn sensors() -> Vec<RangeBearing> {
 }
 
 fn landmarks() -> Vec<Vector2<f64>> {
-    vec![Vector2::new(10.0, -3.0), Vector2::new(-7.0, 1e-9), Vector2::new(1e-3, 2.0)]
+    vec![
+        Vector2::new(10.0, -3.0),
+        Vector2::new(-7.0, 1e-9),
+        Vector2::new(1e-3, 2.0),
+    ]
 }
 
 #[test]
@@ -139,19 +180,39 @@ fn sensor_jacobians_match_numeric() {
                 let (h_x, h_f) = sensor.jacobians(&x, &f);
                 let xv = DVector::from_column_slice(x.to_vector().as_slice());
                 let fv = DVector::from_column_slice(f.as_slice());
-                let h_of_x = |v: &DVector<f64>| DVector::from_column_slice(sensor.predict(&pose_of(v), &f).as_slice());
-                let h_of_f = |v: &DVector<f64>| DVector::from_column_slice(sensor.predict(&x, &Vector2::new(v[0], v[1])).as_slice());
-                assert_close(&to_d(h_x), &numeric(h_of_x, &xv, &[1]), &format!("H_x at {x:?} {f:?}"));
-                assert_close(&to_d(h_f), &numeric(h_of_f, &fv, &[1]), &format!("H_f at {x:?} {f:?}"));
+                let h_of_x = |v: &DVector<f64>| {
+                    DVector::from_column_slice(sensor.predict(&pose_of(v), &f).as_slice())
+                };
+                let h_of_f = |v: &DVector<f64>| {
+                    DVector::from_column_slice(
+                        sensor.predict(&x, &Vector2::new(v[0], v[1])).as_slice(),
+                    )
+                };
+                assert_close(
+                    &to_d(h_x),
+                    &numeric(h_of_x, &xv, &[1]),
+                    &format!("H_x at {x:?} {f:?}"),
+                );
+                assert_close(
+                    &to_d(h_f),
+                    &numeric(h_of_f, &fv, &[1]),
+                    &format!("H_f at {x:?} {f:?}"),
+                );
 
                 // The residual ν = z ⊖ h(x, f) at a reading far from the prediction (bearing
                 // residual near ±π): ∂ν/∂x = -H_x.
                 let z_hat = sensor.predict(&x, &f);
                 let z = Vector2::new(z_hat[0] + 0.7, wrap_angle(z_hat[1] + PI - 0.01));
                 let nu = |v: &DVector<f64>| {
-                    DVector::from_column_slice(RangeBearing::residual(&z, &sensor.predict(&pose_of(v), &f)).as_slice())
+                    DVector::from_column_slice(
+                        RangeBearing::residual(&z, &sensor.predict(&pose_of(v), &f)).as_slice(),
+                    )
                 };
-                assert_close(&to_d(-h_x), &numeric(nu, &xv, &[1]), &format!("dν/dx at {x:?} {f:?}"));
+                assert_close(
+                    &to_d(-h_x),
+                    &numeric(nu, &xv, &[1]),
+                    &format!("dν/dx at {x:?} {f:?}"),
+                );
             }
         }
     }
@@ -161,19 +222,40 @@ fn sensor_jacobians_match_numeric() {
 fn inverse_model_inverts_and_its_jacobians_match_numeric() {
     for sensor in sensors() {
         for x in poses() {
-            for z in [Vector2::new(12.0, 0.4), Vector2::new(3.0, PI - 1e-9), Vector2::new(1e-9, -0.3)] {
+            for z in [
+                Vector2::new(12.0, 0.4),
+                Vector2::new(3.0, PI - 1e-9),
+                Vector2::new(1e-9, -0.3),
+            ] {
                 let f = sensor.inverse(&x, &z);
                 let back = sensor.predict(&x, &f);
                 if z[0] > 1e-6 {
-                    assert!(RangeBearing::residual(&back, &z).norm() < 1e-9, "h(g(z)) = {back} for z = {z}");
+                    assert!(
+                        RangeBearing::residual(&back, &z).norm() < 1e-9,
+                        "h(g(z)) = {back} for z = {z}"
+                    );
                 }
                 let (g_x, g_z) = sensor.inverse_jacobians(&x, &z);
                 let xv = DVector::from_column_slice(x.to_vector().as_slice());
                 let zv = DVector::from_column_slice(z.as_slice());
-                let g_of_x = |v: &DVector<f64>| DVector::from_column_slice(sensor.inverse(&pose_of(v), &z).as_slice());
-                let g_of_z = |v: &DVector<f64>| DVector::from_column_slice(sensor.inverse(&x, &Vector2::new(v[0], v[1])).as_slice());
-                assert_close(&to_d(g_x), &numeric(g_of_x, &xv, &[]), &format!("G_x at {x:?} {z}"));
-                assert_close(&to_d(g_z), &numeric(g_of_z, &zv, &[]), &format!("G_z at {x:?} {z}"));
+                let g_of_x = |v: &DVector<f64>| {
+                    DVector::from_column_slice(sensor.inverse(&pose_of(v), &z).as_slice())
+                };
+                let g_of_z = |v: &DVector<f64>| {
+                    DVector::from_column_slice(
+                        sensor.inverse(&x, &Vector2::new(v[0], v[1])).as_slice(),
+                    )
+                };
+                assert_close(
+                    &to_d(g_x),
+                    &numeric(g_of_x, &xv, &[]),
+                    &format!("G_x at {x:?} {z}"),
+                );
+                assert_close(
+                    &to_d(g_z),
+                    &numeric(g_of_z, &zv, &[]),
+                    &format!("G_z at {x:?} {z}"),
+                );
             }
         }
     }
@@ -186,8 +268,12 @@ fn pose_composition_jacobians_match_numeric() {
         let (j_a, j_b) = a.compose_jacobians(&b);
         let av = DVector::from_column_slice(a.to_vector().as_slice());
         let bv = DVector::from_column_slice(b.to_vector().as_slice());
-        let of_a = |v: &DVector<f64>| DVector::from_column_slice(pose_of(v).compose(&b).to_vector().as_slice());
-        let of_b = |v: &DVector<f64>| DVector::from_column_slice(a.compose(&pose_of(v)).to_vector().as_slice());
+        let of_a = |v: &DVector<f64>| {
+            DVector::from_column_slice(pose_of(v).compose(&b).to_vector().as_slice())
+        };
+        let of_b = |v: &DVector<f64>| {
+            DVector::from_column_slice(a.compose(&pose_of(v)).to_vector().as_slice())
+        };
         assert_close(&to_d(j_a), &numeric(of_a, &av, &[2]), "J_ab_a");
         assert_close(&to_d(j_b), &numeric(of_b, &bv, &[2]), "J_ab_b");
     }
@@ -207,7 +293,11 @@ fn quantization_variance_is_uniform_beam_error() {
         .sum::<f64>()
         / n as f64;
     let r = s.noise_covariance(true);
-    assert!((var - w * w / 12.0).abs() < 1e-3 * w * w / 12.0, "{var} vs {}", w * w / 12.0);
+    assert!(
+        (var - w * w / 12.0).abs() < 1e-3 * w * w / 12.0,
+        "{var} vs {}",
+        w * w / 12.0
+    );
     assert!((r - Matrix2::new(0.2 * 0.2, 0.0, 0.0, w * w / 12.0)).amax() < 1e-18);
     assert_eq!(s.noise_covariance(false)[(1, 1)], 0.0);
 }

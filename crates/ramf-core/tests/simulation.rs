@@ -17,7 +17,10 @@ fn paper_world_has_the_papers_geometry() {
     let radius = 5.0 / (2.0 * 2.5f64.to_radians().sin());
     assert!((radius - 57.31).abs() < 0.01);
     for (k, x) in s.true_poses.iter().enumerate() {
-        assert!((x.position().norm() - radius).abs() < 1e-9, "pose {k} off the circle");
+        assert!(
+            (x.position().norm() - radius).abs() < 1e-9,
+            "pose {k} off the circle"
+        );
     }
     for pair in s.true_poses.windows(2) {
         assert!(((pair[1].position() - pair[0].position()).norm() - 5.0).abs() < 1e-9);
@@ -82,29 +85,50 @@ fn odometry_noise_has_the_stated_sigmas() {
 fn seeds_are_deterministic_and_streams_independent() {
     let w = paper_world(PaperSim::One);
     assert_eq!(w.simulate(5).unwrap(), w.simulate(5).unwrap());
-    assert_ne!(w.simulate(5).unwrap().controls, w.simulate(6).unwrap().controls);
+    assert_ne!(
+        w.simulate(5).unwrap().controls,
+        w.simulate(6).unwrap().controls
+    );
     // Sim I and Sim II share the true path; with one seed the sensor stream is the same.
     let s2 = paper_world(PaperSim::Two).simulate(5).unwrap();
     assert_eq!(w.simulate(5).unwrap().scans, s2.scans);
     // Noise-free: the odometry is the command.
     let s0 = paper_world(PaperSim::Noiseless).simulate(5).unwrap();
-    assert!(s0.controls.iter().all(|u| u[0] == 5.0 && u[1] == 5f64.to_radians()));
+    assert!(s0
+        .controls
+        .iter()
+        .all(|u| u[0] == 5.0 && u[1] == 5f64.to_radians()));
 }
 
 #[test]
 fn waypoint_paths_visit_every_waypoint() {
-    let points = vec![Vector2::new(0.0, 0.0), Vector2::new(30.0, 0.0), Vector2::new(30.0, 30.0), Vector2::new(0.0, 30.0)];
+    let points = vec![
+        Vector2::new(0.0, 0.0),
+        Vector2::new(30.0, 0.0),
+        Vector2::new(30.0, 30.0),
+        Vector2::new(0.0, 30.0),
+    ];
     let w = World {
         name: "square".into(),
         landmarks: vec![Vector2::new(15.0, 15.0)],
-        path: Path::Waypoints { points: points.clone(), step_length: 1.0, max_turn: 0.5, laps: 2, dt: 1.0 },
+        path: Path::Waypoints {
+            points: points.clone(),
+            step_length: 1.0,
+            max_turn: 0.5,
+            laps: 2,
+            dt: 1.0,
+        },
         motion: MotionModel::PaperStep(PaperStep::new(0.0, 0.0).unwrap()),
         sensor: RangeBearing::new(50.0, 0.0, 2.0 * PI, 0.0, 0.1, 0.01, Pose2::default()).unwrap(),
         steps: None,
     };
     let s = w.simulate(0).unwrap();
     for p in &points {
-        let closest = s.true_poses.iter().map(|x| (x.position() - p).norm()).fold(f64::INFINITY, f64::min);
+        let closest = s
+            .true_poses
+            .iter()
+            .map(|x| (x.position() - p).norm())
+            .fold(f64::INFINITY, f64::min);
         assert!(closest <= 1.0 + 1e-9, "waypoint {p} missed by {closest}");
     }
     // 2 laps of a 120 m square at 1 m a step (minus the start) take about 210-250 steps.
@@ -117,7 +141,13 @@ fn bad_worlds_are_refused() {
     w.steps = Some(0);
     assert!(w.simulate(0).is_err());
     w.steps = None;
-    w.path = Path::Circle { center: Vector2::zeros(), radius: 1.0, step_length: 5.0, laps: 1.0, dt: 1.0 };
+    w.path = Path::Circle {
+        center: Vector2::zeros(),
+        radius: 1.0,
+        step_length: 5.0,
+        laps: 1.0,
+        dt: 1.0,
+    };
     assert!(w.simulate(0).is_err());
     assert!(PaperStep::new(-1.0, 0.0).is_err());
     assert!(RangeBearing::new(10.0, 20.0, PI, 0.0, 0.1, 0.1, Pose2::default()).is_err());

@@ -23,15 +23,15 @@ fn to_py_err(err: Error) -> PyErr {
         Error::NotPositiveDefinite { .. } => "NumericalError",
         _ => "InputError",
     };
-    Python::attach(|py| {
-        match py
-            .import("ramf.errors")
-            .and_then(|m| m.getattr(class))
-        {
-            Ok(cls) => PyErr::from_type(cls.cast_into().expect("an exception class"), err.to_string()),
+    Python::attach(
+        |py| match py.import("ramf.errors").and_then(|m| m.getattr(class)) {
+            Ok(cls) => PyErr::from_type(
+                cls.cast_into().expect("an exception class"),
+                err.to_string(),
+            ),
             Err(e) => e,
-        }
-    })
+        },
+    )
 }
 
 fn input_error(message: String) -> PyErr {
@@ -74,7 +74,10 @@ fn rows<const K: usize>(what: &str, a: &PyReadonlyArray2<'_, f64>) -> PyResult<V
         .collect())
 }
 
-fn matrix_rows<'py, const K: usize>(py: Python<'py>, data: &[[f64; K]]) -> Bound<'py, PyArray2<f64>> {
+fn matrix_rows<'py, const K: usize>(
+    py: Python<'py>,
+    data: &[[f64; K]],
+) -> Bound<'py, PyArray2<f64>> {
     let flat: Vec<f64> = data.iter().flatten().copied().collect();
     Array2::from_shape_vec((data.len(), K), flat)
         .expect("rows of K")
@@ -99,7 +102,9 @@ impl PyMotionModel {
     /// The paper's step model, u = (d, α, unused): move d [m], then turn α [rad].
     #[staticmethod]
     fn paper_step(sigma_distance: f64, sigma_turn: f64) -> PyResult<Self> {
-        Ok(Self(MotionModel::PaperStep(PaperStep::new(sigma_distance, sigma_turn).py()?)))
+        Ok(Self(MotionModel::PaperStep(
+            PaperStep::new(sigma_distance, sigma_turn).py()?,
+        )))
     }
 
     /// Unicycle, u = (v [m/s], ω [rad/s], Δt [s]), integrated exactly on the arc.
@@ -240,7 +245,9 @@ impl PySensor {
 
     /// ẑ = h(x, f) = (range, bearing).
     fn predict(&self, pose: [f64; 3], landmark: [f64; 2]) -> [f64; 2] {
-        self.0.predict(&pose_of(pose), &Vector2::from(landmark)).into()
+        self.0
+            .predict(&pose_of(pose), &Vector2::from(landmark))
+            .into()
     }
 
     /// f = g(x, z): the landmark that would produce z = (range, bearing) from x.
@@ -394,7 +401,10 @@ impl PyScenario {
             .map(Vector3::from)
             .collect();
         let landmarks: Vec<Vector2<f64>> = match landmarks {
-            Some(l) => rows::<2>("landmarks", &l)?.into_iter().map(Vector2::from).collect(),
+            Some(l) => rows::<2>("landmarks", &l)?
+                .into_iter()
+                .map(Vector2::from)
+                .collect(),
             None => Vec::new(),
         };
         let mut scans = vec![Vec::new(); controls.len()];
@@ -417,11 +427,16 @@ impl PyScenario {
             });
         }
         let true_poses = match true_poses {
-            Some(t) => rows::<3>("true_poses", &t)?.into_iter().map(pose_of).collect(),
+            Some(t) => rows::<3>("true_poses", &t)?
+                .into_iter()
+                .map(pose_of)
+                .collect(),
             None => vec![pose_of(initial_pose)],
         };
         if true_poses[0].residual(&pose_of(initial_pose)).norm() > 1e-9 {
-            return Err(input_error("true_poses[0] differs from initial_pose".into()));
+            return Err(input_error(
+                "true_poses[0] differs from initial_pose".into(),
+            ));
         }
         let scenario = Scenario {
             name,
@@ -550,7 +565,13 @@ impl PyRunResult {
     /// The final map's landmark means, (K, 2).
     #[getter]
     fn landmark_means<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        let m: Vec<[f64; 2]> = self.0.last.landmarks.iter().map(|l| [l.mean[0], l.mean[1]]).collect();
+        let m: Vec<[f64; 2]> = self
+            .0
+            .last
+            .landmarks
+            .iter()
+            .map(|l| [l.mean[0], l.mean[1]])
+            .collect();
         matrix_rows(py, &m)
     }
 
@@ -712,7 +733,10 @@ impl PyFilter {
         }
         let report = self.0.update(&scan).py()?;
         Ok(Array1::from_iter(
-            report.associations.iter().map(|a| a.map_or(-1, |id| id as i64)),
+            report
+                .associations
+                .iter()
+                .map(|a| a.map_or(-1, |id| id as i64)),
         )
         .into_pyarray(py))
     }
@@ -728,7 +752,10 @@ impl PyFilter {
     fn estimate<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let e = self.0.estimate();
         let d = PyDict::new(py);
-        d.set_item("pose", Array1::from_vec(array_of_pose(&e.pose).to_vec()).into_pyarray(py))?;
+        d.set_item(
+            "pose",
+            Array1::from_vec(array_of_pose(&e.pose).to_vec()).into_pyarray(py),
+        )?;
         d.set_item("pose_cov", matrix3(py, &e.pose_cov))?;
         d.set_item(
             "landmark_ids",
@@ -738,8 +765,10 @@ impl PyFilter {
         d.set_item("landmark_means", matrix_rows(py, &means))?;
         d.set_item(
             "landmark_covs",
-            Array3::from_shape_fn((e.landmarks.len(), 2, 2), |(k, i, j)| e.landmarks[k].cov[(i, j)])
-                .into_pyarray(py),
+            Array3::from_shape_fn((e.landmarks.len(), 2, 2), |(k, i, j)| {
+                e.landmarks[k].cov[(i, j)]
+            })
+            .into_pyarray(py),
         )?;
         Ok(d)
     }

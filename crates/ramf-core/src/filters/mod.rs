@@ -102,7 +102,10 @@ impl Setup {
 pub fn build(name: &str, setup: &Setup, options: &EstimatorOptions) -> Result<Box<dyn Estimator>> {
     let _ = options;
     match name {
-        "dr" => Ok(Box::new(DeadReckoning::new(setup.motion, setup.initial_pose))),
+        "dr" => Ok(Box::new(DeadReckoning::new(
+            setup.motion,
+            setup.initial_pose,
+        ))),
         _ => Err(Error::UnknownEstimator(name.into(), ESTIMATORS.join(", "))),
     }
 }

@@ -313,7 +313,11 @@ impl MotionModel {
             Self::Odometry(_) => Vector3::new(0.0, distance, turn),
             Self::Ackermann(m) => {
                 let (v_c, k) = (distance / dt, turn / dt);
-                let t = if v_c.abs() > 0.0 { k * m.wheelbase / v_c } else { 0.0 };
+                let t = if v_c.abs() > 0.0 {
+                    k * m.wheelbase / v_c
+                } else {
+                    0.0
+                };
                 let v_e = v_c * (1.0 - t * m.encoder_offset / m.wheelbase);
                 Vector3::new(v_e, t.atan(), dt)
             }

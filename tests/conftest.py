@@ -1,0 +1,37 @@
+"""Shared fixtures: stand-ins for a run's result built from plain arrays."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pytest
+
+
+@dataclass
+class FakeResult:
+    """Anything with a RunResult's attributes can be evaluated."""
+
+    poses: np.ndarray
+    pose_covs: np.ndarray
+    landmark_ids: np.ndarray = field(default_factory=lambda: np.empty(0, np.int64))
+    landmark_means: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))
+    landmark_covs: np.ndarray = field(default_factory=lambda: np.empty((0, 2, 2)))
+    associations: np.ndarray = field(default_factory=lambda: np.empty(0, np.int64))
+    step_seconds: np.ndarray = field(default_factory=lambda: np.empty(0))
+    estimator: str = "fake"
+
+
+@dataclass
+class FakeScenario:
+    true_poses: np.ndarray
+    landmarks: np.ndarray
+    observations: np.ndarray
+    name: str = "fake"
+
+
+@pytest.fixture
+def paper2():
+    import ramf
+
+    return ramf.paper_scenario(sim=2, seed=1)

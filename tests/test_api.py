@@ -1,0 +1,177 @@
+"""The Python API of INTERFACE.md: scenarios as numpy arrays, run, evaluate, the step
+interface, and clear errors on bad arrays."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import ramf
+from ramf import _core
+
+
+def test_paper_scenario_arrays(paper2):
+    s = paper2
+    assert s.name == "paper-sim2" and s.steps == 144
+    assert s.landmarks.shape == (81, 2) and s.landmarks.dtype == np.float64
+    assert s.true_poses.shape == (145, 3)
+    assert s.controls.shape == (144, 3)
+    obs = s.observations
+    assert obs.shape[1] == 4 and obs.shape[0] > 144
+    assert set(np.unique(obs[:, 0])) <= set(range(1, 145))
+    # Ranges inside the sensor's [2, 25] m; bearings in (-π, π].
+    assert obs[:, 1].min() > 1.0 and obs[:, 1].max() < 26.0
+    assert np.all(np.abs(obs[:, 2]) <= math.pi)
+    assert s.motion.kind == "paper_step"
+    assert s.motion.control_sigmas[0] == 1.0
+    assert s.motion.control_sigmas[1] == pytest.approx(math.radians(10))
+    assert s.sensor.max_range == 25.0 and s.sensor.min_range == 2.0
+
+
+def test_same_seed_same_scenario():
+    a, b = ramf.paper_scenario(1, 7), ramf.paper_scenario(1, 7)
+    assert np.array_equal(a.controls, b.controls)
+    assert np.array_equal(a.observations, b.observations)
+    assert not np.array_equal(a.controls, ramf.paper_scenario(1, 8).controls)
+
+
+def test_run_result_arrays(paper2):
+    r = ramf.run(paper2, "dr")
+    assert r.estimator == "dr"
+    assert r.poses.shape == (145, 3) and r.pose_covs.shape == (145, 3, 3)
+    assert np.array_equal(r.poses[0], paper2.true_poses[0])
+    assert r.associations.shape == (len(paper2.observations),)
+    assert np.all(r.associations == -1)
+    assert r.landmark_means.shape == (0, 2) and r.landmark_covs.shape == (0, 2, 2)
+    assert r.step_seconds.shape == (144,)
+    # Covariances symmetric PSD; with 2-dof step noise P₁ has rank 2 and P₂ on full rank.
+    assert np.allclose(r.pose_covs, np.transpose(r.pose_covs, (0, 2, 1)))
+    eig = np.linalg.eigvalsh(r.pose_covs)
+    assert np.all(eig >= -1e-12)
+    assert np.sum(eig[1] > 1e-12) == 2
+    assert np.all(eig[2:, 0] > 0)
+
+
+def test_step_interface_equals_batch_run(paper2):
+    s = paper2
+    f = ramf.Filter("dr", s.motion, s.sensor, s.initial_pose)
+    obs = s.observations
+    for k, u in enumerate(s.controls, start=1):
+        f.predict(u)
+        assoc = f.update(obs[obs[:, 0] == k][:, 1:3])
+        assert np.all(assoc == -1)
+    batch = ramf.run(s, "dr")
+    mean, cov = f.pose()
+    assert np.allclose(mean, batch.poses[-1], atol=1e-12)
+    assert np.allclose(cov, batch.pose_covs[-1], atol=1e-12)
+    est = f.estimate()
+    assert est["pose_cov"].shape == (3, 3) and est["landmark_means"].shape == (0, 2)
+
+
+def test_from_arrays_round_trip(paper2):
+    s = paper2
+    copy = ramf.Scenario.from_arrays(
+        "copy",
+        s.initial_pose,
+        s.controls,
+        s.observations,
+        s.motion,
+        s.sensor,
+        landmarks=s.landmarks,
+        true_poses=s.true_poses,
+    )
+    assert np.array_equal(copy.observations, s.observations)
+    assert np.array_equal(ramf.run(copy, "dr").poses, ramf.run(s, "dr").poses)
+    # Without ground truth only x₀ is known, and the metrics say so with None.
+    bare = ramf.Scenario.from_arrays(
+        "bare", s.initial_pose, s.controls, s.observations, s.motion, s.sensor
+    )
+    m = ramf.evaluate(ramf.run(bare, "dr"), bare)
+    assert m["ate_rmse_m"] is None and m["nees_pose_mean"] is None
+
+
+@pytest.mark.parametrize(
+    ("call", "message"),
+    [
+        (lambda s: ramf.run(s, "nope"), "unknown estimator 'nope'"),
+        (lambda s: ramf.run(s, "dr", particles=0), "particles"),
+        (
+            lambda s: ramf.Scenario.from_arrays(
+                "x", [0, 0, 0], np.zeros((3, 2)), np.zeros((0, 4)), s.motion, s.sensor
+            ),
+            "expected an (n, 3) array",
+        ),
+        (
+            lambda s: ramf.Scenario.from_arrays(
+                "x", [0, 0, 0], np.full((3, 3), np.nan), np.zeros((0, 4)), s.motion, s.sensor
+            ),
+            "NaN",
+        ),
+        (
+            lambda s: ramf.Scenario.from_arrays(
+                "x", [0, 0, 0], np.zeros((3, 3)), np.array([[4.0, 1, 0, -1]]), s.motion, s.sensor
+            ),
+            "step 4 is not an integer in 1..=3",
+        ),
+        (
+            lambda s: ramf.Scenario.from_arrays(
+                "x",
+                [0, 0, 0],
+                np.zeros((3, 3)),
+                np.array([[1.0, 1, 0, 99]]),
+                s.motion,
+                s.sensor,
+                landmarks=np.zeros((2, 2)),
+            ),
+            "landmark id 99",
+        ),
+        (
+            lambda s: ramf.Scenario.from_arrays(
+                "x", [0, 0, 0], np.zeros((0, 3)), np.zeros((0, 4)), s.motion, s.sensor
+            ),
+            "no steps",
+        ),
+        (lambda s: ramf.MotionModel.paper_step(-1.0, 0.1), "sigma_distance"),
+        (
+            lambda s: ramf.RangeBearingSensor(
+                max_range=5, min_range=6, sigma_range=0.1, sigma_bearing=0.1
+            ),
+            "min_range",
+        ),
+        (lambda s: ramf.paper_world(3), "sim"),
+        (
+            lambda s: ramf.Filter("dr", s.motion, s.sensor, s.initial_pose).predict(
+                [math.nan, 0, 0]
+            ),
+            "control",
+        ),
+        (
+            lambda s: ramf.Filter("dr", s.motion, s.sensor, s.initial_pose).update(
+                np.zeros((2, 5))
+            ),
+            "(m, 2) or (m, 3)",
+        ),
+    ],
+)
+def test_bad_input_raises_input_error(paper2, call, message):
+    with pytest.raises(ramf.InputError, match=None) as info:
+        call(paper2)
+    assert message in str(info.value)
+    assert isinstance(info.value, ValueError)
+
+
+def test_models_are_reachable_from_python():
+    m = ramf.MotionModel.unicycle(0.1, 0.01)
+    # A quarter circle of radius 2: v = 1, ω = 0.5, Δt = π.
+    x = m.apply([0, 0, 0], [1.0, 0.5, math.pi])
+    assert np.allclose(x, [2.0, 2.0, math.pi / 2])
+    j_x, j_u = m.jacobians([0, 0, 0], [1.0, 0.5, 1.0])
+    assert j_x.shape == (3, 3) and j_u.shape == (3, 3)
+    sensor = ramf.RangeBearingSensor(max_range=10, sigma_range=0.1, sigma_bearing=0.01)
+    z = sensor.predict([1, 1, math.pi / 2], [1, 4])
+    assert np.allclose(z, [3.0, 0.0])
+    assert np.allclose(sensor.inverse([1, 1, math.pi / 2], z), [1, 4])
+    assert "dr" in ramf.estimators()
+    assert _core.__version__ == ramf.__version__

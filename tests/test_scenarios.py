@@ -1,0 +1,109 @@
+"""Scenario files: a valid file simulates as written; each kind of bad file is refused with
+a message naming the file, the key and the problem."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import ramf
+from ramf.errors import ScenarioError
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+
+VALID = """
+name = "ring"
+[landmarks]
+grid = { x = [-40, 40], y = [-40, 40], spacing = 20 }
+[path]
+kind = "circle"
+radius = 30
+step_length = 2
+laps = 1
+[motion]
+model = "paper_step"
+sigma_distance = 0.1
+sigma_turn_deg = 1
+[sensor]
+max_range = 20
+min_range = 1
+beam_resolution_deg = 1
+sigma_range = 0.2
+sigma_bearing_deg = 1
+"""
+
+
+def write(tmp_path: Path, text: str) -> Path:
+    p = tmp_path / "world.toml"
+    p.write_text(text)
+    return p
+
+
+def test_valid_file_simulates_as_written(tmp_path):
+    s = ramf.load_scenario(write(tmp_path, VALID), seed=2)
+    assert s.name == "ring"
+    assert s.landmarks.shape == (25, 2)
+    # A circle of radius 30 in 2 m chords: turn 2 asin(1/30) per step, 2π/turn steps a lap.
+    turn = 2 * math.asin(1 / 30)
+    assert s.steps == round(2 * math.pi / turn)
+    assert np.allclose(np.linalg.norm(s.true_poses[:, :2], axis=1), 30)
+    assert s.sensor.sigma_bearing == pytest.approx(math.radians(1))
+    assert s.motion.control_sigmas[1] == pytest.approx(math.radians(1))
+
+
+def test_steps_override_repeats_the_path(tmp_path):
+    s = ramf.load_scenario(write(tmp_path, VALID.replace('name = "ring"', "steps = 200")))
+    assert s.steps == 200 and s.name == "world"
+
+
+@pytest.mark.parametrize("example", sorted(EXAMPLES.glob("*.toml")), ids=lambda p: p.name)
+def test_shipped_examples_load(example):
+    s = ramf.load_scenario(example, seed=0)
+    assert s.steps > 0 and len(s.observations) > 0
+
+
+@pytest.mark.parametrize(
+    ("edit", "key", "problem"),
+    [
+        (("radius = 30", "radius = 30\ncolour = 1"), "[path] colour", "unknown key"),
+        (
+            ("sigma_distance = 0.1", "sigma_distance = -0.1"),
+            "[motion] sigma_distance",
+            "must be >= 0",
+        ),
+        (('name = "ring"', "steps = 0"), "steps", "must be > 0"),
+        (("max_range = 20", 'max_range = "far"'), "[sensor] max_range", "expected a number"),
+        (("laps = 1", "laps = true"), "[path] laps", "expected a number"),
+        (('model = "paper_step"', 'model = "teleport"'), "[motion] model", "must be one of"),
+        (("sigma_range = 0.2\n", ""), "[sensor] sigma_range", "missing required key"),
+        (("min_range = 1", "min_range = 30"), "[sensor] min_range", "must be below max_range"),
+        (("step_length = 2", "step_length = 100"), "[path] step_length", "diameter"),
+        (("spacing = 20", "spacing = 0"), "[landmarks] grid.spacing", "must be > 0"),
+        (("[sensor]", "[sensors]"), "[sensors]", "unknown table"),
+        (("sigma_turn_deg = 1", "sigma_turn_deg = nan"), "[motion] sigma_turn_deg", "finite"),
+    ],
+)
+def test_bad_files_name_file_and_key(tmp_path, edit, key, problem):
+    old, new = edit
+    assert old in VALID
+    path = write(tmp_path, VALID.replace(old, new, 1))
+    with pytest.raises(ScenarioError) as info:
+        ramf.load_scenario(path)
+    message = str(info.value)
+    assert str(path) in message and key in message and problem in message, message
+    assert info.value.key == key
+
+
+def test_unreadable_and_malformed_files(tmp_path):
+    with pytest.raises(ScenarioError, match="cannot read file"):
+        ramf.load_scenario(tmp_path / "missing.toml")
+    with pytest.raises(ScenarioError, match="invalid TOML"):
+        ramf.load_scenario(write(tmp_path, "[path\nkind = 1"))
+    with pytest.raises(ScenarioError, match="missing required table"):
+        ramf.load_scenario(write(tmp_path, 'name = "x"'))
+    both = VALID.replace("grid =", "points = [[0, 0]]\ngrid =")
+    with pytest.raises(ScenarioError, match="exactly one of 'points' or 'grid'"):
+        ramf.load_scenario(write(tmp_path, both))
