@@ -45,6 +45,13 @@ def run(
     particles: int = 200,
     seed: int = 0,
     known_correspondences: bool = False,
+    gate_probability: float = 0.99,
+    new_landmark_probability: float | None = None,
+    confirm_after: int = 2,
+    drop_after: int = 3,
+    resample_threshold: float = 0.5,
+    unscented: tuple[float, float, float] = (1.0, 2.0, 0.0),
+    bearing_quantization: bool = True,
 ) -> RunResult:
     """Runs one estimator over a whole scenario (the loop runs in Rust).
 
@@ -52,10 +59,25 @@ def run(
         scenario: from :func:`paper_scenario`, :func:`load_scenario` or
             :meth:`Scenario.from_arrays`.
         estimator: a name from :func:`estimators`.
-        particles: particle count of the particle filters (ignored by the others).
+        particles: particle count of the particle filters (ignored by the others); 200 as
+            in the paper.
         seed: seeds the estimator's own random draws (independent of the scenario's noise).
         known_correspondences: give the estimator the observations' true landmark ids
             instead of letting it associate them.
+        gate_probability: probability mass of the χ² gate (2 dof) inside which a landmark
+            may take an observation; 0.99 rejects one true match in a hundred.
+        new_landmark_probability: an observation starts a new landmark only if every
+            landmark lies beyond this gate; between the gates it is discarded as ambiguous.
+            ``None``: equal to ``gate_probability`` (no discard band).
+        confirm_after: sightings after which a landmark enters the output map (2: one
+            spurious reading never does).
+        drop_after: scans in which a tentative landmark was in view but unseen before it
+            is removed (3).
+        resample_threshold: particle filters resample when the effective sample size falls
+            below this fraction of the particles (0.5).
+        unscented: (α, β, κ) of UKF-SLAM's unscented transforms, each over at most six
+            states; (1, 2, 0) puts the sigma points at ±√n σ.
+        bearing_quantization: add the beam quantization variance res²/12 to σ_b².
     """
     if estimator not in _core.estimators():
         raise InputError(f"unknown estimator '{estimator}' (known: {', '.join(estimators())})")
@@ -65,6 +87,13 @@ def run(
         seed=seed,
         particles=particles,
         known_correspondences=known_correspondences,
+        gate_probability=gate_probability,
+        new_landmark_probability=new_landmark_probability,
+        confirm_after=confirm_after,
+        drop_after=drop_after,
+        resample_threshold=resample_threshold,
+        unscented=unscented,
+        bearing_quantization=bearing_quantization,
     )
 
 

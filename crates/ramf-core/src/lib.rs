@@ -6,13 +6,16 @@
 //! Conventions: SI units and radians; poses (x, y, θ) with θ wrapped to (-π, π];
 //! observations (range, bearing); every covariance named as such (σ where a σ is meant).
 
+pub mod association;
 pub mod error;
 pub mod filters;
 pub mod gaussian;
 pub mod geometry;
+pub mod map;
 pub mod models;
 pub mod random;
 pub mod sim;
+pub mod spatial;
 pub mod unscented;
 
 pub use error::{Error, Result};

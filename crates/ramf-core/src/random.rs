@@ -24,3 +24,17 @@ pub fn generator(seed: u64, stream: Stream) -> ChaCha8Rng {
     rng.set_stream(stream as u64);
     rng
 }
+
+/// The generator of one particle for one phase of one step: a function of its arguments
+/// alone, so particles can be processed in any order, on any number of threads, with the
+/// same draws.
+pub fn particle_generator(seed: u64, step: u64, phase: u64, particle: usize) -> ChaCha8Rng {
+    let mut key = [0u8; 32];
+    key[..8].copy_from_slice(&seed.to_le_bytes());
+    key[8..16].copy_from_slice(&step.to_le_bytes());
+    key[16..24].copy_from_slice(&phase.to_le_bytes());
+    key[24..].copy_from_slice(&(Stream::Estimator as u64).to_le_bytes());
+    let mut rng = ChaCha8Rng::from_seed(key);
+    rng.set_stream(particle as u64);
+    rng
+}

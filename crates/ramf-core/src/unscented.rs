@@ -117,8 +117,7 @@ impl SigmaPoints {
                 got: cov.nrows(),
             });
         }
-        let lambda = params.lambda(n);
-        let spread = n as f64 + lambda;
+        let spread = n as f64 + params.lambda(n);
         if spread <= 0.0 {
             return Err(Error::InvalidParameter {
                 name: "unscented n + lambda",
@@ -127,6 +126,41 @@ impl SigmaPoints {
             });
         }
         let root = check_covariance("sigma point covariance", &(cov * spread))?.unpack();
+        Ok(Self::from_root(params, mean, &root))
+    }
+
+    /// Sigma points of N(mean, cov) for a positive *semi*definite `cov` (a known start
+    /// pose, noise-free control components): the square root comes from the symmetric
+    /// eigendecomposition P = V Λ Vᵀ, √P = V √Λ, with round-off negatives clipped to 0.
+    pub fn new_semidefinite(
+        params: &UnscentedParameters,
+        mean: &DVector<f64>,
+        cov: &DMatrix<f64>,
+    ) -> Result<Self> {
+        let n = mean.len();
+        if cov.nrows() != n || cov.ncols() != n {
+            return Err(Error::DimensionMismatch {
+                what: "sigma point covariance",
+                expected: n,
+                got: cov.nrows(),
+            });
+        }
+        let spread = n as f64 + params.lambda(n);
+        if spread <= 0.0 {
+            return Err(Error::InvalidParameter {
+                name: "unscented n + lambda",
+                value: spread,
+                reason: "must be > 0 (raise alpha or kappa)",
+            });
+        }
+        let root = psd_sqrt("sigma point covariance", cov)? * spread.sqrt();
+        Ok(Self::from_root(params, mean, &root))
+    }
+
+    fn from_root(params: &UnscentedParameters, mean: &DVector<f64>, root: &DMatrix<f64>) -> Self {
+        let n = mean.len();
+        let lambda = params.lambda(n);
+        let spread = n as f64 + lambda;
         let mut points = Vec::with_capacity(2 * n + 1);
         points.push(mean.clone());
         points.extend(root.column_iter().map(|c| mean + c));
@@ -136,17 +170,65 @@ impl SigmaPoints {
         let mut weights_cov = weights_mean.clone();
         weights_mean[0] = lambda / spread;
         weights_cov[0] = lambda / spread + 1.0 - params.alpha * params.alpha + params.beta;
-        Ok(Self {
+        Self {
             points,
             weights_mean,
             weights_cov,
-        })
+        }
     }
 
     /// The mean x̄ the points were built around.
     pub fn center(&self) -> &DVector<f64> {
         &self.points[0]
     }
+}
+
+/// Relative size below which an eigenvalue of a PSD matrix counts as zero.
+const PSD_TOLERANCE: f64 = 1e-12;
+
+/// The symmetric square root factor V √Λ of a positive semidefinite matrix; fails if an
+/// eigenvalue is negative beyond round-off (below -1e-9 of the largest).
+pub fn psd_sqrt(what: &'static str, cov: &DMatrix<f64>) -> Result<DMatrix<f64>> {
+    let eig = symmetric_eigen(what, cov)?;
+    let mut root = eig.eigenvectors;
+    for (mut col, &l) in root.column_iter_mut().zip(eig.eigenvalues.iter()) {
+        col *= l.max(0.0).sqrt();
+    }
+    Ok(root)
+}
+
+/// The Moore-Penrose pseudo-inverse P⁺ of a positive semidefinite matrix (eigenvalues
+/// below 1e-12 of the largest count as zero).
+pub fn psd_pseudo_inverse(what: &'static str, cov: &DMatrix<f64>) -> Result<DMatrix<f64>> {
+    let eig = symmetric_eigen(what, cov)?;
+    let largest = eig.eigenvalues.iter().fold(0.0f64, |a, &b| a.max(b));
+    let inv = eig.eigenvalues.map(|l| {
+        if l > PSD_TOLERANCE * largest && l > 0.0 {
+            1.0 / l
+        } else {
+            0.0
+        }
+    });
+    Ok(&eig.eigenvectors * DMatrix::from_diagonal(&inv) * eig.eigenvectors.transpose())
+}
+
+fn symmetric_eigen(
+    what: &'static str,
+    cov: &DMatrix<f64>,
+) -> Result<nalgebra::SymmetricEigen<f64, nalgebra::Dyn>> {
+    if cov.iter().any(|v| !v.is_finite()) {
+        return Err(Error::NonFinite { what });
+    }
+    let eig = nalgebra::SymmetricEigen::new(0.5 * (cov + cov.transpose()));
+    let largest = eig.eigenvalues.iter().fold(0.0f64, |a, &b| a.max(b.abs()));
+    if eig
+        .eigenvalues
+        .iter()
+        .any(|&l| l < -1e-9 * largest.max(f64::MIN_POSITIVE))
+    {
+        return Err(Error::NotPositiveDefinite { what });
+    }
+    Ok(eig)
 }
 
 /// The moments of y = f(x) estimated by the unscented transform.

@@ -8,11 +8,14 @@ use numpy::ndarray::{Array1, Array2, Array3};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
+use ramf_core::association::AssociationOptions;
 use ramf_core::filters::{self, Estimator, EstimatorOptions, RunResult, Setup};
+use ramf_core::map::TrackPolicy;
 use ramf_core::models::{
     Ackermann, MotionModel, Observation, Odometry, PaperStep, RangeBearing, Unicycle,
 };
 use ramf_core::sim::{self, PaperSim, Path, Scenario, World};
+use ramf_core::unscented::UnscentedParameters;
 use ramf_core::{Error, Pose2};
 use std::sync::Arc;
 
@@ -612,24 +615,48 @@ impl PyRunResult {
     }
 }
 
-fn options(seed: u64, particles: usize, known_correspondences: bool) -> PyResult<EstimatorOptions> {
-    if particles == 0 {
-        return Err(to_py_err(Error::InvalidParameter {
-            name: "particles",
-            value: 0.0,
-            reason: "must be at least 1",
-        }));
-    }
-    Ok(EstimatorOptions {
+/// The keyword options every estimator entry point takes, documented in `ramf.run`.
+#[allow(clippy::too_many_arguments)]
+fn options(
+    seed: u64,
+    particles: usize,
+    known_correspondences: bool,
+    gate_probability: f64,
+    new_landmark_probability: Option<f64>,
+    confirm_after: u32,
+    drop_after: u32,
+    resample_threshold: f64,
+    unscented: (f64, f64, f64),
+    bearing_quantization: bool,
+) -> PyResult<EstimatorOptions> {
+    let options = EstimatorOptions {
         seed,
         particles,
-        known_correspondences,
-    })
+        association: AssociationOptions {
+            gate_probability,
+            new_landmark_probability: new_landmark_probability.unwrap_or(gate_probability),
+            known_correspondences,
+        },
+        tracks: TrackPolicy {
+            confirm_after,
+            drop_after,
+        },
+        resample_threshold,
+        unscented: UnscentedParameters {
+            alpha: unscented.0,
+            beta: unscented.1,
+            kappa: unscented.2,
+        },
+        bearing_quantization,
+    };
+    options.validate().py()?;
+    Ok(options)
 }
 
 /// Runs the estimator `name` over the whole scenario (the loop runs in Rust, GIL released).
 #[pyfunction]
-#[pyo3(signature = (scenario, name, *, seed=0, particles=200, known_correspondences=false))]
+#[pyo3(signature = (scenario, name, *, seed=0, particles=200, known_correspondences=false, gate_probability=0.99, new_landmark_probability=None, confirm_after=2, drop_after=3, resample_threshold=0.5, unscented=(1.0, 2.0, 0.0), bearing_quantization=true))]
+#[allow(clippy::too_many_arguments)]
 fn run(
     py: Python<'_>,
     scenario: &PyScenario,
@@ -637,8 +664,26 @@ fn run(
     seed: u64,
     particles: usize,
     known_correspondences: bool,
+    gate_probability: f64,
+    new_landmark_probability: Option<f64>,
+    confirm_after: u32,
+    drop_after: u32,
+    resample_threshold: f64,
+    unscented: (f64, f64, f64),
+    bearing_quantization: bool,
 ) -> PyResult<PyRunResult> {
-    let options = options(seed, particles, known_correspondences)?;
+    let options = options(
+        seed,
+        particles,
+        known_correspondences,
+        gate_probability,
+        new_landmark_probability,
+        confirm_after,
+        drop_after,
+        resample_threshold,
+        unscented,
+        bearing_quantization,
+    )?;
     let scenario = Arc::clone(&scenario.0);
     let result = py
         .detach(|| {
@@ -662,7 +707,7 @@ struct PyFilter(Box<dyn Estimator>);
 #[pymethods]
 impl PyFilter {
     #[new]
-    #[pyo3(signature = (name, motion, sensor, initial_pose, *, seed=0, particles=200, known_correspondences=false))]
+    #[pyo3(signature = (name, motion, sensor, initial_pose, *, seed=0, particles=200, known_correspondences=false, gate_probability=0.99, new_landmark_probability=None, confirm_after=2, drop_after=3, resample_threshold=0.5, unscented=(1.0, 2.0, 0.0), bearing_quantization=true))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         name: &str,
@@ -672,13 +717,31 @@ impl PyFilter {
         seed: u64,
         particles: usize,
         known_correspondences: bool,
+        gate_probability: f64,
+        new_landmark_probability: Option<f64>,
+        confirm_after: u32,
+        drop_after: u32,
+        resample_threshold: f64,
+        unscented: (f64, f64, f64),
+        bearing_quantization: bool,
     ) -> PyResult<Self> {
         let setup = Setup {
             motion: motion.0,
             sensor: sensor.0,
             initial_pose: pose_of(initial_pose),
         };
-        let options = options(seed, particles, known_correspondences)?;
+        let options = options(
+            seed,
+            particles,
+            known_correspondences,
+            gate_probability,
+            new_landmark_probability,
+            confirm_after,
+            drop_after,
+            resample_threshold,
+            unscented,
+            bearing_quantization,
+        )?;
         Ok(Self(filters::build(name, &setup, &options).py()?))
     }
 

@@ -5,13 +5,22 @@
 //! was associated with, so association quality is measured without hidden state.
 
 pub mod dead_reckoning;
+pub mod ekf;
+pub mod fastslam;
+pub mod joint;
+pub mod kalman;
+pub mod ukf;
 
 pub use dead_reckoning::DeadReckoning;
+pub use fastslam::{FastSlam, Proposal};
 
+use crate::association::AssociationOptions;
 use crate::error::{Error, Result};
 use crate::geometry::Pose2;
+use crate::map::TrackPolicy;
 use crate::models::{Control, MotionModel, Observation, RangeBearing};
 use crate::sim::Scenario;
+use crate::unscented::UnscentedParameters;
 use nalgebra::{Matrix2, Matrix3, Vector2};
 use std::time::Instant;
 
@@ -52,18 +61,35 @@ pub trait Estimator: Send + Sync {
     fn pose(&self) -> (Pose2, Matrix3<f64>);
     /// The current pose belief and map.
     fn estimate(&self) -> Estimate;
+    /// For estimators that keep several hypotheses (particles): the associations of every
+    /// observation so far as the hypothesis behind [`Estimator::estimate`] made them,
+    /// which may differ from what each step's report said.
+    fn association_history(&self) -> Option<Vec<Option<usize>>> {
+        None
+    }
 }
 
-/// Options shared by every estimator, with the defaults of RAMF.md.
+/// Options shared by every estimator, with the defaults of RAMF.md. An estimator ignores
+/// the options it has no use for (dead reckoning ignores all but none matter to it).
 #[derive(Debug, Clone, PartialEq)]
 pub struct EstimatorOptions {
     /// Seeds the estimator's own random generator (particle filters), on
     /// [`Stream::Estimator`](crate::random::Stream::Estimator).
     pub seed: u64,
-    /// Number of particles (particle filters only).
+    /// Number of particles (particle filters only); 200 as in the paper.
     pub particles: usize,
-    /// Use the observations' true landmark ids instead of data association.
-    pub known_correspondences: bool,
+    /// Gating, new landmarks, known correspondences.
+    pub association: AssociationOptions,
+    /// When landmarks are confirmed and dropped.
+    pub tracks: TrackPolicy,
+    /// Resample when the effective sample size falls below this fraction of the
+    /// particles; 0.5 (Doucet et al. 2000's usual choice). 1 resamples at every update.
+    pub resample_threshold: f64,
+    /// Sigma-point scaling of UKF-SLAM's transforms (each over ≤ 6 states): α = 1, β = 2,
+    /// κ = 0, so the points sit at ±√n σ and capture the heading's nonlinearity.
+    pub unscented: UnscentedParameters,
+    /// Add the beam quantization variance res²/12 to σ_b² (RAMF.md §7); on by default.
+    pub bearing_quantization: bool,
 }
 
 impl Default for EstimatorOptions {
@@ -71,13 +97,49 @@ impl Default for EstimatorOptions {
         Self {
             seed: 0,
             particles: 200,
-            known_correspondences: false,
+            association: AssociationOptions::default(),
+            tracks: TrackPolicy::default(),
+            resample_threshold: 0.5,
+            unscented: UnscentedParameters {
+                alpha: 1.0,
+                beta: 2.0,
+                kappa: 0.0,
+            },
+            bearing_quantization: true,
         }
     }
 }
 
+impl EstimatorOptions {
+    /// Checks every option's range.
+    pub fn validate(&self) -> Result<()> {
+        if self.particles == 0 {
+            return Err(Error::InvalidParameter {
+                name: "particles",
+                value: 0.0,
+                reason: "must be at least 1",
+            });
+        }
+        let t = self.resample_threshold;
+        if !(t > 0.0 && t <= 1.0) {
+            return Err(Error::InvalidParameter {
+                name: "resample_threshold",
+                value: t,
+                reason: "must be in (0, 1]",
+            });
+        }
+        UnscentedParameters::new(
+            self.unscented.alpha,
+            self.unscented.beta,
+            self.unscented.kappa,
+        )?;
+        self.association.validate()?;
+        self.tracks.validate()
+    }
+}
+
 /// The estimator names `build` accepts.
-pub const ESTIMATORS: &[&str] = &["dr"];
+pub const ESTIMATORS: &[&str] = &["dr", "ekf", "ukf", "fastslam1", "fastslam2"];
 
 /// What every estimator is built from: the models it assumes and the known start pose.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -100,14 +162,16 @@ impl Setup {
 
 /// Builds the estimator called `name` (one of [`ESTIMATORS`]).
 pub fn build(name: &str, setup: &Setup, options: &EstimatorOptions) -> Result<Box<dyn Estimator>> {
-    let _ = options;
-    match name {
-        "dr" => Ok(Box::new(DeadReckoning::new(
-            setup.motion,
-            setup.initial_pose,
-        ))),
-        _ => Err(Error::UnknownEstimator(name.into(), ESTIMATORS.join(", "))),
-    }
+    options.validate()?;
+    let (setup, options) = (*setup, options.clone());
+    Ok(match name {
+        "dr" => Box::new(DeadReckoning::new(setup.motion, setup.initial_pose)),
+        "ekf" => Box::new(ekf::ekf_slam(setup, options)?),
+        "ukf" => Box::new(ukf::ukf_slam(setup, options)?),
+        "fastslam1" => Box::new(FastSlam::new(Proposal::Motion, setup, options)?),
+        "fastslam2" => Box::new(FastSlam::new(Proposal::Measurement, setup, options)?),
+        _ => return Err(Error::UnknownEstimator(name.into(), ESTIMATORS.join(", "))),
+    })
 }
 
 /// What a batch run produced.
@@ -146,6 +210,14 @@ pub fn run(estimator: &mut dyn Estimator, scenario: &Scenario) -> Result<RunResu
         poses.push(x);
         pose_covs.push(p);
         associations.push(report.associations);
+    }
+    if let Some(history) = estimator.association_history() {
+        let mut rest = history.into_iter();
+        for step in &mut associations {
+            for a in step.iter_mut() {
+                *a = rest.next().flatten();
+            }
+        }
     }
     Ok(RunResult {
         estimator: estimator.name().into(),

@@ -1,0 +1,181 @@
+//! Data association (RAMF.md §5): χ² gating, maximum likelihood, one observation per
+//! landmark per scan, new-landmark creation, an optional band that discards ambiguous
+//! observations, and a known-correspondence mode.
+//!
+//! For observation m and candidate landmark j with innovation ν and covariance S,
+//! d² = νᵀ S⁻¹ ν and log L = -½ d² - ½ ln det(2π S). A pair is admissible when
+//! d² ≤ χ²₂(p_gate). Pairs are taken greedily by decreasing likelihood, each observation and
+//! each landmark at most once. An observation left over becomes a new landmark when every
+//! candidate lies beyond χ²₂(p_new) (p_new ≥ p_gate), and is discarded otherwise: it is
+//! too close to a known landmark to be new, and that landmark is taken or out of the gate.
+
+use crate::error::{Error, Result};
+use std::cmp::Ordering;
+use std::collections::HashMap;
+
+/// The χ² quantile with 2 degrees of freedom: P(d² ≤ q) = p ⇔ q = -2 ln(1 - p).
+pub fn chi2_2dof_quantile(p: f64) -> f64 {
+    -2.0 * (1.0 - p).ln()
+}
+
+/// How observations are matched to landmarks.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AssociationOptions {
+    /// Probability mass of the χ² gate (2 dof) inside which a landmark may take an
+    /// observation. 0.99 (d² ≤ 9.21): a true match is rejected once in a hundred.
+    pub gate_probability: f64,
+    /// An observation becomes a new landmark only if every landmark lies beyond this χ²
+    /// gate; between the two gates it is discarded as ambiguous. Equal to
+    /// `gate_probability` (no discard band) by default; raise it (e.g. 0.9999) where
+    /// duplicated landmarks are worse than lost observations.
+    pub new_landmark_probability: f64,
+    /// Use the observations' true landmark ids instead of matching.
+    pub known_correspondences: bool,
+}
+
+impl Default for AssociationOptions {
+    fn default() -> Self {
+        Self {
+            gate_probability: 0.99,
+            new_landmark_probability: 0.99,
+            known_correspondences: false,
+        }
+    }
+}
+
+impl AssociationOptions {
+    /// Checks 0 < p_gate ≤ p_new < 1.
+    pub fn validate(&self) -> Result<()> {
+        let p = self.gate_probability;
+        if !(p > 0.0 && p < 1.0) {
+            return Err(Error::InvalidParameter {
+                name: "gate_probability",
+                value: p,
+                reason: "must be in (0, 1)",
+            });
+        }
+        let q = self.new_landmark_probability;
+        if !(q >= p && q < 1.0) {
+            return Err(Error::InvalidParameter {
+                name: "new_landmark_probability",
+                value: q,
+                reason: "must be in [gate_probability, 1)",
+            });
+        }
+        Ok(())
+    }
+
+    /// χ²₂(p_gate).
+    pub fn gate(&self) -> f64 {
+        chi2_2dof_quantile(self.gate_probability)
+    }
+
+    /// χ²₂(p_new).
+    pub fn new_landmark_gate(&self) -> f64 {
+        chi2_2dof_quantile(self.new_landmark_probability)
+    }
+}
+
+/// A candidate pairing of one observation with one landmark.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Candidate {
+    /// The landmark's identifier.
+    pub landmark: usize,
+    /// d² = νᵀ S⁻¹ ν.
+    pub d2: f64,
+    /// log N(ν; 0, S).
+    pub log_likelihood: f64,
+}
+
+impl Candidate {
+    /// The candidate with innovation ν and innovation covariance S (2 × 2), None if S is
+    /// not positive definite.
+    pub fn new(
+        landmark: usize,
+        nu: &nalgebra::Vector2<f64>,
+        s: &nalgebra::Matrix2<f64>,
+    ) -> Option<Self> {
+        let chol = s.cholesky()?;
+        let d2 = nu.dot(&chol.solve(nu));
+        let log_det = 2.0 * chol.l().diagonal().map(f64::ln).sum();
+        Some(Self {
+            landmark,
+            d2,
+            log_likelihood: -0.5 * (d2 + log_det) - std::f64::consts::TAU.ln(),
+        })
+    }
+}
+
+/// What to do with one observation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Decision {
+    /// Update this landmark.
+    Landmark(usize),
+    /// Initialize a new landmark from it.
+    New,
+    /// Do not use it.
+    Discard,
+}
+
+/// Maximum-likelihood association of one scan, exclusive on both sides.
+///
+/// `candidates[m]` lists the landmarks near observation m with their scores.
+pub fn maximum_likelihood(
+    options: &AssociationOptions,
+    candidates: &[Vec<Candidate>],
+) -> Vec<Decision> {
+    let gate = options.gate();
+    let mut pairs: Vec<(usize, Candidate)> = candidates
+        .iter()
+        .enumerate()
+        .flat_map(|(m, cs)| cs.iter().filter(|c| c.d2 <= gate).map(move |c| (m, *c)))
+        .collect();
+    // Most likely first; ties broken by observation then landmark, for determinism.
+    pairs.sort_by(|(ma, a), (mb, b)| {
+        b.log_likelihood
+            .partial_cmp(&a.log_likelihood)
+            .unwrap_or(Ordering::Equal)
+            .then(ma.cmp(mb))
+            .then(a.landmark.cmp(&b.landmark))
+    });
+    let mut decisions = vec![None; candidates.len()];
+    let mut taken = std::collections::HashSet::new();
+    for (m, c) in pairs {
+        if decisions[m].is_none() && taken.insert(c.landmark) {
+            decisions[m] = Some(Decision::Landmark(c.landmark));
+        }
+    }
+    let new_gate = options.new_landmark_gate();
+    decisions
+        .into_iter()
+        .zip(candidates)
+        .map(|(d, cs)| {
+            d.unwrap_or_else(|| {
+                if cs.iter().any(|c| c.d2 <= new_gate) {
+                    Decision::Discard
+                } else {
+                    Decision::New
+                }
+            })
+        })
+        .collect()
+}
+
+/// Known correspondences: the landmark already made for the observation's true id, a new
+/// one for an id not seen before, and discard for an observation without an id or whose
+/// id was already used in this scan.
+pub fn known(
+    truth_ids: &[Option<usize>],
+    landmark_of_truth: &HashMap<usize, usize>,
+) -> Vec<Decision> {
+    let mut seen = std::collections::HashSet::new();
+    truth_ids
+        .iter()
+        .map(|id| match id {
+            Some(t) if seen.insert(*t) => landmark_of_truth
+                .get(t)
+                .map_or(Decision::New, |&l| Decision::Landmark(l)),
+            _ => Decision::Discard,
+        })
+        .collect()
+}

@@ -1,0 +1,473 @@
+//! FastSLAM 1.0 and 2.0 (Montemerlo, Thrun, Koller & Wegbreit 2002, 2003; Montemerlo's
+//! thesis, CMU 2003, ch. 3-4): particles over the path, each with its own map of
+//! independent 2 × 2 landmark EKFs.
+//!
+//! 1.0 samples x⁽ⁱ⁾ ~ p(x | x⁽ⁱ⁾₋, u) (the control perturbed by its noise) and weighs by
+//! w ∝ Π N(ν; 0, S), S = H_f P_f H_fᵀ + R.
+//! 2.0 samples from the proposal that includes the scan (thesis eqs. 3.30-3.31, in Kalman
+//! form): from μ = f(x⁽ⁱ⁾₋, u), Σ = F_x Σ₋ F_xᵀ + F_u M F_uᵀ, each associated observation
+//! gives L = H_x Σ H_xᵀ + H_f P_f H_fᵀ + R, K = Σ H_xᵀ L⁻¹, μ ← μ + K ν, Σ ← Σ - K L Kᵀ,
+//! and the weight factor N(ν; 0, L) (eq. 3.38); then x⁽ⁱ⁾ ~ N(μ, Σ).
+//! Both then update the landmarks from x⁽ⁱ⁾ (EKF), initialize new ones at
+//! f = g(x⁽ⁱ⁾, z), P_f = G_z R G_zᵀ with the likelihood p₀ of an observation at the new
+//! landmark gate, and resample (low variance) when N_eff = 1 / Σ w² < threshold · N.
+//!
+//! Maps are persistent trees (`imbl`): resampling copies a particle in O(1) and a
+//! landmark update copies O(log K) nodes, yet no two particles share a mutable landmark.
+
+use super::{Estimate, Estimator, EstimatorOptions, LandmarkEstimate, Setup, UpdateReport};
+use crate::association::{self, Candidate, Decision};
+use crate::error::{Error, Result};
+use crate::geometry::{wrap_angle, Pose2};
+use crate::map::Track;
+use crate::models::{Control, Observation, RangeBearing};
+use crate::random::{generator, particle_generator, Stream};
+use crate::spatial::Grid;
+use crate::unscented::psd_sqrt;
+use imbl::{OrdMap, Vector as PVector};
+use nalgebra::{DMatrix, Matrix2, Matrix3, Vector2, Vector3};
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+use rayon::prelude::*;
+use std::f64::consts::TAU;
+
+/// Which proposal the particles are drawn from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Proposal {
+    /// FastSLAM 1.0: the motion model.
+    Motion,
+    /// FastSLAM 2.0: the motion model conditioned on the current scan.
+    Measurement,
+}
+
+/// One landmark EKF of one particle.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Landmark {
+    pub mean: Vector2<f64>,
+    pub cov: Matrix2<f64>,
+    pub track: Track,
+}
+
+/// One path hypothesis with its map.
+#[derive(Debug, Clone)]
+pub struct Particle {
+    pub pose: Pose2,
+    /// FastSLAM 2.0 between predict and update: the covariance of the motion prior whose
+    /// mean `pose` holds, not yet sampled.
+    prior: Option<Matrix3<f64>>,
+    pub log_weight: f64,
+    pub landmarks: OrdMap<usize, Landmark>,
+    grid: Grid,
+    /// Known correspondences: true id → landmark id.
+    truth: OrdMap<usize, usize>,
+    /// The landmark each observation so far was given (None: not used).
+    history: PVector<Option<usize>>,
+}
+
+/// FastSLAM 1.0 (`Proposal::Motion`) or 2.0 (`Proposal::Measurement`).
+pub struct FastSlam {
+    proposal: Proposal,
+    setup: Setup,
+    options: EstimatorOptions,
+    noise: Matrix2<f64>,
+    particles: Vec<Particle>,
+    resampling: ChaCha8Rng,
+    step: u64,
+    /// log p₀: the weight factor of an observation that starts a landmark.
+    log_new_landmark: f64,
+    /// Bound on any landmark's covariance trace (they start at G_z R G_zᵀ and shrink).
+    max_landmark_trace: f64,
+    /// Times every weight underflowed and the weights were reset to uniform.
+    pub weight_resets: usize,
+    /// Times the particles were resampled.
+    pub resamplings: usize,
+}
+
+/// Particles, observations per scan (each < 2²⁰) and steps (< 2²⁴) fit a landmark id.
+pub const MAX_PER_ID_FIELD: usize = 1 << 20;
+const MAX_STEPS: usize = 1 << 24;
+
+fn log_gaussian(nu: &Vector2<f64>, s: &Matrix2<f64>) -> Option<f64> {
+    Candidate::new(0, nu, s).map(|c| c.log_likelihood)
+}
+
+impl FastSlam {
+    pub fn new(proposal: Proposal, setup: Setup, options: EstimatorOptions) -> Result<Self> {
+        options.validate()?;
+        if options.particles >= MAX_PER_ID_FIELD {
+            return Err(Error::InvalidParameter {
+                name: "particles",
+                value: options.particles as f64,
+                reason: "must be below 2^20",
+            });
+        }
+        let noise = setup.sensor.noise_covariance(options.bearing_quantization);
+        let particle = Particle {
+            pose: setup.initial_pose,
+            prior: None,
+            log_weight: 0.0,
+            landmarks: OrdMap::new(),
+            grid: Grid::new(setup.sensor.max_range.max(1.0)),
+            truth: OrdMap::new(),
+            history: PVector::new(),
+        };
+        let gate = options.association.new_landmark_gate();
+        let det_2r = (2.0 * noise).determinant();
+        Ok(Self {
+            proposal,
+            log_new_landmark: -0.5 * gate - TAU.ln() - 0.5 * det_2r.ln(),
+            max_landmark_trace: noise[(0, 0)] + setup.sensor.max_range.powi(2) * noise[(1, 1)],
+            particles: vec![particle; options.particles],
+            resampling: generator(options.seed, Stream::Estimator),
+            setup,
+            options,
+            noise,
+            step: 0,
+            weight_resets: 0,
+            resamplings: 0,
+        })
+    }
+
+    /// The particles (for tests and diagnostics).
+    pub fn particles(&self) -> &[Particle] {
+        &self.particles
+    }
+
+    /// Mutable particles, so tests can check that maps are independent.
+    pub fn particles_mut(&mut self) -> &mut [Particle] {
+        &mut self.particles
+    }
+
+    /// Low-variance resampling (Thrun et al. Table 4.4) of the normalized weights `w`.
+    pub fn resample(&mut self, w: &[f64]) {
+        let n = self.particles.len();
+        let step = 1.0 / n as f64;
+        let mut u = self.resampling.random::<f64>() * step;
+        let mut c = w[0];
+        let mut i = 0;
+        let mut chosen = Vec::with_capacity(n);
+        for _ in 0..n {
+            while u > c && i + 1 < n {
+                i += 1;
+                c += w[i];
+            }
+            chosen.push(i);
+            u += step;
+        }
+        self.particles = chosen
+            .into_iter()
+            .map(|i| {
+                let mut p = self.particles[i].clone();
+                p.log_weight = 0.0;
+                p
+            })
+            .collect();
+        self.resamplings += 1;
+    }
+
+    fn best(&self) -> &Particle {
+        let mut best = &self.particles[0];
+        for p in &self.particles[1..] {
+            if p.log_weight > best.log_weight {
+                best = p;
+            }
+        }
+        best
+    }
+
+    /// Normalized weights; uniform (and counted) if every likelihood underflowed.
+    fn weights(&mut self) -> Vec<f64> {
+        let max = self
+            .particles
+            .iter()
+            .map(|p| p.log_weight)
+            .fold(f64::NEG_INFINITY, f64::max);
+        if !max.is_finite() {
+            self.weight_resets += 1;
+            for p in &mut self.particles {
+                p.log_weight = 0.0;
+            }
+            return vec![1.0 / self.particles.len() as f64; self.particles.len()];
+        }
+        let w: Vec<f64> = self
+            .particles
+            .iter()
+            .map(|p| (p.log_weight - max).exp())
+            .collect();
+        let total: f64 = w.iter().sum();
+        let log_total = total.ln() + max;
+        for p in &mut self.particles {
+            p.log_weight -= log_total;
+        }
+        w.into_iter().map(|x| x / total).collect()
+    }
+
+    fn update_particle(&self, p: &mut Particle, index: usize, scan: &[Observation]) -> Result<()> {
+        let sensor = &self.setup.sensor;
+        let known = self.options.association.known_correspondences;
+        let prior = p.prior.take().unwrap_or_else(Matrix3::zeros);
+        let predicted = p.pose;
+        let decisions = if known {
+            let ids: Vec<Option<usize>> = scan.iter().map(|z| z.landmark).collect();
+            let truth: std::collections::HashMap<usize, usize> =
+                p.truth.iter().map(|(a, b)| (*a, *b)).collect();
+            association::known(&ids, &truth)
+        } else {
+            let gate = self.options.association.new_landmark_gate();
+            let candidates: Vec<Vec<Candidate>> = scan
+                .iter()
+                .map(|obs| {
+                    let z = obs.z();
+                    let (g_x, g_z) = sensor.inverse_jacobians(&predicted, &z);
+                    let spread = (g_x * prior * g_x.transpose()
+                        + g_z * self.noise * g_z.transpose())
+                    .trace();
+                    let radius = (2.0 * gate * (spread + self.max_landmark_trace)).sqrt();
+                    p.grid
+                        .near(&sensor.inverse(&predicted, &z), radius)
+                        .into_iter()
+                        .filter_map(|id| {
+                            let lm = &p.landmarks[&id];
+                            let (h_x, h_f) = sensor.jacobians(&predicted, &lm.mean);
+                            let s = h_x * prior * h_x.transpose()
+                                + h_f * lm.cov * h_f.transpose()
+                                + self.noise;
+                            let nu =
+                                RangeBearing::residual(&z, &sensor.predict(&predicted, &lm.mean));
+                            Candidate::new(id, &nu, &s)
+                        })
+                        .collect()
+                })
+                .collect();
+            association::maximum_likelihood(&self.options.association, &candidates)
+        };
+
+        if self.proposal == Proposal::Measurement {
+            let (mut mu, mut sigma) = (predicted, prior);
+            for (obs, d) in scan.iter().zip(&decisions) {
+                if let Decision::Landmark(id) = d {
+                    let lm = &p.landmarks[id];
+                    let (h_x, h_f) = sensor.jacobians(&mu, &lm.mean);
+                    let l =
+                        h_x * sigma * h_x.transpose() + h_f * lm.cov * h_f.transpose() + self.noise;
+                    let nu = RangeBearing::residual(&obs.z(), &sensor.predict(&mu, &lm.mean));
+                    let l_inv = l.try_inverse().ok_or(Error::NotPositiveDefinite {
+                        what: "FastSLAM 2.0 L",
+                    })?;
+                    p.log_weight += log_gaussian(&nu, &l).unwrap_or(f64::NEG_INFINITY);
+                    let k = sigma * h_x.transpose() * l_inv;
+                    let dx = k * nu;
+                    mu = Pose2::new(mu.x + dx[0], mu.y + dx[1], mu.theta + dx[2]);
+                    sigma -= k * l * k.transpose();
+                    sigma = 0.5 * (sigma + sigma.transpose());
+                }
+            }
+            let mut rng = particle_generator(self.options.seed, self.step, 1, index);
+            let root = psd_sqrt(
+                "FastSLAM 2.0 proposal",
+                &DMatrix::from_column_slice(3, 3, sigma.as_slice()),
+            )?;
+            let n = Vector3::from_fn(|_, _| rng.sample::<f64, _>(StandardNormal));
+            let dx = Matrix3::from_iterator(root.iter().copied()) * n;
+            p.pose = Pose2::new(mu.x + dx[0], mu.y + dx[1], mu.theta + dx[2]);
+        }
+
+        let x = p.pose;
+        let mut seen = std::collections::HashSet::new();
+        for (m, (obs, d)) in scan.iter().zip(&decisions).enumerate() {
+            let z = obs.z();
+            let assigned = match d {
+                Decision::Landmark(id) => {
+                    let lm = p.landmarks.get_mut(id).expect("associated landmark exists");
+                    let (_, h_f) = sensor.jacobians(&x, &lm.mean);
+                    let s = h_f * lm.cov * h_f.transpose() + self.noise;
+                    let nu = RangeBearing::residual(&z, &sensor.predict(&x, &lm.mean));
+                    if self.proposal == Proposal::Motion {
+                        p.log_weight += log_gaussian(&nu, &s).unwrap_or(f64::NEG_INFINITY);
+                    }
+                    let s_inv = s
+                        .try_inverse()
+                        .ok_or(Error::NotPositiveDefinite { what: "FastSLAM S" })?;
+                    let k = lm.cov * h_f.transpose() * s_inv;
+                    lm.mean += k * nu;
+                    let c = lm.cov - k * s * k.transpose();
+                    lm.cov = 0.5 * (c + c.transpose());
+                    lm.track.seen();
+                    p.grid.insert(*id, &lm.mean);
+                    seen.insert(*id);
+                    Some(*id)
+                }
+                Decision::New => {
+                    let id = self.new_id(index, m);
+                    let (_, g_z) = sensor.inverse_jacobians(&x, &z);
+                    let f = sensor.inverse(&x, &z);
+                    let cov = g_z * self.noise * g_z.transpose();
+                    p.landmarks.insert(
+                        id,
+                        Landmark {
+                            mean: f,
+                            cov: 0.5 * (cov + cov.transpose()),
+                            track: Track::first_sighting(),
+                        },
+                    );
+                    p.grid.insert(id, &f);
+                    if known {
+                        if let Some(t) = obs.landmark {
+                            p.truth.insert(t, id);
+                        }
+                    } else {
+                        p.log_weight += self.log_new_landmark;
+                    }
+                    seen.insert(id);
+                    Some(id)
+                }
+                Decision::Discard => None,
+            };
+            p.history.push_back(assigned);
+        }
+        // Tentative landmarks in view that were not seen.
+        if !known {
+            let near = p.grid.near(&x.position(), sensor.max_range);
+            for id in near {
+                if seen.contains(&id) {
+                    continue;
+                }
+                let lm = p.landmarks.get(&id).expect("indexed landmark exists");
+                if lm.track.confirmed(&self.options.tracks, false)
+                    || !sensor.in_view(&sensor.predict(&x, &lm.mean))
+                {
+                    continue;
+                }
+                let lm = p.landmarks.get_mut(&id).expect("indexed landmark exists");
+                if lm.track.missed(&self.options.tracks, false) {
+                    p.landmarks.remove(&id);
+                    p.grid.remove(id);
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// A landmark id unique to (step, particle, observation) — step · 2⁴⁰ + particle · 2²⁰
+    /// + observation — so ids do not depend on the order in which particles are processed.
+    fn new_id(&self, particle: usize, observation: usize) -> usize {
+        ((self.step as usize) << 40) | (particle << 20) | observation
+    }
+}
+
+impl Estimator for FastSlam {
+    fn name(&self) -> &'static str {
+        match self.proposal {
+            Proposal::Motion => "fastslam1",
+            Proposal::Measurement => "fastslam2",
+        }
+    }
+
+    fn predict(&mut self, control: &Control) -> Result<()> {
+        self.step += 1;
+        let motion = self.setup.motion;
+        let sigmas = motion.control_sigmas();
+        let (seed, step, proposal) = (self.options.seed, self.step, self.proposal);
+        self.particles
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(i, p)| match proposal {
+                Proposal::Motion => {
+                    let mut rng = particle_generator(seed, step, 0, i);
+                    let noise = sigmas.map(|s| s * rng.sample::<f64, _>(StandardNormal));
+                    p.pose = motion.apply(&p.pose, &(control + noise));
+                }
+                Proposal::Measurement => {
+                    let (j_x, j_u) = motion.jacobians(&p.pose, control);
+                    let q = j_u * motion.control_covariance() * j_u.transpose();
+                    let carried = p
+                        .prior
+                        .map_or(Matrix3::zeros(), |s| j_x * s * j_x.transpose());
+                    p.prior = Some(carried + q);
+                    p.pose = motion.apply(&p.pose, control);
+                }
+            });
+        Ok(())
+    }
+
+    fn update(&mut self, scan: &[Observation]) -> Result<UpdateReport> {
+        if scan.len() >= MAX_PER_ID_FIELD || self.step as usize >= MAX_STEPS {
+            return Err(Error::InvalidScenario(format!(
+                "FastSLAM handles scans of under {MAX_PER_ID_FIELD} observations and runs of under {MAX_STEPS} steps"
+            )));
+        }
+        let mut particles = std::mem::take(&mut self.particles);
+        let result: Result<()> = particles
+            .par_iter_mut()
+            .enumerate()
+            .map(|(i, p)| self.update_particle(p, i, scan))
+            .collect();
+        self.particles = particles;
+        result?;
+        let w = self.weights();
+        let ess = 1.0 / w.iter().map(|x| x * x).sum::<f64>();
+        let report = UpdateReport {
+            associations: self
+                .best()
+                .history
+                .iter()
+                .rev()
+                .take(scan.len())
+                .rev()
+                .copied()
+                .collect(),
+        };
+        if ess < self.options.resample_threshold * self.particles.len() as f64 {
+            self.resample(&w);
+        }
+        Ok(report)
+    }
+
+    fn pose(&self) -> (Pose2, Matrix3<f64>) {
+        let lw: Vec<f64> = self.particles.iter().map(|p| p.log_weight).collect();
+        let max = lw.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let w: Vec<f64> = lw.iter().map(|l| (l - max).exp()).collect();
+        let total: f64 = w.iter().sum();
+        let reference = self.particles[0].pose;
+        let mut mean = Vector3::zeros();
+        for (p, wi) in self.particles.iter().zip(&w) {
+            mean += (wi / total) * p.pose.residual(&reference);
+        }
+        let mean = Pose2::new(
+            reference.x + mean[0],
+            reference.y + mean[1],
+            wrap_angle(reference.theta + mean[2]),
+        );
+        let mut cov = Matrix3::zeros();
+        for (p, wi) in self.particles.iter().zip(&w) {
+            let d = p.pose.residual(&mean);
+            cov += (wi / total) * (d * d.transpose() + p.prior.unwrap_or_else(Matrix3::zeros));
+        }
+        (mean, cov)
+    }
+
+    fn estimate(&self) -> Estimate {
+        let (pose, pose_cov) = self.pose();
+        let known = self.options.association.known_correspondences;
+        Estimate {
+            pose,
+            pose_cov,
+            landmarks: self
+                .best()
+                .landmarks
+                .iter()
+                .filter(|(_, l)| l.track.confirmed(&self.options.tracks, known))
+                .map(|(id, l)| LandmarkEstimate {
+                    id: *id,
+                    mean: l.mean,
+                    cov: l.cov,
+                })
+                .collect(),
+        }
+    }
+
+    fn association_history(&self) -> Option<Vec<Option<usize>>> {
+        Some(self.best().history.iter().copied().collect())
+    }
+}

@@ -1,0 +1,333 @@
+//! Joint-Gaussian SLAM: one N(x, P) over the pose and every landmark,
+//! x = (x, y, θ, f₁ₓ, f₁ᵧ, …, f_Kₓ, f_Kᵧ) (Smith, Self & Cheeseman 1990).
+//!
+//! Everything EKF-SLAM and UKF-SLAM share lives here: the state and its bookkeeping,
+//! landmark augmentation and removal, data association and track management. They differ
+//! only in how they linearize, which a [`Linearization`] supplies.
+
+use super::{Estimate, Estimator, EstimatorOptions, LandmarkEstimate, Setup, UpdateReport};
+use crate::association::{self, Candidate, Decision};
+use crate::error::Result;
+use crate::geometry::Pose2;
+use crate::map::Track;
+use crate::models::{Control, Observation};
+use crate::spatial::Grid;
+use nalgebra::{DMatrix, DVector, Matrix2, Matrix3, Vector2};
+use std::collections::HashMap;
+
+/// Index of θ in the joint state; the only angle in it.
+pub const HEADING: usize = 2;
+
+/// The joint state and its landmark bookkeeping.
+#[derive(Debug, Clone)]
+pub struct JointState {
+    pub mean: DVector<f64>,
+    pub cov: DMatrix<f64>,
+    /// Slot k holds state rows 3 + 2k and 4 + 2k.
+    pub slots: Vec<Slot>,
+}
+
+/// One landmark of the joint state.
+#[derive(Debug, Clone, Copy)]
+pub struct Slot {
+    pub id: usize,
+    pub track: Track,
+}
+
+impl JointState {
+    /// The state at the known start pose: P₀ = 0, no landmarks.
+    pub fn new(x0: &Pose2) -> Self {
+        Self {
+            mean: DVector::from_column_slice(x0.to_vector().as_slice()),
+            cov: DMatrix::zeros(3, 3),
+            slots: Vec::new(),
+        }
+    }
+
+    pub fn pose(&self) -> Pose2 {
+        Pose2::new(self.mean[0], self.mean[1], self.mean[2])
+    }
+
+    pub fn pose_cov(&self) -> Matrix3<f64> {
+        self.cov.fixed_view::<3, 3>(0, 0).into_owned()
+    }
+
+    /// State indices of the pose and of the landmark in `slot`.
+    pub fn pose_and_landmark(slot: usize) -> [usize; 5] {
+        [0, 1, 2, 3 + 2 * slot, 4 + 2 * slot]
+    }
+
+    pub fn landmark_mean(&self, slot: usize) -> Vector2<f64> {
+        Vector2::new(self.mean[3 + 2 * slot], self.mean[4 + 2 * slot])
+    }
+
+    pub fn landmark_cov(&self, slot: usize) -> Matrix2<f64> {
+        self.cov
+            .fixed_view::<2, 2>(3 + 2 * slot, 3 + 2 * slot)
+            .into_owned()
+    }
+
+    /// Appends a landmark with mean f, covariance P_ff and cross-covariance P_f,: (2 × n)
+    /// with the current state.
+    pub fn augment(
+        &mut self,
+        id: usize,
+        f: &Vector2<f64>,
+        p_ff: &Matrix2<f64>,
+        p_fx: &DMatrix<f64>,
+    ) {
+        let n = self.mean.len();
+        let mut mean = self.mean.clone().resize_vertically(n + 2, 0.0);
+        mean[n] = f[0];
+        mean[n + 1] = f[1];
+        let mut cov = self.cov.clone().resize(n + 2, n + 2, 0.0);
+        cov.view_mut((n, 0), (2, n)).copy_from(p_fx);
+        cov.view_mut((0, n), (n, 2)).copy_from(&p_fx.transpose());
+        cov.view_mut((n, n), (2, 2)).copy_from(p_ff);
+        self.mean = mean;
+        self.cov = cov;
+        self.slots.push(Slot {
+            id,
+            track: Track::first_sighting(),
+        });
+    }
+
+    /// Removes the landmarks in `drop` (slot indices): their rows and columns go.
+    pub fn remove(&mut self, drop: &[usize]) {
+        if drop.is_empty() {
+            return;
+        }
+        let keep: Vec<usize> = (0..3)
+            .chain(
+                (0..self.slots.len())
+                    .filter(|s| !drop.contains(s))
+                    .flat_map(|s| [3 + 2 * s, 4 + 2 * s]),
+            )
+            .collect();
+        self.mean = DVector::from_iterator(keep.len(), keep.iter().map(|&i| self.mean[i]));
+        self.cov = super::kalman::block(&self.cov, &keep, &keep);
+        let mut k = 0;
+        self.slots.retain(|_| {
+            k += 1;
+            !drop.contains(&(k - 1))
+        });
+    }
+}
+
+/// How a joint-Gaussian filter propagates and corrects its state.
+pub trait Linearization: Send + Sync {
+    /// The name used on the command line.
+    fn name(&self) -> &'static str;
+    /// Time update of the pose block (and its cross-covariances) with control u.
+    fn predict(&self, state: &mut JointState, setup: &Setup, control: &Control) -> Result<()>;
+    /// (ν, S) of observation z against the landmark in `slot`.
+    fn innovation(
+        &self,
+        state: &JointState,
+        setup: &Setup,
+        slot: usize,
+        z: &Vector2<f64>,
+        r: &Matrix2<f64>,
+    ) -> Result<(Vector2<f64>, Matrix2<f64>)>;
+    /// Measurement update with observation z of the landmark in `slot`.
+    fn update(
+        &self,
+        state: &mut JointState,
+        setup: &Setup,
+        slot: usize,
+        z: &Vector2<f64>,
+        r: &Matrix2<f64>,
+    ) -> Result<()>;
+    /// The new landmark's (mean, covariance, cross-covariance with the state) from z.
+    fn initialize(
+        &self,
+        state: &JointState,
+        setup: &Setup,
+        z: &Vector2<f64>,
+        r: &Matrix2<f64>,
+    ) -> Result<(Vector2<f64>, Matrix2<f64>, DMatrix<f64>)>;
+}
+
+/// A joint-Gaussian SLAM filter: association, track management and bookkeeping around a
+/// [`Linearization`].
+pub struct JointSlam<L: Linearization> {
+    linearization: L,
+    setup: Setup,
+    options: EstimatorOptions,
+    /// R as the estimator assumes it (σ_b² + res²/12 with beams, by default).
+    noise: Matrix2<f64>,
+    state: JointState,
+    grid: Grid,
+    slot_of: HashMap<usize, usize>,
+    landmark_of_truth: HashMap<usize, usize>,
+    next_id: usize,
+    /// Largest landmark variance trace at initialization: marginals only shrink after
+    /// it, so it bounds every landmark's, for the association search radius.
+    max_landmark_trace: f64,
+}
+
+impl<L: Linearization> JointSlam<L> {
+    pub fn new(linearization: L, setup: Setup, options: EstimatorOptions) -> Result<Self> {
+        options.validate()?;
+        let noise = setup.sensor.noise_covariance(options.bearing_quantization);
+        Ok(Self {
+            linearization,
+            grid: Grid::new(setup.sensor.max_range.max(1.0)),
+            state: JointState::new(&setup.initial_pose),
+            setup,
+            options,
+            noise,
+            slot_of: HashMap::new(),
+            landmark_of_truth: HashMap::new(),
+            next_id: 0,
+            max_landmark_trace: 0.0,
+        })
+    }
+
+    /// The joint state (for tests and diagnostics).
+    pub fn state(&self) -> &JointState {
+        &self.state
+    }
+
+    fn decide(&self, scan: &[Observation]) -> Result<Vec<Decision>> {
+        if self.options.association.known_correspondences {
+            let ids: Vec<Option<usize>> = scan.iter().map(|z| z.landmark).collect();
+            return Ok(association::known(&ids, &self.landmark_of_truth));
+        }
+        let gate = self.options.association.new_landmark_gate();
+        let x = self.state.pose();
+        let p_xx = self.state.pose_cov();
+        let mut candidates = Vec::with_capacity(scan.len());
+        for obs in scan {
+            let z = obs.z();
+            let (g_x, g_z) = self.setup.sensor.inverse_jacobians(&x, &z);
+            let spread =
+                (g_x * p_xx * g_x.transpose() + g_z * self.noise * g_z.transpose()).trace();
+            let radius = (2.0 * gate * (spread + self.max_landmark_trace)).sqrt();
+            let p = self.setup.sensor.inverse(&x, &z);
+            let mut cs = Vec::new();
+            for id in self.grid.near(&p, radius) {
+                let slot = self.slot_of[&id];
+                let (nu, s) = self.linearization.innovation(
+                    &self.state,
+                    &self.setup,
+                    slot,
+                    &z,
+                    &self.noise,
+                )?;
+                cs.extend(Candidate::new(id, &nu, &s));
+            }
+            candidates.push(cs);
+        }
+        Ok(association::maximum_likelihood(
+            &self.options.association,
+            &candidates,
+        ))
+    }
+
+    fn reindex(&mut self) {
+        self.slot_of = self
+            .state
+            .slots
+            .iter()
+            .enumerate()
+            .map(|(k, s)| (s.id, k))
+            .collect();
+        for (k, s) in self.state.slots.iter().enumerate() {
+            self.grid.insert(s.id, &self.state.landmark_mean(k));
+        }
+    }
+}
+
+impl<L: Linearization> Estimator for JointSlam<L> {
+    fn name(&self) -> &'static str {
+        self.linearization.name()
+    }
+
+    fn predict(&mut self, control: &Control) -> Result<()> {
+        self.linearization
+            .predict(&mut self.state, &self.setup, control)
+    }
+
+    fn update(&mut self, scan: &[Observation]) -> Result<UpdateReport> {
+        let decisions = self.decide(scan)?;
+        let mut associations = vec![None; scan.len()];
+        let mut seen = vec![false; self.state.slots.len()];
+        for (m, d) in decisions.iter().enumerate() {
+            if let Decision::Landmark(id) = d {
+                let slot = self.slot_of[id];
+                self.linearization.update(
+                    &mut self.state,
+                    &self.setup,
+                    slot,
+                    &scan[m].z(),
+                    &self.noise,
+                )?;
+                self.state.slots[slot].track.seen();
+                seen[slot] = true;
+                associations[m] = Some(*id);
+            }
+        }
+        // Tentative landmarks that should have been seen and were not.
+        let known = self.options.association.known_correspondences;
+        let x = self.state.pose();
+        let drop: Vec<usize> = (0..self.state.slots.len())
+            .filter(|&k| {
+                !seen[k]
+                    && self
+                        .setup
+                        .sensor
+                        .in_view(&self.setup.sensor.predict(&x, &self.state.landmark_mean(k)))
+                    && self.state.slots[k]
+                        .track
+                        .missed(&self.options.tracks, known)
+            })
+            .collect();
+        for &k in &drop {
+            self.grid.remove(self.state.slots[k].id);
+        }
+        self.state.remove(&drop);
+        for (m, d) in decisions.iter().enumerate() {
+            if *d == Decision::New {
+                let z = scan[m].z();
+                let (f, p_ff, p_fx) =
+                    self.linearization
+                        .initialize(&self.state, &self.setup, &z, &self.noise)?;
+                let id = self.next_id;
+                self.next_id += 1;
+                self.state.augment(id, &f, &p_ff, &p_fx);
+                self.max_landmark_trace = self.max_landmark_trace.max(p_ff.trace());
+                if let Some(t) = scan[m].landmark.filter(|_| known) {
+                    self.landmark_of_truth.insert(t, id);
+                }
+                associations[m] = Some(id);
+            }
+        }
+        self.reindex();
+        Ok(UpdateReport { associations })
+    }
+
+    fn pose(&self) -> (Pose2, Matrix3<f64>) {
+        (self.state.pose(), self.state.pose_cov())
+    }
+
+    fn estimate(&self) -> Estimate {
+        let known = self.options.association.known_correspondences;
+        Estimate {
+            pose: self.state.pose(),
+            pose_cov: self.state.pose_cov(),
+            landmarks: self
+                .state
+                .slots
+                .iter()
+                .enumerate()
+                .filter(|(_, s)| s.track.confirmed(&self.options.tracks, known))
+                .map(|(k, s)| LandmarkEstimate {
+                    id: s.id,
+                    mean: self.state.landmark_mean(k),
+                    cov: self.state.landmark_cov(k),
+                })
+                .collect(),
+        }
+    }
+}

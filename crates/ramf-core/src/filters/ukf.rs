@@ -1,0 +1,170 @@
+//! UKF-SLAM: the joint pose-and-map Gaussian propagated by the scaled unscented transform
+//! (Julier & Uhlmann 1997; Martinez-Cantin & Castellanos 2005), noise augmented.
+//!
+//! Prediction: sigma points over a = (x, y, θ, n_u) ~ N((x̂, 0), blockdiag(P_xx, M)) through
+//! x' = f(x, u + n_u); the map's cross-covariances by regression on the pose,
+//! P_x'm = P_x'x P_xx⁺ P_xm (landmarks do not move).
+//! Update with z of landmark j: sigma points over (pose, f_j) through h, S = P_zz + R,
+//! P_:,z by regression on (pose, f_j) (see `kalman`), then the Kalman gain.
+//! New landmark: sigma points over (pose, v) ~ N((x̂, 0), blockdiag(P_xx, R)) through
+//! f = g(x, z + v); P_f,: by regression on the pose.
+//!
+//! Each transform runs over the few states it reads (≤ 6), so the sigma-point spread is
+//! that of a small UT whatever the map size.
+
+use super::joint::{JointSlam, JointState, Linearization, HEADING};
+use super::kalman::{self, block, regress};
+use super::{EstimatorOptions, Setup};
+use crate::error::Result;
+use crate::geometry::Pose2;
+use crate::models::Control;
+use crate::unscented::{
+    psd_pseudo_inverse, unscented_transform, Angles, SigmaPoints, UnscentedParameters, EUCLIDEAN,
+};
+use nalgebra::{DMatrix, DVector, Matrix2, Vector2, Vector3};
+
+/// The unscented transform as the linearization: the UKF.
+#[derive(Debug, Clone, Copy)]
+pub struct Unscented(pub UnscentedParameters);
+
+/// UKF-SLAM.
+pub type UkfSlam = JointSlam<Unscented>;
+
+/// UKF-SLAM for `setup`, with the sigma-point scaling of `options.unscented`.
+pub fn ukf_slam(setup: Setup, options: EstimatorOptions) -> Result<UkfSlam> {
+    JointSlam::new(Unscented(options.unscented), setup, options)
+}
+
+const POSE: [usize; 3] = [0, 1, 2];
+
+fn measure(setup: &Setup) -> impl Fn(&DVector<f64>) -> DVector<f64> + '_ {
+    |a: &DVector<f64>| {
+        let z = setup
+            .sensor
+            .predict(&Pose2::new(a[0], a[1], a[2]), &Vector2::new(a[3], a[4]));
+        DVector::from_column_slice(z.as_slice())
+    }
+}
+
+fn dmatrix2(m: &Matrix2<f64>) -> DMatrix<f64> {
+    DMatrix::from_column_slice(2, 2, m.as_slice())
+}
+
+impl Linearization for Unscented {
+    fn name(&self) -> &'static str {
+        "ukf"
+    }
+
+    fn predict(&self, state: &mut JointState, setup: &Setup, control: &Control) -> Result<()> {
+        let n = state.mean.len();
+        let mut a = DVector::zeros(6);
+        a.rows_mut(0, 3).copy_from(&state.mean.rows(0, 3));
+        let mut p_a = DMatrix::zeros(6, 6);
+        p_a.view_mut((0, 0), (3, 3)).copy_from(&state.pose_cov());
+        p_a.view_mut((3, 3), (3, 3))
+            .copy_from(&setup.motion.control_covariance());
+        let sigma = SigmaPoints::new_semidefinite(&self.0, &a, &p_a)?;
+        let f = |a: &DVector<f64>| {
+            let u = control + Vector3::new(a[3], a[4], a[5]);
+            let x = setup.motion.apply(&Pose2::new(a[0], a[1], a[2]), &u);
+            DVector::from_column_slice(x.to_vector().as_slice())
+        };
+        let t = unscented_transform(&sigma, f, &Angles(&[HEADING]), &Angles(&[HEADING]));
+        // P_x'm = (P_x'x P_xx⁺) P_xm, with P_x'x the pose rows of the transform's cross term.
+        let p_xxnew = t.cross_cov.rows(0, 3).into_owned();
+        let map: Vec<usize> = (3..n).collect();
+        let p_xm = block(&state.cov, &POSE, &map);
+        let pose_cov = DMatrix::from_column_slice(3, 3, state.pose_cov().as_slice());
+        let gain = p_xxnew.transpose() * psd_pseudo_inverse("pose covariance", &pose_cov)?;
+        let p_newm = gain * p_xm;
+        state.mean.rows_mut(0, 3).copy_from(&t.mean);
+        let p = 0.5 * (&t.cov + t.cov.transpose());
+        state.cov.view_mut((0, 0), (3, 3)).copy_from(&p);
+        state.cov.view_mut((0, 3), (3, n - 3)).copy_from(&p_newm);
+        state
+            .cov
+            .view_mut((3, 0), (n - 3, 3))
+            .copy_from(&p_newm.transpose());
+        Ok(())
+    }
+
+    fn innovation(
+        &self,
+        state: &JointState,
+        setup: &Setup,
+        slot: usize,
+        z: &Vector2<f64>,
+        r: &Matrix2<f64>,
+    ) -> Result<(Vector2<f64>, Matrix2<f64>)> {
+        let cols = JointState::pose_and_landmark(slot);
+        let (nu, s, _) = kalman::unscented_innovation(
+            &self.0,
+            &state.mean,
+            &state.cov,
+            &cols,
+            &[HEADING],
+            measure(setup),
+            &DVector::from_column_slice(z.as_slice()),
+            &[1],
+            &dmatrix2(r),
+        )?;
+        Ok((
+            Vector2::new(nu[0], nu[1]),
+            Matrix2::from_iterator(s.iter().copied()),
+        ))
+    }
+
+    fn update(
+        &self,
+        state: &mut JointState,
+        setup: &Setup,
+        slot: usize,
+        z: &Vector2<f64>,
+        r: &Matrix2<f64>,
+    ) -> Result<()> {
+        let cols = JointState::pose_and_landmark(slot);
+        kalman::unscented_update(
+            &self.0,
+            &mut state.mean,
+            &mut state.cov,
+            &cols,
+            &[HEADING],
+            measure(setup),
+            &DVector::from_column_slice(z.as_slice()),
+            &[1],
+            &dmatrix2(r),
+            &[HEADING],
+        )
+    }
+
+    fn initialize(
+        &self,
+        state: &JointState,
+        setup: &Setup,
+        z: &Vector2<f64>,
+        r: &Matrix2<f64>,
+    ) -> Result<(Vector2<f64>, Matrix2<f64>, DMatrix<f64>)> {
+        let mut a = DVector::zeros(5);
+        a.rows_mut(0, 3).copy_from(&state.mean.rows(0, 3));
+        let mut p_a = DMatrix::zeros(5, 5);
+        p_a.view_mut((0, 0), (3, 3)).copy_from(&state.pose_cov());
+        p_a.view_mut((3, 3), (2, 2)).copy_from(r);
+        let sigma = SigmaPoints::new_semidefinite(&self.0, &a, &p_a)?;
+        let g = |a: &DVector<f64>| {
+            let f = setup.sensor.inverse(
+                &Pose2::new(a[0], a[1], a[2]),
+                &(z + Vector2::new(a[3], a[4])),
+            );
+            DVector::from_column_slice(f.as_slice())
+        };
+        let t = unscented_transform(&sigma, g, &Angles(&[HEADING]), &EUCLIDEAN);
+        let p_xf = t.cross_cov.rows(0, 3).into_owned();
+        let p_fx = regress(&state.cov, &POSE, &p_xf)?.transpose();
+        let p_ff = Matrix2::from_iterator(t.cov.iter().copied());
+        Ok((
+            Vector2::new(t.mean[0], t.mean[1]),
+            0.5 * (p_ff + p_ff.transpose()),
+            p_fx,
+        ))
+    }
+}
