@@ -130,5 +130,6 @@ def test_default_run_is_paper_sim2(tmp_path, monkeypatch, capsys):
     assert main([]) == 0
     assert "paper-sim2, seed 1" in capsys.readouterr().out
     summary = json.loads((tmp_path / "runs" / "paper-sim2-seed1" / "summary.json").read_text())
-    assert set(summary["filters"]) == {"dr"}
+    paper = [f for f in ("dr", "ukf", "fastslam1", "ramf") if f in ramf.estimators()]
+    assert list(summary["filters"]) == paper and len(paper) >= 3
     assert math.isfinite(summary["filters"]["dr"]["ate_rmse_m"])

@@ -46,7 +46,7 @@ def run(
     seed: int = 0,
     known_correspondences: bool = False,
     gate_probability: float = 0.99,
-    new_landmark_probability: float | None = None,
+    new_landmark_probability: float = 0.9999,
     confirm_after: int = 2,
     drop_after: int = 3,
     resample_threshold: float = 0.5,
@@ -67,8 +67,9 @@ def run(
         gate_probability: probability mass of the χ² gate (2 dof) inside which a landmark
             may take an observation; 0.99 rejects one true match in a hundred.
         new_landmark_probability: an observation starts a new landmark only if every
-            landmark lies beyond this gate; between the gates it is discarded as ambiguous.
-            ``None``: equal to ``gate_probability`` (no discard band).
+            landmark lies beyond this gate (≥ ``gate_probability``); between the gates it is
+            discarded as ambiguous. 0.9999: without the band, the 1% of true matches outside
+            the gate each start a duplicate landmark. Equal to ``gate_probability``: no band.
         confirm_after: sightings after which a landmark enters the output map (2: one
             spurious reading never does).
         drop_after: scans in which a tentative landmark was in view but unseen before it

@@ -148,6 +148,13 @@ def run(
     seed: int = 0,
     particles: int = 200,
     known_correspondences: bool = False,
+    gate_probability: float = 0.99,
+    new_landmark_probability: float = 0.9999,
+    confirm_after: int = 2,
+    drop_after: int = 3,
+    resample_threshold: float = 0.5,
+    unscented: tuple[float, float, float] = (1.0, 2.0, 0.0),
+    bearing_quantization: bool = True,
 ) -> RunResult: ...
 def estimators() -> list[str]: ...
 
@@ -162,6 +169,13 @@ class Filter:
         seed: int = 0,
         particles: int = 200,
         known_correspondences: bool = False,
+        gate_probability: float = 0.99,
+        new_landmark_probability: float = 0.9999,
+        confirm_after: int = 2,
+        drop_after: int = 3,
+        resample_threshold: float = 0.5,
+        unscented: tuple[float, float, float] = (1.0, 2.0, 0.0),
+        bearing_quantization: bool = True,
     ) -> None: ...
     @property
     def name(self) -> str: ...

@@ -140,6 +140,7 @@ def evaluate(result: _core.RunResult, scenario: _core.Scenario) -> dict[str, Any
 
     Keys: ``ate_rmse_m``, ``ate_rmse_aligned_m``, ``heading_rmse_deg``, ``map_rmse_m``,
     ``map_rmse_aligned_m``, ``landmarks_estimated``, ``landmarks_matched``,
+    ``landmarks_spurious`` (estimated but matched to no true landmark),
     ``association_errors``, ``nees_pose_mean``, ``nees_pose_median``, ``runtime_s``,
     ``step_mean_us``.
     """
@@ -170,6 +171,9 @@ def evaluate(result: _core.RunResult, scenario: _core.Scenario) -> dict[str, Any
         out["map_rmse_aligned_m"] = aligned_rmse(est, true) if len(pairs) >= 2 else None
     out["landmarks_estimated"] = estimated
     out["landmarks_matched"] = len(pairs) if estimated else 0
+    out["landmarks_spurious"] = (
+        estimated - out["landmarks_matched"] if len(scenario.landmarks) else None
+    )
     out["association_errors"] = association_errors(result, scenario)
 
     nees = pose_nees(poses, result.pose_covs, truth) if has_truth else np.empty(0)

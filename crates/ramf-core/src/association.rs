@@ -11,7 +11,6 @@
 
 use crate::error::{Error, Result};
 use std::cmp::Ordering;
-use std::collections::HashMap;
 
 /// The χ² quantile with 2 degrees of freedom: P(d² ≤ q) = p ⇔ q = -2 ln(1 - p).
 pub fn chi2_2dof_quantile(p: f64) -> f64 {
@@ -25,9 +24,11 @@ pub struct AssociationOptions {
     /// observation. 0.99 (d² ≤ 9.21): a true match is rejected once in a hundred.
     pub gate_probability: f64,
     /// An observation becomes a new landmark only if every landmark lies beyond this χ²
-    /// gate; between the two gates it is discarded as ambiguous. Equal to
-    /// `gate_probability` (no discard band) by default; raise it (e.g. 0.9999) where
-    /// duplicated landmarks are worse than lost observations.
+    /// gate; between the two gates it is discarded as ambiguous. 0.9999 (d² > 18.4) by
+    /// default: with the gate alone, the 1% of true matches that fall outside it each
+    /// start a duplicate landmark (measured on paper-sim1, seeds 0-2: EKF/UKF-SLAM 4-6
+    /// duplicates with no band, none with it, at no cost in accuracy). Set it equal to
+    /// `gate_probability` to turn the band off.
     pub new_landmark_probability: f64,
     /// Use the observations' true landmark ids instead of matching.
     pub known_correspondences: bool,
@@ -37,7 +38,7 @@ impl Default for AssociationOptions {
     fn default() -> Self {
         Self {
             gate_probability: 0.99,
-            new_landmark_probability: 0.99,
+            new_landmark_probability: 0.9999,
             known_correspondences: false,
         }
     }
@@ -166,15 +167,15 @@ pub fn maximum_likelihood(
 /// id was already used in this scan.
 pub fn known(
     truth_ids: &[Option<usize>],
-    landmark_of_truth: &HashMap<usize, usize>,
+    landmark_of_truth: impl Fn(usize) -> Option<usize>,
 ) -> Vec<Decision> {
-    let mut seen = std::collections::HashSet::new();
     truth_ids
         .iter()
-        .map(|id| match id {
-            Some(t) if seen.insert(*t) => landmark_of_truth
-                .get(t)
-                .map_or(Decision::New, |&l| Decision::Landmark(l)),
+        .enumerate()
+        .map(|(m, id)| match id {
+            Some(t) if !truth_ids[..m].contains(id) => {
+                landmark_of_truth(*t).map_or(Decision::New, Decision::Landmark)
+            }
             _ => Decision::Discard,
         })
         .collect()

@@ -43,10 +43,11 @@ impl Grid {
     /// Inserts `id` at `p`, or moves it there.
     pub fn insert(&mut self, id: usize, p: &Vector2<f64>) {
         let cell = self.cell(p);
+        // Most updates leave a landmark in its cell: touch (and so copy) nothing then.
+        if self.cell_of.get(&id) == Some(&cell) {
+            return;
+        }
         if let Some(old) = self.cell_of.insert(id, cell) {
-            if old == cell {
-                return;
-            }
             self.remove_from_cell(old, id);
         }
         self.cells.entry(cell).or_default().insert(id);

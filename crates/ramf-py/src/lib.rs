@@ -622,7 +622,7 @@ fn options(
     particles: usize,
     known_correspondences: bool,
     gate_probability: f64,
-    new_landmark_probability: Option<f64>,
+    new_landmark_probability: f64,
     confirm_after: u32,
     drop_after: u32,
     resample_threshold: f64,
@@ -634,7 +634,7 @@ fn options(
         particles,
         association: AssociationOptions {
             gate_probability,
-            new_landmark_probability: new_landmark_probability.unwrap_or(gate_probability),
+            new_landmark_probability,
             known_correspondences,
         },
         tracks: TrackPolicy {
@@ -655,7 +655,7 @@ fn options(
 
 /// Runs the estimator `name` over the whole scenario (the loop runs in Rust, GIL released).
 #[pyfunction]
-#[pyo3(signature = (scenario, name, *, seed=0, particles=200, known_correspondences=false, gate_probability=0.99, new_landmark_probability=None, confirm_after=2, drop_after=3, resample_threshold=0.5, unscented=(1.0, 2.0, 0.0), bearing_quantization=true))]
+#[pyo3(signature = (scenario, name, *, seed=0, particles=200, known_correspondences=false, gate_probability=0.99, new_landmark_probability=0.9999, confirm_after=2, drop_after=3, resample_threshold=0.5, unscented=(1.0, 2.0, 0.0), bearing_quantization=true))]
 #[allow(clippy::too_many_arguments)]
 fn run(
     py: Python<'_>,
@@ -665,7 +665,7 @@ fn run(
     particles: usize,
     known_correspondences: bool,
     gate_probability: f64,
-    new_landmark_probability: Option<f64>,
+    new_landmark_probability: f64,
     confirm_after: u32,
     drop_after: u32,
     resample_threshold: f64,
@@ -707,7 +707,7 @@ struct PyFilter(Box<dyn Estimator>);
 #[pymethods]
 impl PyFilter {
     #[new]
-    #[pyo3(signature = (name, motion, sensor, initial_pose, *, seed=0, particles=200, known_correspondences=false, gate_probability=0.99, new_landmark_probability=None, confirm_after=2, drop_after=3, resample_threshold=0.5, unscented=(1.0, 2.0, 0.0), bearing_quantization=true))]
+    #[pyo3(signature = (name, motion, sensor, initial_pose, *, seed=0, particles=200, known_correspondences=false, gate_probability=0.99, new_landmark_probability=0.9999, confirm_after=2, drop_after=3, resample_threshold=0.5, unscented=(1.0, 2.0, 0.0), bearing_quantization=true))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         name: &str,
@@ -718,7 +718,7 @@ impl PyFilter {
         particles: usize,
         known_correspondences: bool,
         gate_probability: f64,
-        new_landmark_probability: Option<f64>,
+        new_landmark_probability: f64,
         confirm_after: u32,
         drop_after: u32,
         resample_threshold: f64,

@@ -84,6 +84,25 @@ pub struct FastSlam {
     pub resamplings: usize,
 }
 
+/// Runs `f` on every particle: in parallel where rayon has more than one thread. Each
+/// particle's draws depend only on its index, so the result is the same either way.
+fn each_particle(
+    particles: &mut [Particle],
+    f: impl Fn(usize, &mut Particle) -> Result<()> + Sync,
+) -> Result<()> {
+    if rayon::current_num_threads() > 1 {
+        particles
+            .par_iter_mut()
+            .enumerate()
+            .try_for_each(|(i, p)| f(i, p))
+    } else {
+        particles
+            .iter_mut()
+            .enumerate()
+            .try_for_each(|(i, p)| f(i, p))
+    }
+}
+
 /// Particles, observations per scan (each < 2²⁰) and steps (< 2²⁴) fit a landmark id.
 pub const MAX_PER_ID_FIELD: usize = 1 << 20;
 const MAX_STEPS: usize = 1 << 24;
@@ -210,9 +229,7 @@ impl FastSlam {
         let predicted = p.pose;
         let decisions = if known {
             let ids: Vec<Option<usize>> = scan.iter().map(|z| z.landmark).collect();
-            let truth: std::collections::HashMap<usize, usize> =
-                p.truth.iter().map(|(a, b)| (*a, *b)).collect();
-            association::known(&ids, &truth)
+            association::known(&ids, |t| p.truth.get(&t).copied())
         } else {
             let gate = self.options.association.new_landmark_gate();
             let candidates: Vec<Vec<Candidate>> = scan
@@ -274,7 +291,7 @@ impl FastSlam {
         }
 
         let x = p.pose;
-        let mut seen = std::collections::HashSet::new();
+        let mut seen = Vec::with_capacity(scan.len());
         for (m, (obs, d)) in scan.iter().zip(&decisions).enumerate() {
             let z = obs.z();
             let assigned = match d {
@@ -294,8 +311,10 @@ impl FastSlam {
                     let c = lm.cov - k * s * k.transpose();
                     lm.cov = 0.5 * (c + c.transpose());
                     lm.track.seen();
-                    p.grid.insert(*id, &lm.mean);
-                    seen.insert(*id);
+                    if !known {
+                        p.grid.insert(*id, &lm.mean);
+                    }
+                    seen.push(*id);
                     Some(*id)
                 }
                 Decision::New => {
@@ -311,15 +330,16 @@ impl FastSlam {
                             track: Track::first_sighting(),
                         },
                     );
-                    p.grid.insert(id, &f);
+                    // Known ids need no candidate search, so no index.
                     if known {
                         if let Some(t) = obs.landmark {
                             p.truth.insert(t, id);
                         }
                     } else {
+                        p.grid.insert(id, &f);
                         p.log_weight += self.log_new_landmark;
                     }
-                    seen.insert(id);
+                    seen.push(id);
                     Some(id)
                 }
                 Decision::Discard => None,
@@ -369,10 +389,8 @@ impl Estimator for FastSlam {
         let motion = self.setup.motion;
         let sigmas = motion.control_sigmas();
         let (seed, step, proposal) = (self.options.seed, self.step, self.proposal);
-        self.particles
-            .par_iter_mut()
-            .enumerate()
-            .for_each(|(i, p)| match proposal {
+        each_particle(&mut self.particles, |i, p| {
+            match proposal {
                 Proposal::Motion => {
                     let mut rng = particle_generator(seed, step, 0, i);
                     let noise = sigmas.map(|s| s * rng.sample::<f64, _>(StandardNormal));
@@ -387,8 +405,9 @@ impl Estimator for FastSlam {
                     p.prior = Some(carried + q);
                     p.pose = motion.apply(&p.pose, control);
                 }
-            });
-        Ok(())
+            }
+            Ok(())
+        })
     }
 
     fn update(&mut self, scan: &[Observation]) -> Result<UpdateReport> {
@@ -398,24 +417,15 @@ impl Estimator for FastSlam {
             )));
         }
         let mut particles = std::mem::take(&mut self.particles);
-        let result: Result<()> = particles
-            .par_iter_mut()
-            .enumerate()
-            .map(|(i, p)| self.update_particle(p, i, scan))
-            .collect();
+        let result = each_particle(&mut particles, |i, p| self.update_particle(p, i, scan));
         self.particles = particles;
         result?;
         let w = self.weights();
         let ess = 1.0 / w.iter().map(|x| x * x).sum::<f64>();
+        let history = &self.best().history;
         let report = UpdateReport {
-            associations: self
-                .best()
-                .history
-                .iter()
-                .rev()
-                .take(scan.len())
-                .rev()
-                .copied()
+            associations: (history.len() - scan.len()..history.len())
+                .map(|i| history[i])
                 .collect(),
         };
         if ess < self.options.resample_threshold * self.particles.len() as f64 {

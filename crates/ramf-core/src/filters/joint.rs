@@ -192,7 +192,9 @@ impl<L: Linearization> JointSlam<L> {
     fn decide(&self, scan: &[Observation]) -> Result<Vec<Decision>> {
         if self.options.association.known_correspondences {
             let ids: Vec<Option<usize>> = scan.iter().map(|z| z.landmark).collect();
-            return Ok(association::known(&ids, &self.landmark_of_truth));
+            return Ok(association::known(&ids, |t| {
+                self.landmark_of_truth.get(&t).copied()
+            }));
         }
         let gate = self.options.association.new_landmark_gate();
         let x = self.state.pose();

@@ -1,0 +1,212 @@
+//! The baseline estimators against independent references: the textbook linear Kalman
+//! filter, the χ² distribution of NEES, and the particle-independence FastSLAM requires.
+
+use nalgebra::{DMatrix, DVector, Vector2};
+use ramf_core::filters::fastslam::{FastSlam, Proposal};
+use ramf_core::filters::kalman::{ekf_update, unscented_update};
+use ramf_core::filters::{build, run, Estimator, EstimatorOptions, Setup};
+use ramf_core::models::{MotionModel, PaperStep, RangeBearing};
+use ramf_core::random::{generator, Stream};
+use ramf_core::sim::{paper_world, PaperSim, World};
+use ramf_core::unscented::UnscentedParameters;
+use ramf_core::Pose2;
+use rand::Rng;
+use statrs::distribution::{ChiSquared, ContinuousCDF};
+
+fn random_spd(n: usize, seed: u64) -> DMatrix<f64> {
+    let mut rng = generator(seed, Stream::Estimator);
+    let a = DMatrix::from_fn(n, n, |_, _| rng.random::<f64>() - 0.5);
+    &a * a.transpose() + DMatrix::identity(n, n) * 0.1
+}
+
+/// The textbook Kalman update with the full H (m × n): x + K(z - Hx), (I - KH) P.
+fn linear_kalman(
+    x: &DVector<f64>,
+    p: &DMatrix<f64>,
+    h: &DMatrix<f64>,
+    z: &DVector<f64>,
+    r: &DMatrix<f64>,
+) -> (DVector<f64>, DMatrix<f64>) {
+    let s = h * p * h.transpose() + r;
+    let k = p * h.transpose() * s.try_inverse().unwrap();
+    let n = x.len();
+    (x + &k * (z - h * x), (DMatrix::identity(n, n) - &k * h) * p)
+}
+
+#[test]
+fn ekf_and_ukf_updates_equal_the_linear_kalman_filter() {
+    let n = 9;
+    let cols = [0usize, 1, 2, 5, 6];
+    let x = DVector::from_fn(n, |i, _| 0.3 * i as f64 - 1.0);
+    let p = random_spd(n, 1);
+    let h_block =
+        DMatrix::from_row_slice(2, 5, &[1.0, 0.5, 0.0, -1.0, 0.2, 0.0, 2.0, 1.0, 0.3, -0.7]);
+    let mut h_full = DMatrix::zeros(2, n);
+    for (j, &c) in cols.iter().enumerate() {
+        h_full.set_column(c, &h_block.column(j));
+    }
+    let z = DVector::from_vec(vec![0.7, -1.3]);
+    let r = DMatrix::from_row_slice(2, 2, &[0.2, 0.05, 0.05, 0.1]);
+    let (x_ref, p_ref) = linear_kalman(&x, &p, &h_full, &z, &r);
+
+    let (mut x_e, mut p_e) = (x.clone(), p.clone());
+    let nu = &z - &h_full * &x;
+    ekf_update(&mut x_e, &mut p_e, &cols, &h_block, &nu, &r, &[]).unwrap();
+    assert!((&x_e - &x_ref).amax() < 1e-12 && (&p_e - &p_ref).amax() < 1e-12);
+
+    for alpha in [1e-3, 0.5, 1.0] {
+        let params = UnscentedParameters::new(alpha, 2.0, 0.0).unwrap();
+        let (mut x_u, mut p_u) = (x.clone(), p.clone());
+        let h = |a: &DVector<f64>| &h_block * a;
+        unscented_update(&params, &mut x_u, &mut p_u, &cols, &[], h, &z, &[], &r, &[]).unwrap();
+        assert!(
+            (&x_u - &x_ref).amax() < 1e-9,
+            "alpha {alpha}: mean off by {}",
+            (&x_u - &x_ref).amax()
+        );
+        assert!(
+            (&p_u - &p_ref).amax() < 1e-9,
+            "alpha {alpha}: cov off by {}",
+            (&p_u - &p_ref).amax()
+        );
+    }
+}
+
+/// A low-noise version of the paper's world: the linearizations hold, so a consistent
+/// filter's NEES follows χ²(3).
+fn low_noise_world() -> World {
+    let mut w = paper_world(PaperSim::One);
+    w.motion = MotionModel::PaperStep(PaperStep::new(0.05, 0.25f64.to_radians()).unwrap());
+    w.sensor = RangeBearing {
+        sigma_range: 0.05,
+        sigma_bearing: 0.25f64.to_radians(),
+        beam_resolution: 0.0,
+        ..w.sensor
+    };
+    w.steps = Some(72);
+    w
+}
+
+fn nees(est: &Pose2, cov: &nalgebra::Matrix3<f64>, truth: &Pose2) -> f64 {
+    let e = est.residual(truth);
+    (e.transpose() * cov.try_inverse().unwrap() * e)[0]
+}
+
+#[test]
+fn ekf_and_ukf_slam_are_consistent_at_low_noise() {
+    // ANEES over N = 50 runs at each step lies in [χ²₀.₀₂₅(3N), χ²₀.₉₇₅(3N)] / N for a
+    // consistent filter (Bar-Shalom et al. 2001, §5.4): its mean over the run must, and at
+    // least 85% of the steps must (95% expected).
+    let runs = 50;
+    let chi = ChiSquared::new(3.0 * runs as f64).unwrap();
+    let (lo, hi) = (
+        chi.inverse_cdf(0.025) / runs as f64,
+        chi.inverse_cdf(0.975) / runs as f64,
+    );
+    let world = low_noise_world();
+    for name in ["ekf", "ukf"] {
+        let mut anees = vec![0.0; 71];
+        for seed in 0..runs {
+            let s = world.simulate(seed).unwrap();
+            let options = EstimatorOptions {
+                association: ramf_core::association::AssociationOptions {
+                    known_correspondences: true,
+                    ..Default::default()
+                },
+                ..Default::default()
+            };
+            let mut f = build(name, &Setup::of(&s), &options).unwrap();
+            let r = run(f.as_mut(), &s).unwrap();
+            // Step 1's covariance has rank 2 (the step noise has 2 dof): start at step 2.
+            for k in 2..=72 {
+                anees[k - 2] += nees(&r.poses[k], &r.pose_covs[k], &s.true_poses[k]) / runs as f64;
+            }
+        }
+        let steps = &anees[..71];
+        let inside =
+            steps.iter().filter(|a| (lo..=hi).contains(*a)).count() as f64 / steps.len() as f64;
+        let mean = steps.iter().sum::<f64>() / steps.len() as f64;
+        assert!(
+            (lo..=hi).contains(&mean),
+            "{name}: mean ANEES {mean} outside [{lo}, {hi}]"
+        );
+        assert!(
+            inside >= 0.85,
+            "{name}: only {inside} of steps inside [{lo}, {hi}]"
+        );
+    }
+}
+
+#[test]
+fn fastslam_particles_own_their_maps_after_resampling() {
+    let s = paper_world(PaperSim::One).simulate(2).unwrap();
+    let options = EstimatorOptions {
+        particles: 20,
+        resample_threshold: 1.0,
+        ..Default::default()
+    };
+    let mut f = FastSlam::new(Proposal::Motion, Setup::of(&s), options).unwrap();
+    for (u, scan) in s.controls.iter().zip(&s.scans).take(10) {
+        f.predict(u).unwrap();
+        f.update(scan).unwrap();
+    }
+    assert!(f.resamplings > 0);
+    // Resampling duplicated some particles: their maps are equal, and shared in memory.
+    let before: Vec<Vec<Vector2<f64>>> = f
+        .particles()
+        .iter()
+        .map(|p| p.landmarks.values().map(|l| l.mean).collect())
+        .collect();
+    let twin = (1..20).find(|&i| before[i] == before[0]);
+    let id = *f.particles()[0].landmarks.keys().next().unwrap();
+    f.particles_mut()[0].landmarks.get_mut(&id).unwrap().mean += Vector2::new(100.0, 0.0);
+    for (i, p) in f.particles().iter().enumerate().skip(1) {
+        let now: Vec<Vector2<f64>> = p.landmarks.values().map(|l| l.mean).collect();
+        assert_eq!(now, before[i], "particle {i} changed with particle 0");
+    }
+    assert_ne!(f.particles()[0].landmarks[&id].mean, before[0][0]);
+    assert!(twin.is_some(), "expected a resampled twin of particle 0");
+}
+
+fn run_bits(name: &str, s: &ramf_core::sim::Scenario, seed: u64) -> Vec<u64> {
+    let options = EstimatorOptions {
+        seed,
+        particles: 50,
+        ..Default::default()
+    };
+    let mut f = build(name, &Setup::of(s), &options).unwrap();
+    let r = run(f.as_mut(), s).unwrap();
+    r.poses
+        .iter()
+        .flat_map(|p| [p.x, p.y, p.theta])
+        .chain(
+            r.last
+                .landmarks
+                .iter()
+                .flat_map(|l| [l.mean[0], l.mean[1], l.cov[(0, 0)]]),
+        )
+        .map(f64::to_bits)
+        .collect()
+}
+
+#[test]
+fn same_seed_gives_bit_identical_runs_on_one_or_two_threads() {
+    let s = paper_world(PaperSim::Two).simulate(4).unwrap();
+    for name in ["ekf", "ukf", "fastslam1", "fastslam2"] {
+        let one = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap()
+            .install(|| run_bits(name, &s, 9));
+        let two = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap()
+            .install(|| run_bits(name, &s, 9));
+        assert_eq!(one, two, "{name}: 1 vs 2 threads");
+        assert_eq!(one, run_bits(name, &s, 9), "{name}: run to run");
+        if name.starts_with("fastslam") {
+            assert_ne!(one, run_bits(name, &s, 10), "{name}: the seed must matter");
+        }
+    }
+}
