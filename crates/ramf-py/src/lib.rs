@@ -599,6 +599,16 @@ impl PyRunResult {
         .into_pyarray(py)
     }
 
+    /// The estimator's named counters at the end (resamplings, fusions, floor events, ...).
+    #[getter]
+    fn diagnostics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        for (k, v) in &self.0.diagnostics {
+            d.set_item(*k, *v)?;
+        }
+        Ok(d)
+    }
+
     /// Wall time of each step [s], (T,).
     #[getter]
     fn step_seconds<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {

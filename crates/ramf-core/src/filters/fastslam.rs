@@ -480,4 +480,11 @@ impl Estimator for FastSlam {
     fn association_history(&self) -> Option<Vec<Option<usize>>> {
         Some(self.best().history.iter().copied().collect())
     }
+
+    fn diagnostics(&self) -> Vec<(&'static str, f64)> {
+        vec![
+            ("resamplings", self.resamplings as f64),
+            ("weight_resets", self.weight_resets as f64),
+        ]
+    }
 }

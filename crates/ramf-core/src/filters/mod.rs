@@ -4,15 +4,21 @@
 //! `estimate()` adds the map. `update` reports, per observation, which map landmark it
 //! was associated with, so association quality is measured without hidden state.
 
+pub mod amf;
 pub mod dead_reckoning;
 pub mod ekf;
 pub mod fastslam;
+pub mod fusion;
 pub mod joint;
 pub mod kalman;
+pub mod ramf;
+pub mod rmf;
+pub mod ugpf;
 pub mod ukf;
 
 pub use dead_reckoning::DeadReckoning;
 pub use fastslam::{FastSlam, Proposal};
+pub use ramf::{Ramf, RamfOptions};
 
 use crate::association::AssociationOptions;
 use crate::error::{Error, Result};
@@ -66,6 +72,10 @@ pub trait Estimator: Send + Sync {
     /// which may differ from what each step's report said.
     fn association_history(&self) -> Option<Vec<Option<usize>>> {
         None
+    }
+    /// Named counters and figures of the run so far (resamplings, floor events, fusions).
+    fn diagnostics(&self) -> Vec<(&'static str, f64)> {
+        Vec::new()
     }
 }
 
@@ -139,7 +149,15 @@ impl EstimatorOptions {
 }
 
 /// The estimator names `build` accepts.
-pub const ESTIMATORS: &[&str] = &["dr", "ekf", "ukf", "fastslam1", "fastslam2"];
+pub const ESTIMATORS: &[&str] = &[
+    "dr",
+    "ekf",
+    "ukf",
+    "fastslam1",
+    "fastslam2",
+    "ramf",
+    "ramf-paper",
+];
 
 /// What every estimator is built from: the models it assumes and the known start pose.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -170,6 +188,15 @@ pub fn build(name: &str, setup: &Setup, options: &EstimatorOptions) -> Result<Bo
         "ukf" => Box::new(ukf::ukf_slam(setup, options)?),
         "fastslam1" => Box::new(FastSlam::new(Proposal::Motion, setup, options)?),
         "fastslam2" => Box::new(FastSlam::new(Proposal::Measurement, setup, options)?),
+        "ramf" | "ramf-paper" => {
+            let known = options.association.known_correspondences;
+            let (name, profile) = if name == "ramf" {
+                ("ramf", RamfOptions::repaired(known))
+            } else {
+                ("ramf-paper", RamfOptions::paper(known))
+            };
+            Box::new(Ramf::new(name, setup, options, profile)?)
+        }
         _ => return Err(Error::UnknownEstimator(name.into(), ESTIMATORS.join(", "))),
     })
 }
@@ -188,6 +215,8 @@ pub struct RunResult {
     pub last: Estimate,
     /// Wall time of each step (predict + update) [s].
     pub step_seconds: Vec<f64>,
+    /// The estimator's diagnostics at the end ([`Estimator::diagnostics`]).
+    pub diagnostics: Vec<(&'static str, f64)>,
 }
 
 /// Runs an estimator over a whole scenario: predict with each control, update with each scan.
@@ -226,5 +255,6 @@ pub fn run(estimator: &mut dyn Estimator, scenario: &Scenario) -> Result<RunResu
         associations,
         last: estimator.estimate(),
         step_seconds,
+        diagnostics: estimator.diagnostics(),
     })
 }

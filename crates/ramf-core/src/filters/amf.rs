@@ -1,0 +1,207 @@
+//! RAMF's absolute map (Chung & Huang §IV.B; RAMF.md §3): ONE map of independent
+//! landmarks N(f_j, P_j), each updated by a UKF that takes the pose belief N(x̂, P) into
+//! account.
+//!
+//! Update with z of landmark j: sigma points over a = (f_j, x) ~ N((f̂_j, x̂),
+//! blockdiag(P_j, P)) through h(x, f): ẑ, S = P_zz + R, P_fz; K = P_fz S⁻¹,
+//! f_j ← f_j + K ν, P_j ← P_j - K S Kᵀ. New landmark: sigma points over (x, v) ~
+//! N((x̂, 0), blockdiag(P, R)) through f = g(x, z + v).
+//!
+//! Without the pose-map cross-covariance every sighting counts the same pose error again,
+//! so P_j collapses while the error grows (RAMF.md §9). [`MapUpdate::Floor`] keeps P_j
+//! above G_x P G_xᵀ of its best sighting: a landmark placed from a pose cannot be known
+//! better than that pose.
+
+use crate::error::{Error, Result};
+use crate::geometry::Pose2;
+use crate::map::Track;
+use crate::models::RangeBearing;
+use crate::spatial::Grid;
+use crate::unscented::{unscented_transform, Angles, SigmaPoints, UnscentedParameters, EUCLIDEAN};
+use nalgebra::{DMatrix, DVector, Matrix2, Matrix3, SymmetricEigen, Vector2};
+use std::collections::BTreeMap;
+
+/// How a landmark is updated from a pose belief.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MapUpdate {
+    /// The literal design: P_j shrinks at every sighting, as if the pose errors were
+    /// independent from one sighting to the next.
+    Independent,
+    /// As `Independent`, then P_j raised to at least G_x P G_xᵀ of its best sighting.
+    Floor,
+}
+
+/// One landmark of the absolute map.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AbsoluteLandmark {
+    pub mean: Vector2<f64>,
+    pub cov: Matrix2<f64>,
+    pub track: Track,
+    /// G_x P G_xᵀ at the sighting with the smallest trace so far.
+    pub floor: Matrix2<f64>,
+    /// The step of the last sighting.
+    pub last_seen: u64,
+}
+
+/// The absolute map with its spatial index.
+#[derive(Debug, Clone)]
+pub struct AbsoluteMap {
+    pub landmarks: BTreeMap<usize, AbsoluteLandmark>,
+    grid: Grid,
+    next_id: usize,
+    /// Bound on every landmark's covariance trace (the largest at initialization: the
+    /// Kalman updates only shrink, the floor never exceeds the initial pose share).
+    pub max_trace: f64,
+}
+
+/// P raised to dominate `floor`: floor + (P - floor)₊ where (A)₊ clips A's negative
+/// eigenvalues to 0, so the result ⪰ floor and equals P when P ⪰ floor already.
+pub fn raise_to(p: &Matrix2<f64>, floor: &Matrix2<f64>) -> Matrix2<f64> {
+    let eig = SymmetricEigen::new(0.5 * ((p - floor) + (p - floor).transpose()));
+    if eig.eigenvalues.iter().all(|&l| l >= 0.0) {
+        return *p;
+    }
+    let l = eig.eigenvalues.map(|l| l.max(0.0));
+    floor + eig.eigenvectors * Matrix2::from_diagonal(&l) * eig.eigenvectors.transpose()
+}
+
+impl AbsoluteMap {
+    pub fn new(cell_size: f64) -> Self {
+        Self {
+            landmarks: BTreeMap::new(),
+            grid: Grid::new(cell_size),
+            next_id: 0,
+            max_trace: 0.0,
+        }
+    }
+
+    /// Ids of the landmarks in cells near p.
+    pub fn near(&self, p: &Vector2<f64>, radius: f64) -> Vec<usize> {
+        self.grid.near(p, radius)
+    }
+
+    /// Starts a landmark at g(x, z) from the pose belief; returns its id.
+    #[allow(clippy::too_many_arguments)]
+    pub fn initialize(
+        &mut self,
+        params: &UnscentedParameters,
+        sensor: &RangeBearing,
+        x: &Pose2,
+        p_x: &Matrix3<f64>,
+        z: &Vector2<f64>,
+        r: &Matrix2<f64>,
+        step: u64,
+    ) -> Result<usize> {
+        let mut a = DVector::zeros(5);
+        a.rows_mut(0, 3).copy_from(&x.to_vector());
+        let mut p_a = DMatrix::zeros(5, 5);
+        p_a.view_mut((0, 0), (3, 3)).copy_from(p_x);
+        p_a.view_mut((3, 3), (2, 2)).copy_from(r);
+        let sigma = SigmaPoints::new_semidefinite(params, &a, &p_a)?;
+        let g = |a: &DVector<f64>| {
+            let f = sensor.inverse(
+                &Pose2::new(a[0], a[1], a[2]),
+                &(z + Vector2::new(a[3], a[4])),
+            );
+            DVector::from_column_slice(f.as_slice())
+        };
+        let t = unscented_transform(&sigma, g, &Angles(&[2]), &EUCLIDEAN);
+        let cov = Matrix2::from_iterator(t.cov.iter().copied());
+        let mean = Vector2::new(t.mean[0], t.mean[1]);
+        let id = self.next_id;
+        self.next_id += 1;
+        self.max_trace = self.max_trace.max(cov.trace());
+        self.grid.insert(id, &mean);
+        self.landmarks.insert(
+            id,
+            AbsoluteLandmark {
+                mean,
+                cov: 0.5 * (cov + cov.transpose()),
+                track: Track::first_sighting(),
+                floor: pose_share(sensor, x, p_x, z),
+                last_seen: step,
+            },
+        );
+        Ok(id)
+    }
+
+    /// The UKF update of landmark `id` with z from the pose belief N(x, P).
+    #[allow(clippy::too_many_arguments)]
+    pub fn update(
+        &mut self,
+        params: &UnscentedParameters,
+        rule: MapUpdate,
+        sensor: &RangeBearing,
+        x: &Pose2,
+        p_x: &Matrix3<f64>,
+        id: usize,
+        z: &Vector2<f64>,
+        r: &Matrix2<f64>,
+        step: u64,
+    ) -> Result<()> {
+        let lm = self
+            .landmarks
+            .get_mut(&id)
+            .ok_or(Error::InvalidScenario(format!("no landmark {id}")))?;
+        let mut a = DVector::zeros(5);
+        a.rows_mut(0, 2).copy_from(&lm.mean);
+        a.rows_mut(2, 3).copy_from(&x.to_vector());
+        let mut p_a = DMatrix::zeros(5, 5);
+        p_a.view_mut((0, 0), (2, 2)).copy_from(&lm.cov);
+        p_a.view_mut((2, 2), (3, 3)).copy_from(p_x);
+        let sigma = SigmaPoints::new_semidefinite(params, &a, &p_a)?;
+        let h = |a: &DVector<f64>| {
+            let z = sensor.predict(&Pose2::new(a[2], a[3], a[4]), &Vector2::new(a[0], a[1]));
+            DVector::from_column_slice(z.as_slice())
+        };
+        let t = unscented_transform(&sigma, h, &Angles(&[4]), &Angles(&[1]));
+        let s = Matrix2::from_iterator(t.cov.iter().copied()) + r;
+        let p_fz = t.cross_cov.fixed_view::<2, 2>(0, 0).into_owned();
+        let s_inv = s.try_inverse().ok_or(Error::NotPositiveDefinite {
+            what: "AMF innovation covariance",
+        })?;
+        let k = p_fz * s_inv;
+        let nu = RangeBearing::residual(z, &Vector2::new(t.mean[0], t.mean[1]));
+        lm.mean += k * nu;
+        let c = lm.cov - k * s * k.transpose();
+        lm.cov = 0.5 * (c + c.transpose());
+        let share = pose_share(sensor, x, p_x, z);
+        if share.trace() < lm.floor.trace() {
+            lm.floor = share;
+        }
+        if rule == MapUpdate::Floor {
+            lm.cov = raise_to(&lm.cov, &lm.floor);
+        }
+        lm.track.seen();
+        lm.last_seen = step;
+        self.grid.insert(id, &lm.mean);
+        Ok(())
+    }
+
+    /// Sets a landmark's estimate (the `replace` feedback of fusion).
+    pub fn set(&mut self, id: usize, mean: Vector2<f64>, cov: Matrix2<f64>) {
+        if let Some(lm) = self.landmarks.get_mut(&id) {
+            lm.mean = mean;
+            lm.cov = cov;
+            self.grid.insert(id, &mean);
+        }
+    }
+
+    /// Removes a landmark.
+    pub fn remove(&mut self, id: usize) {
+        self.landmarks.remove(&id);
+        self.grid.remove(id);
+    }
+}
+
+/// G_x P G_xᵀ: the pose's share of a landmark placed from z.
+fn pose_share(
+    sensor: &RangeBearing,
+    x: &Pose2,
+    p_x: &Matrix3<f64>,
+    z: &Vector2<f64>,
+) -> Matrix2<f64> {
+    let (g_x, _) = sensor.inverse_jacobians(x, z);
+    let f = g_x * p_x * g_x.transpose();
+    0.5 * (f + f.transpose())
+}

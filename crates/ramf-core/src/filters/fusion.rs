@@ -1,0 +1,389 @@
+//! RAMF's fusion (Chung & Huang §IV.D, eqs. 10-21; RAMF.md §6): a UKF whose state is the
+//! stacked landmark means F (n = 2K) with covariance Pa, and whose measurement is the
+//! relative map's distances, h(F) = (‖F_i - F_j‖) over the pairs, noise diag(Pr).
+//!
+//! Sigma points F, F ± columns of √((n + λ) Pa); Z_s = h(F_s); ẑ = Σ W⁽ᵐ⁾ Z_s;
+//! P_zz = Σ W⁽ᶜ⁾ (Z_s - ẑ)(Z_s - ẑ)ᵀ + diag(Pr) (eq. 17 as printed omits the noise term);
+//! P_Fz = Σ W⁽ᶜ⁾ (F_s - F)(Z_s - ẑ)ᵀ; K = P_Fz P_zz⁻¹; F⁺ = F + K (d - ẑ);
+//! Pa⁺ = Pa - K P_zz Kᵀ (eq. 20 prints a plus; the covariance must shrink).
+//!
+//! [`fuse`] exploits the block-diagonal Pa: each sigma point moves one landmark, so its
+//! deviation δᵢ = Z_i - Z₀ is sparse, and P_zz = diag(Pr) + Σ Wᵢ δᵢδᵢᵀ + (β - α²) m mᵀ
+//! with m = ẑ - Z₀ is diagonal plus low rank: P_zz⁻¹ comes from the Woodbury identity with
+//! a (4K + 1)-square core. [`fuse_dense`] is the literal dense form, kept as the reference.
+//!
+//! The paper's "threshold of K" is read as per-pair innovation gating: a pair whose
+//! |d - ẑ| exceeds `gate_sigmas` √(P_zz)_pp is left out (an association error upstream).
+
+use crate::error::{Error, Result};
+use crate::unscented::UnscentedParameters;
+use nalgebra::{DMatrix, DVector, Matrix2, Vector2};
+
+/// One measured pair: indices into the fused landmarks, distance and its variance.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PairMeasurement {
+    pub a: usize,
+    pub b: usize,
+    pub distance: f64,
+    pub var: f64,
+}
+
+/// How well the pair graph fixes the landmarks' shape.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Rigidity {
+    /// Rank of the rigidity matrix (rows (F_a - F_b)ᵀ/d at a, the negative at b).
+    pub rank: usize,
+    /// 2K - 3: the rank of a rigid framework in the plane.
+    pub needed: usize,
+}
+
+impl Rigidity {
+    /// Whether distances fix the shape (up to a rigid motion).
+    pub fn rigid(&self) -> bool {
+        self.rank >= self.needed
+    }
+}
+
+/// The fused landmarks: means and marginal covariances, with what the fusion used.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Fused {
+    pub means: Vec<Vector2<f64>>,
+    pub covs: Vec<Matrix2<f64>>,
+    pub pairs_used: usize,
+    pub pairs_gated: usize,
+}
+
+fn check(means: &[Vector2<f64>], covs: &[Matrix2<f64>], pairs: &[PairMeasurement]) -> Result<()> {
+    if means.len() != covs.len() {
+        return Err(Error::DimensionMismatch {
+            what: "fusion covariances",
+            expected: means.len(),
+            got: covs.len(),
+        });
+    }
+    for p in pairs {
+        if p.a >= means.len() || p.b >= means.len() || p.a == p.b || p.var.is_nan() || p.var <= 0.0
+        {
+            return Err(Error::InvalidScenario(format!("fusion: bad pair {p:?}")));
+        }
+    }
+    Ok(())
+}
+
+/// The rigidity of the pair graph at the given landmark positions (SVD rank).
+pub fn rigidity(means: &[Vector2<f64>], pairs: &[PairMeasurement]) -> Rigidity {
+    let k = means.len();
+    let needed = (2 * k).saturating_sub(3);
+    if pairs.is_empty() {
+        return Rigidity { rank: 0, needed };
+    }
+    let mut r = DMatrix::zeros(pairs.len(), 2 * k);
+    for (row, p) in pairs.iter().enumerate() {
+        let e = means[p.a] - means[p.b];
+        let u = e / e.norm().max(f64::MIN_POSITIVE);
+        r[(row, 2 * p.a)] = u[0];
+        r[(row, 2 * p.a + 1)] = u[1];
+        r[(row, 2 * p.b)] = -u[0];
+        r[(row, 2 * p.b + 1)] = -u[1];
+    }
+    let sv = r.singular_values();
+    let tol = 1e-9 * sv.max().max(1.0);
+    Rigidity {
+        rank: sv.iter().filter(|&&s| s > tol).count(),
+        needed,
+    }
+}
+
+fn distances(f: &DVector<f64>, pairs: &[PairMeasurement]) -> DVector<f64> {
+    DVector::from_iterator(
+        pairs.len(),
+        pairs.iter().map(|p| {
+            let dx = f[2 * p.a] - f[2 * p.b];
+            let dy = f[2 * p.a + 1] - f[2 * p.b + 1];
+            dx.hypot(dy)
+        }),
+    )
+}
+
+/// The pairs that pass the gate, given ν and diag(P_zz).
+fn gate(
+    pairs: &[PairMeasurement],
+    nu: &DVector<f64>,
+    var: &DVector<f64>,
+    sigmas: Option<f64>,
+) -> Vec<bool> {
+    (0..pairs.len())
+        .map(|p| sigmas.is_none_or(|g| nu[p].abs() <= g * var[p].sqrt()))
+        .collect()
+}
+
+/// Dense fusion by eqs. 10-21 (the reference): full sigma points, dense P_zz and Pa⁺.
+/// Returns the result and the full fused covariance Pa⁺.
+pub fn fuse_dense(
+    params: &UnscentedParameters,
+    means: &[Vector2<f64>],
+    covs: &[Matrix2<f64>],
+    pairs: &[PairMeasurement],
+    gate_sigmas: Option<f64>,
+) -> Result<(Fused, DMatrix<f64>)> {
+    check(means, covs, pairs)?;
+    let k = means.len();
+    let n = 2 * k;
+    let f = DVector::from_iterator(n, means.iter().flat_map(|m| [m[0], m[1]]));
+    let mut pa = DMatrix::zeros(n, n);
+    for (l, c) in covs.iter().enumerate() {
+        pa.view_mut((2 * l, 2 * l), (2, 2)).copy_from(c);
+    }
+    let lambda = params.lambda(n);
+    let spread = n as f64 + lambda;
+    let root = (pa.clone() * spread)
+        .cholesky()
+        .ok_or(Error::NotPositiveDefinite { what: "fusion Pa" })?
+        .unpack();
+    let w = 0.5 / spread;
+    let (w0m, w0c) = (
+        lambda / spread,
+        lambda / spread + 1.0 - params.alpha.powi(2) + params.beta,
+    );
+    let z0 = distances(&f, pairs);
+    // Sigma points as deviations from the centre: Z_s - Z₀, computed directly.
+    let dev: Vec<(DVector<f64>, DVector<f64>)> = (0..n)
+        .flat_map(|i| {
+            let c = root.column(i).into_owned();
+            [
+                (c.clone(), distances(&(&f + &c), pairs) - &z0),
+                (-c.clone(), distances(&(&f - &c), pairs) - &z0),
+            ]
+        })
+        .collect();
+    let m: DVector<f64> = dev
+        .iter()
+        .fold(DVector::zeros(pairs.len()), |acc, (_, d)| acc + w * d);
+    let _ = w0m;
+    let z_hat = &z0 + &m;
+    let measured = DVector::from_iterator(pairs.len(), pairs.iter().map(|p| p.distance));
+    let mut p_zz = DMatrix::from_diagonal(&DVector::from_iterator(
+        pairs.len(),
+        pairs.iter().map(|p| p.var),
+    ));
+    p_zz += w0c * &m * m.transpose();
+    let mut p_fz = DMatrix::zeros(n, pairs.len());
+    for (s, d) in &dev {
+        let e = d - &m;
+        p_zz += w * &e * e.transpose();
+        p_fz += w * s * e.transpose();
+    }
+    let nu = &measured - &z_hat;
+    let keep = gate(pairs, &nu, &p_zz.diagonal(), gate_sigmas);
+    let rows: Vec<usize> = (0..pairs.len()).filter(|&p| keep[p]).collect();
+    let p_zz = crate::filters::kalman::block(&p_zz, &rows, &rows);
+    let p_fz = crate::filters::kalman::columns(&p_fz, &rows);
+    let nu = DVector::from_iterator(rows.len(), rows.iter().map(|&p| nu[p]));
+    let (f_new, pa_new) = if rows.is_empty() {
+        (f, pa)
+    } else {
+        let chol = p_zz.cholesky().ok_or(Error::NotPositiveDefinite {
+            what: "fusion P_zz",
+        })?;
+        let gain = chol.solve(&p_fz.transpose()).transpose();
+        let pa_new = &pa - &gain * p_fz.transpose();
+        (&f + &gain * nu, 0.5 * (&pa_new + pa_new.transpose()))
+    };
+    let fused = Fused {
+        means: (0..k)
+            .map(|l| Vector2::new(f_new[2 * l], f_new[2 * l + 1]))
+            .collect(),
+        covs: (0..k)
+            .map(|l| pa_new.fixed_view::<2, 2>(2 * l, 2 * l).into_owned())
+            .collect(),
+        pairs_used: rows.len(),
+        pairs_gated: pairs.len() - rows.len(),
+    };
+    Ok((fused, pa_new))
+}
+
+/// Sparse fusion: the same update as [`fuse_dense`], in O(M + K·(4K)²) for M pairs
+/// instead of O(M³), returning the fused means and marginal covariances.
+pub fn fuse(
+    params: &UnscentedParameters,
+    means: &[Vector2<f64>],
+    covs: &[Matrix2<f64>],
+    pairs: &[PairMeasurement],
+    gate_sigmas: Option<f64>,
+) -> Result<Fused> {
+    check(means, covs, pairs)?;
+    let k = means.len();
+    let n = 2 * k;
+    let spread = n as f64 + params.lambda(n);
+    let w = 0.5 / spread;
+    let low_rank = params.beta - params.alpha.powi(2);
+    if low_rank < 0.0 {
+        return Err(Error::InvalidParameter {
+            name: "fusion beta",
+            value: params.beta,
+            reason: "the sparse fusion needs beta >= alpha²",
+        });
+    }
+    let mut touching: Vec<Vec<usize>> = vec![Vec::new(); k];
+    for (p, pr) in pairs.iter().enumerate() {
+        touching[pr.a].push(p);
+        touching[pr.b].push(p);
+    }
+    let z0: Vec<f64> = pairs
+        .iter()
+        .map(|p| (means[p.a] - means[p.b]).norm())
+        .collect();
+    // Sigma point 4l + 2c + {0: +, 1: -} moves landmark l by ±column c of √(spread P_l).
+    let mut shifts: Vec<Vector2<f64>> = Vec::with_capacity(4 * k);
+    let mut deltas: Vec<Vec<(usize, f64)>> = Vec::with_capacity(4 * k);
+    for l in 0..k {
+        let root = (covs[l] * spread)
+            .cholesky()
+            .ok_or(Error::NotPositiveDefinite {
+                what: "fusion landmark covariance",
+            })?
+            .unpack();
+        for c in 0..2 {
+            for sign in [1.0, -1.0] {
+                let s = sign * root.column(c).into_owned();
+                let moved = means[l] + s;
+                deltas.push(
+                    touching[l]
+                        .iter()
+                        .map(|&p| {
+                            let other = if pairs[p].a == l {
+                                pairs[p].b
+                            } else {
+                                pairs[p].a
+                            };
+                            (p, (moved - means[other]).norm() - z0[p])
+                        })
+                        .collect(),
+                );
+                shifts.push(s);
+            }
+        }
+    }
+    let mut m = vec![0.0; pairs.len()];
+    for d in &deltas {
+        for &(p, v) in d {
+            m[p] += w * v;
+        }
+    }
+    let nu_all: Vec<f64> = pairs
+        .iter()
+        .zip(&z0)
+        .zip(&m)
+        .map(|((p, z), mp)| p.distance - (z + mp))
+        .collect();
+    let mut var = DVector::from_iterator(
+        pairs.len(),
+        pairs
+            .iter()
+            .zip(&m)
+            .map(|(p, mp)| p.var + low_rank * mp * mp),
+    );
+    for d in &deltas {
+        for &(p, v) in d {
+            var[p] += w * v * v;
+        }
+    }
+    let keep = gate(pairs, &DVector::from_vec(nu_all.clone()), &var, gate_sigmas);
+    let used = keep.iter().filter(|&&x| x).count();
+    if used == 0 {
+        return Ok(Fused {
+            means: means.to_vec(),
+            covs: covs.to_vec(),
+            pairs_used: 0,
+            pairs_gated: pairs.len(),
+        });
+    }
+
+    // P_zz = D + V Vᵀ, V's columns √W δᵢ (i < 4K) and √(β - α²) m (column 4K), over kept pairs.
+    let cols = 4 * k + 1;
+    let (sw, sl) = (w.sqrt(), low_rank.sqrt());
+    let mut v_of_pair: Vec<Vec<(usize, f64)>> = vec![Vec::new(); pairs.len()];
+    for (i, d) in deltas.iter().enumerate() {
+        for &(p, val) in d {
+            if keep[p] {
+                v_of_pair[p].push((i, sw * val));
+            }
+        }
+    }
+    for (p, vp) in v_of_pair.iter_mut().enumerate() {
+        if keep[p] {
+            vp.push((4 * k, sl * m[p]));
+        }
+    }
+    let d_inv: Vec<f64> = pairs.iter().map(|p| 1.0 / p.var).collect();
+    let mut core = DMatrix::<f64>::identity(cols, cols);
+    for (p, vp) in v_of_pair.iter().enumerate() {
+        for &(i, vi) in vp {
+            for &(j, vj) in vp {
+                core[(i, j)] += vi * vj * d_inv[p];
+            }
+        }
+    }
+    let core = core.cholesky().ok_or(Error::NotPositiveDefinite {
+        what: "fusion Woodbury core",
+    })?;
+    // P_zz⁻¹ x = D⁻¹x - D⁻¹ V C⁻¹ Vᵀ D⁻¹ x, for x given on the kept pairs.
+    let solve = |x: &[f64]| -> Vec<f64> {
+        let mut t = DVector::zeros(cols);
+        for (p, vp) in v_of_pair.iter().enumerate() {
+            if keep[p] && x[p] != 0.0 {
+                for &(i, vi) in vp {
+                    t[i] += vi * x[p] * d_inv[p];
+                }
+            }
+        }
+        let u = core.solve(&t);
+        (0..pairs.len())
+            .map(|p| {
+                if !keep[p] {
+                    return 0.0;
+                }
+                let vu: f64 = v_of_pair[p].iter().map(|&(i, vi)| vi * u[i]).sum();
+                d_inv[p] * (x[p] - vu)
+            })
+            .collect()
+    };
+    let nu: Vec<f64> = (0..pairs.len())
+        .map(|p| if keep[p] { nu_all[p] } else { 0.0 })
+        .collect();
+    let y = solve(&nu);
+    // Rows of P_Fz for landmark l: Σ_c W s_{l,c} (δ_{l,c,+} - δ_{l,c,-})ᵀ, over its pairs.
+    let mut fused_means = Vec::with_capacity(k);
+    let mut fused_covs = Vec::with_capacity(k);
+    for l in 0..k {
+        let mut b = [vec![0.0; pairs.len()], vec![0.0; pairs.len()]];
+        for c in 0..2 {
+            let (plus, minus) = (4 * l + 2 * c, 4 * l + 2 * c + 1);
+            let s = shifts[plus];
+            for (&(p, vp), &(_, vm)) in deltas[plus].iter().zip(&deltas[minus]) {
+                if keep[p] {
+                    b[0][p] += w * s[0] * (vp - vm);
+                    b[1][p] += w * s[1] * (vp - vm);
+                }
+            }
+        }
+        let dot = |a: &[f64], c: &[f64]| touching[l].iter().map(|&p| a[p] * c[p]).sum::<f64>();
+        fused_means.push(means[l] + Vector2::new(dot(&b[0], &y), dot(&b[1], &y)));
+        let (y0, y1) = (solve(&b[0]), solve(&b[1]));
+        // B P_zz⁻¹ Bᵀ: B's rows are zero off the landmark's pairs.
+        let reduction = Matrix2::new(
+            dot(&b[0], &y0),
+            dot(&b[0], &y1),
+            dot(&b[1], &y0),
+            dot(&b[1], &y1),
+        );
+        let c = covs[l] - reduction;
+        fused_covs.push(0.5 * (c + c.transpose()));
+    }
+    Ok(Fused {
+        means: fused_means,
+        covs: fused_covs,
+        pairs_used: used,
+        pairs_gated: pairs.len() - used,
+    })
+}

@@ -1,0 +1,512 @@
+//! The Relative-Absolute Map Filter (Chung & Huang, §III-IV, Fig. 2; RAMF.md §1-6):
+//! RAMF = AMF (a UGPF for the pose with ONE absolute map, `ugpf` + `amf`) + RMF (a Kalman
+//! filter per landmark-pair distance, `rmf`) + their fusion by a UKF (`fusion`).
+//!
+//! One step: the UGPF predicts the pose; the scan is associated against the map (fused
+//! with the relative map for the landmarks in view every `fusion_every` steps, and as a
+//! whole when a loop closes); the UGPF corrects the pose with the associated readings; the
+//! absolute map is updated from the corrected pose belief; every pair of readings of the
+//! scan updates the relative map. The output map is the whole-map fusion.
+//!
+//! Two profiles: [`RamfOptions::paper`] is the method as printed, each open point at its
+//! most literal reading; [`RamfOptions::repaired`] keeps the architecture and fixes the
+//! faults RAMF.md §9 measured (weight collapse, an overconfident map).
+
+use super::amf::{AbsoluteMap, MapUpdate};
+use super::fusion::{self, PairMeasurement, Rigidity};
+use super::rmf::RelativeMap;
+use super::ugpf::{Prediction, Sighting, Ugpf, UgpfOptions};
+use super::{Estimate, Estimator, EstimatorOptions, LandmarkEstimate, Setup, UpdateReport};
+use crate::association::{self, Candidate, Decision};
+use crate::error::Result;
+use crate::geometry::Pose2;
+use crate::models::{Control, Observation, RangeBearing};
+use crate::unscented::UnscentedParameters;
+use nalgebra::{Matrix2, Matrix3, Vector2};
+use std::collections::{BTreeMap, HashMap};
+
+/// Which scans feed which map.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ScanSplit {
+    /// Every scan feeds both maps (RAMF.md §4: the correlation this creates measured
+    /// harmless, relative-map NEES ≈ 1).
+    Shared,
+    /// Even steps feed the absolute map, odd steps the relative map (the paper's
+    /// suggestion against correlation; halves each map's information).
+    Alternate,
+}
+
+/// When the relative map is fused into the absolute one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FusionSchedule {
+    /// The landmarks in view every `fusion_every` steps (for association), the whole map
+    /// when a loop closes and at the end.
+    Loop,
+    /// The whole map every `fusion_every` steps and at the end.
+    Periodic,
+    /// Once, at the end.
+    End,
+    /// Never: the output map is the absolute map.
+    Never,
+}
+
+/// What the absolute map does with a fusion's result.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Feedback {
+    /// Keep its own estimates (the paper): the fused map is the output and the
+    /// association map.
+    Retain,
+    /// Take the fused estimates in place of its own.
+    Replace,
+}
+
+/// RAMF's settings beyond [`EstimatorOptions`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RamfOptions {
+    pub prediction: Prediction,
+    /// Redraw the particles from N(x̂, P) when N_eff falls below this fraction of N.
+    pub redraw_below: Option<f64>,
+    /// Eigenvalue floor of the pose covariance [m², rad²].
+    pub covariance_floor: f64,
+    /// UKF scaling of the importance density and the map updates (≤ 5 states).
+    pub unscented: UnscentedParameters,
+    pub map_update: MapUpdate,
+    pub scan_split: ScanSplit,
+    pub fusion: FusionSchedule,
+    /// Steps between partial (or periodic) fusions.
+    pub fusion_every: u64,
+    /// A landmark unseen for this many steps and seen again closes a loop.
+    pub loop_gap: u64,
+    pub feedback: Feedback,
+    /// UKF scaling of the fusion (n = 2K states: α small keeps the points near the mean).
+    pub fusion_unscented: UnscentedParameters,
+    /// Leave out pairs whose innovation exceeds this many σ; None keeps every pair.
+    pub fusion_gate_sigmas: Option<f64>,
+}
+
+impl RamfOptions {
+    fn common(known_correspondences: bool) -> Self {
+        Self {
+            prediction: Prediction::Retained,
+            redraw_below: None,
+            covariance_floor: 1e-9,
+            unscented: UnscentedParameters {
+                alpha: 1.0,
+                beta: 2.0,
+                kappa: 0.0,
+            },
+            map_update: MapUpdate::Independent,
+            scan_split: ScanSplit::Shared,
+            fusion: FusionSchedule::Loop,
+            fusion_every: 5,
+            loop_gap: 20,
+            feedback: Feedback::Retain,
+            fusion_unscented: UnscentedParameters {
+                alpha: 1e-3,
+                beta: 2.0,
+                kappa: 0.0,
+            },
+            // A 3σ gate measured harmful with known correspondences (RAMF.md §6).
+            fusion_gate_sigmas: (!known_correspondences).then_some(3.0),
+        }
+    }
+
+    /// The method as printed: retained particles with no redraw, independent landmark
+    /// updates, shared scans, fusion with the map retained.
+    pub fn paper(known_correspondences: bool) -> Self {
+        Self::common(known_correspondences)
+    }
+
+    /// The repaired default: an ESS-triggered redraw against weight collapse, and a
+    /// covariance floor on each landmark from the pose share of its best sighting.
+    pub fn repaired(known_correspondences: bool) -> Self {
+        Self {
+            redraw_below: Some(0.5),
+            map_update: MapUpdate::Floor,
+            ..Self::common(known_correspondences)
+        }
+    }
+}
+
+/// Landmark estimates (mean, covariance) by id.
+type LandmarkMap = BTreeMap<usize, (Vector2<f64>, Matrix2<f64>)>;
+
+/// RAMF: UGPF + absolute map + relative map + fusion.
+pub struct Ramf {
+    name: &'static str,
+    setup: Setup,
+    options: EstimatorOptions,
+    ramf: RamfOptions,
+    noise: Matrix2<f64>,
+    ugpf: Ugpf,
+    amf: AbsoluteMap,
+    rmf: RelativeMap,
+    landmark_of_truth: HashMap<usize, usize>,
+    step: u64,
+    /// Fusions run (partial and whole).
+    pub fusions: usize,
+    /// Pairs left out by the fusion gate, over all fusions.
+    pub pairs_gated: usize,
+    /// The last scan saw again a landmark unseen for `loop_gap` steps.
+    loop_closed: bool,
+    /// Loop closures detected.
+    pub loop_closures: usize,
+}
+
+impl Ramf {
+    /// RAMF with the given profile (`name` is what the command line calls it).
+    pub fn new(
+        name: &'static str,
+        setup: Setup,
+        options: EstimatorOptions,
+        ramf: RamfOptions,
+    ) -> Result<Self> {
+        options.validate()?;
+        let ugpf = Ugpf::new(
+            UgpfOptions {
+                particles: options.particles,
+                prediction: ramf.prediction,
+                redraw_below: ramf.redraw_below,
+                covariance_floor: ramf.covariance_floor,
+                unscented: ramf.unscented,
+            },
+            options.seed,
+            setup.initial_pose,
+        );
+        Ok(Self {
+            name,
+            noise: setup.sensor.noise_covariance(options.bearing_quantization),
+            amf: AbsoluteMap::new(setup.sensor.max_range.max(1.0)),
+            rmf: RelativeMap::default(),
+            landmark_of_truth: HashMap::new(),
+            ugpf,
+            setup,
+            options,
+            ramf,
+            step: 0,
+            fusions: 0,
+            pairs_gated: 0,
+            loop_closed: false,
+            loop_closures: 0,
+        })
+    }
+
+    /// The relative map (for tests and diagnostics).
+    pub fn relative_map(&self) -> &RelativeMap {
+        &self.rmf
+    }
+
+    /// The absolute map before fusion.
+    pub fn absolute_map(&self) -> &AbsoluteMap {
+        &self.amf
+    }
+
+    fn confirmed(&self) -> Vec<usize> {
+        let known = self.options.association.known_correspondences;
+        self.amf
+            .landmarks
+            .iter()
+            .filter(|(_, l)| l.track.confirmed(&self.options.tracks, known))
+            .map(|(id, _)| *id)
+            .collect()
+    }
+
+    /// Fuses the landmarks `ids` (sorted) with the relative map's pairs among them.
+    fn fuse(&self, ids: &[usize]) -> Result<Option<(LandmarkMap, usize)>> {
+        let index: HashMap<usize, usize> = ids.iter().enumerate().map(|(k, id)| (*id, k)).collect();
+        let pairs: Vec<PairMeasurement> = self
+            .rmf
+            .among(ids)
+            .into_iter()
+            .map(|((i, j), d)| PairMeasurement {
+                a: index[&i],
+                b: index[&j],
+                distance: d.mean,
+                var: d.var,
+            })
+            .collect();
+        if pairs.is_empty() {
+            return Ok(None);
+        }
+        let means: Vec<Vector2<f64>> = ids.iter().map(|id| self.amf.landmarks[id].mean).collect();
+        let covs: Vec<Matrix2<f64>> = ids.iter().map(|id| self.amf.landmarks[id].cov).collect();
+        let fused = fusion::fuse(
+            &self.ramf.fusion_unscented,
+            &means,
+            &covs,
+            &pairs,
+            self.ramf.fusion_gate_sigmas,
+        )?;
+        let map = ids
+            .iter()
+            .zip(fused.means.into_iter().zip(fused.covs))
+            .map(|(id, mc)| (*id, mc))
+            .collect();
+        Ok(Some((map, fused.pairs_gated)))
+    }
+
+    /// The rigidity of the whole confirmed map's pair graph.
+    pub fn rigidity(&self) -> Rigidity {
+        let ids = self.confirmed();
+        let index: HashMap<usize, usize> = ids.iter().enumerate().map(|(k, id)| (*id, k)).collect();
+        let pairs: Vec<PairMeasurement> = self
+            .rmf
+            .among(&ids)
+            .into_iter()
+            .map(|((i, j), d)| PairMeasurement {
+                a: index[&i],
+                b: index[&j],
+                distance: d.mean,
+                var: d.var,
+            })
+            .collect();
+        let means: Vec<Vector2<f64>> = ids.iter().map(|id| self.amf.landmarks[id].mean).collect();
+        fusion::rigidity(&means, &pairs)
+    }
+
+    /// Candidate landmarks for each observation, by the search radius of RAMF.md §5.
+    fn candidates(&self, scan: &[Observation], x: &Pose2, p_x: &Matrix3<f64>) -> Vec<Vec<usize>> {
+        let gate = self.options.association.new_landmark_gate();
+        scan.iter()
+            .map(|obs| {
+                let z = obs.z();
+                let (g_x, g_z) = self.setup.sensor.inverse_jacobians(x, &z);
+                let spread =
+                    (g_x * p_x * g_x.transpose() + g_z * self.noise * g_z.transpose()).trace();
+                let radius = (2.0 * gate * (spread + self.amf.max_trace)).sqrt();
+                self.amf.near(&self.setup.sensor.inverse(x, &z), radius)
+            })
+            .collect()
+    }
+
+    /// The association map for this step: the absolute map, overlaid with a fusion when
+    /// the schedule asks for one (written back under `Feedback::Replace`).
+    fn association_map(&mut self, near: &[Vec<usize>]) -> Result<LandmarkMap> {
+        let due = self.step % self.ramf.fusion_every == 0;
+        let ids: Option<Vec<usize>> = match self.ramf.fusion {
+            FusionSchedule::Loop if self.loop_closed => Some(self.confirmed()),
+            FusionSchedule::Loop if due => {
+                let mut ids: Vec<usize> = near.iter().flatten().copied().collect();
+                ids.sort_unstable();
+                ids.dedup();
+                Some(ids)
+            }
+            FusionSchedule::Periodic if due => Some(self.confirmed()),
+            _ => None,
+        };
+        self.loop_closed = false;
+        let mut overlay = BTreeMap::new();
+        if let Some(ids) = ids.filter(|ids| ids.len() >= 2) {
+            if let Some((fused, gated)) = self.fuse(&ids)? {
+                self.fusions += 1;
+                self.pairs_gated += gated;
+                if self.ramf.feedback == Feedback::Replace {
+                    for (id, (m, c)) in &fused {
+                        self.amf.set(*id, *m, *c);
+                    }
+                }
+                overlay = fused;
+            }
+        }
+        Ok(overlay)
+    }
+
+    fn estimate_of(&self, overlay: &LandmarkMap, id: usize) -> (Vector2<f64>, Matrix2<f64>) {
+        overlay.get(&id).copied().unwrap_or_else(|| {
+            let l = &self.amf.landmarks[&id];
+            (l.mean, l.cov)
+        })
+    }
+}
+
+impl Estimator for Ramf {
+    fn name(&self) -> &'static str {
+        self.name
+    }
+
+    fn predict(&mut self, control: &Control) -> Result<()> {
+        self.ugpf.predict(&self.setup.motion, control)
+    }
+
+    fn update(&mut self, scan: &[Observation]) -> Result<UpdateReport> {
+        self.step += 1;
+        let sensor = self.setup.sensor;
+        let known = self.options.association.known_correspondences;
+        let (x_prior, p_prior) = self.ugpf.belief();
+        let near = if known {
+            vec![Vec::new(); scan.len()]
+        } else {
+            self.candidates(scan, &x_prior, &p_prior)
+        };
+        let overlay = self.association_map(&near)?;
+        let decisions = if known {
+            let ids: Vec<Option<usize>> = scan.iter().map(|z| z.landmark).collect();
+            association::known(&ids, |t| self.landmark_of_truth.get(&t).copied())
+        } else {
+            let candidates: Vec<Vec<Candidate>> = scan
+                .iter()
+                .zip(&near)
+                .map(|(obs, ids)| {
+                    ids.iter()
+                        .filter_map(|&id| {
+                            let (f, p_f) = self.estimate_of(&overlay, id);
+                            let (h_x, h_f) = sensor.jacobians(&x_prior, &f);
+                            let s = h_x * p_prior * h_x.transpose()
+                                + h_f * p_f * h_f.transpose()
+                                + self.noise;
+                            let nu =
+                                RangeBearing::residual(&obs.z(), &sensor.predict(&x_prior, &f));
+                            Candidate::new(id, &nu, &s)
+                        })
+                        .collect()
+                })
+                .collect();
+            association::maximum_likelihood(&self.options.association, &candidates)
+        };
+
+        let (feeds_absolute, feeds_relative) = match self.ramf.scan_split {
+            ScanSplit::Shared => (true, true),
+            ScanSplit::Alternate => (self.step % 2 == 0, self.step % 2 == 1),
+        };
+        let mut associations = vec![None; scan.len()];
+        if feeds_absolute {
+            let sightings: Vec<Sighting> = scan
+                .iter()
+                .zip(&decisions)
+                .filter_map(|(obs, d)| match d {
+                    Decision::Landmark(id) => {
+                        let l = &self.amf.landmarks[id];
+                        Some(Sighting {
+                            z: obs.z(),
+                            landmark: l.mean,
+                            landmark_cov: l.cov,
+                        })
+                    }
+                    _ => None,
+                })
+                .collect();
+            self.ugpf.update(&sensor, &self.noise, &sightings)?;
+            let (x, p_x) = self.ugpf.belief();
+            for (m, (obs, d)) in scan.iter().zip(&decisions).enumerate() {
+                let z = obs.z();
+                associations[m] = match d {
+                    Decision::Landmark(id) => {
+                        if self.amf.landmarks[id].last_seen + self.ramf.loop_gap < self.step
+                            && !self.loop_closed
+                        {
+                            self.loop_closed = true;
+                            self.loop_closures += 1;
+                        }
+                        self.amf.update(
+                            &self.ramf.unscented,
+                            self.ramf.map_update,
+                            &sensor,
+                            &x,
+                            &p_x,
+                            *id,
+                            &z,
+                            &self.noise,
+                            self.step,
+                        )?;
+                        Some(*id)
+                    }
+                    Decision::New => {
+                        let id = self.amf.initialize(
+                            &self.ramf.unscented,
+                            &sensor,
+                            &x,
+                            &p_x,
+                            &z,
+                            &self.noise,
+                            self.step,
+                        )?;
+                        if let (true, Some(t)) = (known, obs.landmark) {
+                            self.landmark_of_truth.insert(t, id);
+                        }
+                        Some(id)
+                    }
+                    Decision::Discard => None,
+                };
+            }
+        } else {
+            for (m, d) in decisions.iter().enumerate() {
+                if let Decision::Landmark(id) = d {
+                    associations[m] = Some(*id);
+                }
+            }
+        }
+        if feeds_relative {
+            let readings: Vec<(usize, Vector2<f64>)> = scan
+                .iter()
+                .zip(&associations)
+                .filter_map(|(obs, a)| a.map(|id| (id, obs.z())))
+                .collect();
+            self.rmf.observe(&readings, &self.noise);
+        }
+        // Tentative landmarks in view that were not seen.
+        if !known {
+            let (x, _) = self.ugpf.belief();
+            let seen: Vec<usize> = associations.iter().flatten().copied().collect();
+            let missing: Vec<usize> = self
+                .amf
+                .near(&x.position(), sensor.max_range)
+                .into_iter()
+                .filter(|id| !seen.contains(id))
+                .collect();
+            for id in missing {
+                let policy = self.options.tracks;
+                let l = self
+                    .amf
+                    .landmarks
+                    .get_mut(&id)
+                    .expect("indexed landmark exists");
+                if sensor.in_view(&sensor.predict(&x, &l.mean)) && l.track.missed(&policy, false) {
+                    self.amf.remove(id);
+                    self.rmf.remove(id);
+                }
+            }
+        }
+        Ok(UpdateReport { associations })
+    }
+
+    fn pose(&self) -> (Pose2, Matrix3<f64>) {
+        self.ugpf.belief()
+    }
+
+    fn estimate(&self) -> Estimate {
+        let (pose, pose_cov) = self.ugpf.belief();
+        let ids = self.confirmed();
+        let fused = if self.ramf.fusion == FusionSchedule::Never || ids.len() < 2 {
+            None
+        } else {
+            // A fusion that fails numerically leaves the absolute map as the output.
+            self.fuse(&ids).ok().flatten().map(|(m, _)| m)
+        };
+        let overlay = fused.unwrap_or_default();
+        Estimate {
+            pose,
+            pose_cov,
+            landmarks: ids
+                .iter()
+                .map(|&id| {
+                    let (mean, cov) = self.estimate_of(&overlay, id);
+                    LandmarkEstimate { id, mean, cov }
+                })
+                .collect(),
+        }
+    }
+
+    fn diagnostics(&self) -> Vec<(&'static str, f64)> {
+        let rigidity = self.rigidity();
+        vec![
+            ("fusions", self.fusions as f64),
+            ("loop_closures", self.loop_closures as f64),
+            ("fusion_pairs_gated", self.pairs_gated as f64),
+            ("relative_pairs", self.rmf.pairs.len() as f64),
+            ("rigidity_rank", rigidity.rank as f64),
+            ("rigidity_needed", rigidity.needed as f64),
+            ("pose_floor_events", self.ugpf.floor_events as f64),
+            ("particle_redraws", self.ugpf.redraws as f64),
+        ]
+    }
+}

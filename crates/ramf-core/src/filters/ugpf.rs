@@ -1,0 +1,277 @@
+//! The Unscented Gaussian Particle Filter of RAMF's pose (Chung & Huang Table I, eqs. 2-7;
+//! Kotecha & Djurić 2003; RAMF.md §2).
+//!
+//! The pose belief is a Gaussian N(x̂, P) carried by N weighted particles.
+//! 1. Prediction: x⁽ⁱ⁾ ~ p(x_k | x⁽ⁱ⁾_{k-1}, u_k) from the retained weighted particles
+//!    (or, Kotecha's original, from a fresh draw of N(x̂, P)); x̂⁻ = Σ w x,
+//!    P⁻ = Σ w (x - x̂⁻)(x - x̂⁻)ᵀ. A set whose effective size fell below a threshold is
+//!    redrawn from N(x̂, P) first: a collapsed set would give P⁻ ≈ 0.
+//! 2. Importance density: a UKF update of N(x̂⁻, P⁻) with the scan, each observation's
+//!    noise widened by the landmark's uncertainty, R + H_f P_f H_fᵀ: N(μ_π, Σ_π).
+//! 3. x⁽ⁱ⁾ ~ N(μ_π, Σ_π), w⁽ⁱ⁾ ∝ p(z | x⁽ⁱ⁾) N(x⁽ⁱ⁾; x̂⁻, P⁻) / N(x⁽ⁱ⁾; μ_π, Σ_π) with
+//!    p(z | x) = Π N(z_m; h(x, f_m), H_f P_m H_fᵀ + R), in the log domain.
+//! 4. x̂⁺ = Σ w x, P⁺ = Σ w (x - x̂⁺)(x - x̂⁺)ᵀ. No observation: posterior = prior.
+//!
+//! P₀ = 0 (the start is known) and 2-dof step noise make covariances singular; every
+//! covariance gets an eigenvalue floor, and the times it acts are counted.
+
+use crate::error::Result;
+use crate::gaussian::Gaussian;
+use crate::geometry::{wrap_angle, Pose2};
+use crate::models::{Control, MotionModel, RangeBearing};
+use crate::random::particle_generator;
+use crate::unscented::{unscented_transform, Angles, SigmaPoints, UnscentedParameters};
+use nalgebra::{DMatrix, DVector, Matrix2, Matrix3, SymmetricEigen, Vector2, Vector3};
+use rand::Rng;
+use rand_distr::StandardNormal;
+
+/// Where the prediction's particles come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Prediction {
+    /// Propagate the retained weighted particles (RAMF.md §2 default).
+    Retained,
+    /// Redraw them from N(x̂, P) first, every step (Kotecha & Djurić's GPF).
+    Redraw,
+}
+
+/// The UGPF's settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UgpfOptions {
+    pub particles: usize,
+    pub prediction: Prediction,
+    /// Redraw from N(x̂, P) when N_eff < this fraction of N; None never does.
+    pub redraw_below: Option<f64>,
+    /// Smallest eigenvalue any pose covariance may have [m², rad²].
+    pub covariance_floor: f64,
+    /// Scaling of the importance density's UKF (3 states).
+    pub unscented: UnscentedParameters,
+}
+
+/// An observation as the UGPF uses it: z and the landmark N(f, P_f) it was associated with.
+#[derive(Debug, Clone, Copy)]
+pub struct Sighting {
+    pub z: Vector2<f64>,
+    pub landmark: Vector2<f64>,
+    pub landmark_cov: Matrix2<f64>,
+}
+
+/// The UGPF's state.
+#[derive(Debug, Clone)]
+pub struct Ugpf {
+    options: UgpfOptions,
+    seed: u64,
+    step: u64,
+    particles: Vec<Pose2>,
+    log_weights: Vec<f64>,
+    mean: Pose2,
+    cov: Matrix3<f64>,
+    /// Times the eigenvalue floor raised a covariance.
+    pub floor_events: usize,
+    /// Times the particles were redrawn because their effective size was low.
+    pub redraws: usize,
+}
+
+/// Raises every eigenvalue of a symmetric P to at least `floor`; true if it had to.
+pub fn floor_eigenvalues(p: &Matrix3<f64>, floor: f64) -> (Matrix3<f64>, bool) {
+    let eig = SymmetricEigen::new(0.5 * (p + p.transpose()));
+    if eig.eigenvalues.iter().all(|&l| l >= floor) {
+        return (0.5 * (p + p.transpose()), false);
+    }
+    let l = eig.eigenvalues.map(|l| l.max(floor));
+    (
+        eig.eigenvectors * Matrix3::from_diagonal(&l) * eig.eigenvectors.transpose(),
+        true,
+    )
+}
+
+/// Weighted mean (circular in θ) and covariance of poses; weights sum to one.
+pub fn weighted_moments(poses: &[Pose2], weights: &[f64]) -> (Pose2, Matrix3<f64>) {
+    let reference = poses[0];
+    let mut d = Vector3::zeros();
+    for (p, w) in poses.iter().zip(weights) {
+        d += *w * p.residual(&reference);
+    }
+    let mean = Pose2::new(
+        reference.x + d[0],
+        reference.y + d[1],
+        reference.theta + d[2],
+    );
+    let mut cov = Matrix3::zeros();
+    for (p, w) in poses.iter().zip(weights) {
+        let e = p.residual(&mean);
+        cov += *w * e * e.transpose();
+    }
+    (mean, cov)
+}
+
+/// Normalized weights from log-weights, and the effective sample size 1 / Σ w².
+pub fn normalize(log_weights: &[f64]) -> (Vec<f64>, f64) {
+    let max = log_weights
+        .iter()
+        .copied()
+        .fold(f64::NEG_INFINITY, f64::max);
+    let n = log_weights.len();
+    if !max.is_finite() {
+        return (vec![1.0 / n as f64; n], n as f64);
+    }
+    let w: Vec<f64> = log_weights.iter().map(|l| (l - max).exp()).collect();
+    let total: f64 = w.iter().sum();
+    let w: Vec<f64> = w.into_iter().map(|x| x / total).collect();
+    let ess = 1.0 / w.iter().map(|x| x * x).sum::<f64>();
+    (w, ess)
+}
+
+impl Ugpf {
+    /// All particles at the known start x₀, P₀ = 0 (floored).
+    pub fn new(options: UgpfOptions, seed: u64, x0: Pose2) -> Self {
+        let n = options.particles;
+        Self {
+            seed,
+            step: 0,
+            particles: vec![x0; n],
+            log_weights: vec![0.0; n],
+            mean: x0,
+            cov: Matrix3::identity() * options.covariance_floor,
+            options,
+            floor_events: 0,
+            redraws: 0,
+        }
+    }
+
+    /// The pose belief N(x̂, P).
+    pub fn belief(&self) -> (Pose2, Matrix3<f64>) {
+        (self.mean, self.cov)
+    }
+
+    /// Replaces the belief (and redraws the particles from it): the `replace` feedback.
+    pub fn set_belief(&mut self, mean: Pose2, cov: Matrix3<f64>) -> Result<()> {
+        self.mean = mean;
+        self.cov = self.floored(cov);
+        self.redraw_from_belief(7)
+    }
+
+    fn floored(&mut self, p: Matrix3<f64>) -> Matrix3<f64> {
+        let (p, raised) = floor_eigenvalues(&p, self.options.covariance_floor);
+        self.floor_events += raised as usize;
+        p
+    }
+
+    fn draw(&self, mean: &Pose2, cov: &Matrix3<f64>, phase: u64) -> Result<Vec<Pose2>> {
+        let g = Gaussian::new(Vector3::zeros(), *cov)?;
+        Ok((0..self.particles.len())
+            .map(|i| {
+                let mut rng = particle_generator(self.seed, self.step, phase, i);
+                let d = g.sample(&mut rng);
+                Pose2::new(mean.x + d[0], mean.y + d[1], mean.theta + d[2])
+            })
+            .collect())
+    }
+
+    fn redraw_from_belief(&mut self, phase: u64) -> Result<()> {
+        self.particles = self.draw(&self.mean, &self.cov, phase)?;
+        self.log_weights.iter_mut().for_each(|w| *w = 0.0);
+        Ok(())
+    }
+
+    /// Step 1: prediction with the measured control.
+    pub fn predict(&mut self, motion: &MotionModel, control: &Control) -> Result<()> {
+        self.step += 1;
+        let (_, ess) = normalize(&self.log_weights);
+        let collapsed = self
+            .options
+            .redraw_below
+            .is_some_and(|f| ess < f * self.particles.len() as f64);
+        if self.options.prediction == Prediction::Redraw || collapsed {
+            self.redraws += (collapsed && self.options.prediction == Prediction::Retained) as usize;
+            self.redraw_from_belief(0)?;
+        }
+        let sigmas = motion.control_sigmas();
+        for (i, p) in self.particles.iter_mut().enumerate() {
+            let mut rng = particle_generator(self.seed, self.step, 1, i);
+            let noise = sigmas.map(|s| s * rng.sample::<f64, _>(StandardNormal));
+            *p = motion.apply(p, &(control + noise));
+        }
+        let (w, _) = normalize(&self.log_weights);
+        let (mean, cov) = weighted_moments(&self.particles, &w);
+        self.mean = mean;
+        self.cov = self.floored(cov);
+        Ok(())
+    }
+
+    /// Steps 2-4: the measurement update with the scan's associated sightings.
+    pub fn update(
+        &mut self,
+        sensor: &RangeBearing,
+        noise: &Matrix2<f64>,
+        sightings: &[Sighting],
+    ) -> Result<()> {
+        if sightings.is_empty() {
+            return Ok(());
+        }
+        let (prior_mean, prior_cov) = (self.mean, self.cov);
+        // Importance density: sequential UKF updates of the pose Gaussian.
+        let (mut mu, mut sigma) = (prior_mean, prior_cov);
+        for s in sightings {
+            let (_, h_f) = sensor.jacobians(&mu, &s.landmark);
+            let r = noise + h_f * s.landmark_cov * h_f.transpose();
+            (mu, sigma) = self.ukf_update(sensor, &mu, &sigma, s, &r)?;
+            sigma = self.floored(sigma);
+        }
+        let particles = self.draw(&mu, &sigma, 2)?;
+        let prior = Gaussian::new(Vector3::zeros(), prior_cov)?;
+        let proposal = Gaussian::new(Vector3::zeros(), sigma)?;
+        self.log_weights = particles
+            .iter()
+            .map(|x| {
+                let mut lw = prior.log_pdf_of_residual(&x.residual(&prior_mean))
+                    - proposal.log_pdf_of_residual(&x.residual(&mu));
+                for s in sightings {
+                    let (_, h_f) = sensor.jacobians(x, &s.landmark);
+                    let cov = noise + h_f * s.landmark_cov * h_f.transpose();
+                    let nu = RangeBearing::residual(&s.z, &sensor.predict(x, &s.landmark));
+                    lw += crate::association::Candidate::new(0, &nu, &cov)
+                        .map_or(f64::NEG_INFINITY, |c| c.log_likelihood);
+                }
+                lw
+            })
+            .collect();
+        self.particles = particles;
+        let (w, _) = normalize(&self.log_weights);
+        let (mean, cov) = weighted_moments(&self.particles, &w);
+        self.mean = mean;
+        self.cov = self.floored(cov);
+        Ok(())
+    }
+
+    /// One UKF measurement update of N(μ, Σ) with a sighting, noise `r`.
+    fn ukf_update(
+        &self,
+        sensor: &RangeBearing,
+        mu: &Pose2,
+        sigma: &Matrix3<f64>,
+        s: &Sighting,
+        r: &Matrix2<f64>,
+    ) -> Result<(Pose2, Matrix3<f64>)> {
+        let mean = DVector::from_column_slice(mu.to_vector().as_slice());
+        let cov = DMatrix::from_column_slice(3, 3, sigma.as_slice());
+        let points = SigmaPoints::new(&self.options.unscented, &mean, &cov)?;
+        let h = |x: &DVector<f64>| {
+            let z = sensor.predict(&Pose2::new(x[0], x[1], x[2]), &s.landmark);
+            DVector::from_column_slice(z.as_slice())
+        };
+        let t = unscented_transform(&points, h, &Angles(&[2]), &Angles(&[1]));
+        let s_zz = Matrix2::from_iterator(t.cov.iter().copied()) + r;
+        let p_xz = nalgebra::Matrix3x2::from_iterator(t.cross_cov.iter().copied());
+        let s_inv = s_zz
+            .try_inverse()
+            .ok_or(crate::Error::NotPositiveDefinite {
+                what: "UGPF innovation covariance",
+            })?;
+        let k = p_xz * s_inv;
+        let nu = RangeBearing::residual(&s.z, &Vector2::new(t.mean[0], t.mean[1]));
+        let dx = k * nu;
+        let next = Pose2::new(mu.x + dx[0], mu.y + dx[1], wrap_angle(mu.theta + dx[2]));
+        let c = sigma - k * s_zz * k.transpose();
+        Ok((next, 0.5 * (c + c.transpose())))
+    }
+}
