@@ -52,6 +52,7 @@ def run(
     resample_threshold: float = 0.5,
     unscented: tuple[float, float, float] = (1.0, 2.0, 0.0),
     bearing_quantization: bool = True,
+    ramf_options: dict[str, object] | None = None,
 ) -> RunResult:
     """Runs one estimator over a whole scenario (the loop runs in Rust).
 
@@ -79,6 +80,14 @@ def run(
         unscented: (α, β, κ) of UKF-SLAM's unscented transforms, each over at most six
             states; (1, 2, 0) puts the sigma points at ±√n σ.
         bearing_quantization: add the beam quantization variance res²/12 to σ_b².
+        ramf_options: overrides of RAMF's settings (``ramf`` and ``ramf-paper`` only),
+            on top of the profile's: ``prediction`` ("retained" | "redraw"),
+            ``redraw_below`` (N_eff fraction or None), ``covariance_floor``, ``unscented``
+            (α, β, κ of the UGPF and map updates), ``map_update`` ("independent" |
+            "floor"), ``scan_split`` ("shared" | "alternate"), ``fusion`` ("loop" |
+            "periodic" | "end" | "never"), ``fusion_every``, ``loop_gap``, ``feedback``
+            ("retain" | "replace"), ``fusion_unscented``, ``fusion_gate_sigmas`` (or None).
+            docs/ramf.md gives each default and the measurements behind it.
     """
     if estimator not in _core.estimators():
         raise InputError(f"unknown estimator '{estimator}' (known: {', '.join(estimators())})")
@@ -95,6 +104,7 @@ def run(
         resample_threshold=resample_threshold,
         unscented=unscented,
         bearing_quantization=bearing_quantization,
+        ramf_options=ramf_options,
     )
 
 

@@ -157,6 +157,7 @@ def run(
     resample_threshold: float = 0.5,
     unscented: tuple[float, float, float] = (1.0, 2.0, 0.0),
     bearing_quantization: bool = True,
+    ramf_options: dict[str, object] | None = None,
 ) -> RunResult: ...
 def estimators() -> list[str]: ...
 
@@ -178,6 +179,7 @@ class Filter:
         resample_threshold: float = 0.5,
         unscented: tuple[float, float, float] = (1.0, 2.0, 0.0),
         bearing_quantization: bool = True,
+        ramf_options: dict[str, object] | None = None,
     ) -> None: ...
     @property
     def name(self) -> str: ...

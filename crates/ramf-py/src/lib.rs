@@ -9,6 +9,9 @@ use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use ramf_core::association::AssociationOptions;
+use ramf_core::filters::amf::MapUpdate;
+use ramf_core::filters::ramf::{Feedback, FusionSchedule, RamfOptions, ScanSplit};
+use ramf_core::filters::ugpf::Prediction;
 use ramf_core::filters::{self, Estimator, EstimatorOptions, RunResult, Setup};
 use ramf_core::map::TrackPolicy;
 use ramf_core::models::{
@@ -638,6 +641,8 @@ fn options(
     resample_threshold: f64,
     unscented: (f64, f64, f64),
     bearing_quantization: bool,
+    name: &str,
+    ramf_options: Option<&Bound<'_, PyDict>>,
 ) -> PyResult<EstimatorOptions> {
     let options = EstimatorOptions {
         seed,
@@ -658,14 +663,89 @@ fn options(
             kappa: unscented.2,
         },
         bearing_quantization,
+        ramf: None,
     };
     options.validate().py()?;
+    if let Some(d) = ramf_options {
+        if !name.starts_with("ramf") {
+            return Err(input_error(format!(
+                "ramf_options: only for ramf and ramf-paper, not {name}"
+            )));
+        }
+        let base = if name == "ramf-paper" {
+            RamfOptions::paper(known_correspondences)
+        } else {
+            RamfOptions::repaired(known_correspondences)
+        };
+        let ramf = ramf_options_from(d, base)?;
+        ramf.validate().py()?;
+        return Ok(EstimatorOptions {
+            ramf: Some(ramf),
+            ..options
+        });
+    }
     Ok(options)
+}
+
+/// RAMF's settings from a dict of overrides (strings for the named choices).
+fn ramf_options_from(d: &Bound<'_, PyDict>, mut o: RamfOptions) -> PyResult<RamfOptions> {
+    fn choice<T: Copy>(key: &str, v: &Bound<'_, PyAny>, names: &[(&str, T)]) -> PyResult<T> {
+        let s: String = v.extract()?;
+        names
+            .iter()
+            .find(|(n, _)| *n == s)
+            .map(|(_, t)| *t)
+            .ok_or_else(|| {
+                let known: Vec<&str> = names.iter().map(|(n, _)| *n).collect();
+                input_error(format!(
+                    "ramf_options: {key}: '{s}' is not one of {}",
+                    known.join(", ")
+                ))
+            })
+    }
+    let ut = |v: &Bound<'_, PyAny>| -> PyResult<UnscentedParameters> {
+        let (alpha, beta, kappa): (f64, f64, f64) = v.extract()?;
+        Ok(UnscentedParameters { alpha, beta, kappa })
+    };
+    for (k, v) in d.iter() {
+        let key: String = k.extract()?;
+        match key.as_str() {
+            "prediction" => o.prediction = choice(&key, &v, &[("retained", Prediction::Retained), ("redraw", Prediction::Redraw)])?,
+            "redraw_below" => o.redraw_below = v.extract()?,
+            "covariance_floor" => o.covariance_floor = v.extract()?,
+            "unscented" => o.unscented = ut(&v)?,
+            "map_update" => o.map_update = choice(&key, &v, &[("independent", MapUpdate::Independent), ("floor", MapUpdate::Floor)])?,
+            "scan_split" => o.scan_split = choice(&key, &v, &[("shared", ScanSplit::Shared), ("alternate", ScanSplit::Alternate)])?,
+            "fusion" => {
+                o.fusion = choice(
+                    &key,
+                    &v,
+                    &[
+                        ("loop", FusionSchedule::Loop),
+                        ("periodic", FusionSchedule::Periodic),
+                        ("end", FusionSchedule::End),
+                        ("never", FusionSchedule::Never),
+                    ],
+                )?
+            }
+            "fusion_every" => o.fusion_every = v.extract()?,
+            "loop_gap" => o.loop_gap = v.extract()?,
+            "feedback" => o.feedback = choice(&key, &v, &[("retain", Feedback::Retain), ("replace", Feedback::Replace)])?,
+            "fusion_unscented" => o.fusion_unscented = ut(&v)?,
+            "fusion_gate_sigmas" => o.fusion_gate_sigmas = v.extract()?,
+            _ => {
+                return Err(input_error(format!(
+                    "ramf_options: unknown key '{key}' (known: prediction, redraw_below, covariance_floor, unscented, map_update, scan_split, fusion, fusion_every, loop_gap, feedback, fusion_unscented, fusion_gate_sigmas)"
+                )))
+            }
+        }
+    }
+    Ok(o)
 }
 
 /// Runs the estimator `name` over the whole scenario (the loop runs in Rust, GIL released).
 #[pyfunction]
-#[pyo3(signature = (scenario, name, *, seed=0, particles=200, known_correspondences=false, gate_probability=0.99, new_landmark_probability=0.9999, confirm_after=2, drop_after=3, resample_threshold=0.5, unscented=(1.0, 2.0, 0.0), bearing_quantization=true))]
+#[pyo3(signature = (scenario, name, *, seed=0, particles=200, known_correspondences=false, gate_probability=0.99, new_landmark_probability=0.9999, confirm_after=2, drop_after=3, resample_threshold=0.5, unscented=(1.0, 2.0, 0.0), bearing_quantization=true, ramf_options=None))]
 #[allow(clippy::too_many_arguments)]
 fn run(
     py: Python<'_>,
@@ -681,6 +761,7 @@ fn run(
     resample_threshold: f64,
     unscented: (f64, f64, f64),
     bearing_quantization: bool,
+    ramf_options: Option<&Bound<'_, PyDict>>,
 ) -> PyResult<PyRunResult> {
     let options = options(
         seed,
@@ -693,6 +774,8 @@ fn run(
         resample_threshold,
         unscented,
         bearing_quantization,
+        name,
+        ramf_options,
     )?;
     let scenario = Arc::clone(&scenario.0);
     let result = py
@@ -717,7 +800,7 @@ struct PyFilter(Box<dyn Estimator>);
 #[pymethods]
 impl PyFilter {
     #[new]
-    #[pyo3(signature = (name, motion, sensor, initial_pose, *, seed=0, particles=200, known_correspondences=false, gate_probability=0.99, new_landmark_probability=0.9999, confirm_after=2, drop_after=3, resample_threshold=0.5, unscented=(1.0, 2.0, 0.0), bearing_quantization=true))]
+    #[pyo3(signature = (name, motion, sensor, initial_pose, *, seed=0, particles=200, known_correspondences=false, gate_probability=0.99, new_landmark_probability=0.9999, confirm_after=2, drop_after=3, resample_threshold=0.5, unscented=(1.0, 2.0, 0.0), bearing_quantization=true, ramf_options=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         name: &str,
@@ -734,6 +817,7 @@ impl PyFilter {
         resample_threshold: f64,
         unscented: (f64, f64, f64),
         bearing_quantization: bool,
+        ramf_options: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
         let setup = Setup {
             motion: motion.0,
@@ -751,6 +835,8 @@ impl PyFilter {
             resample_threshold,
             unscented,
             bearing_quantization,
+            name,
+            ramf_options,
         )?;
         Ok(Self(filters::build(name, &setup, &options).py()?))
     }

@@ -94,6 +94,35 @@ pub fn rigidity(means: &[Vector2<f64>], pairs: &[PairMeasurement]) -> Rigidity {
     }
 }
 
+/// ‖e + Δ‖ - ‖e‖ = (2 e·Δ + ‖Δ‖²) / (‖e + Δ‖ + ‖e‖), without the cancellation of the
+/// plain difference: sigma-point deviations are tiny (α = 1e-3) and weighted by ~1/α².
+fn distance_change(e: &Vector2<f64>, delta: &Vector2<f64>) -> f64 {
+    let denom = (e + delta).norm() + e.norm();
+    if denom == 0.0 {
+        return 0.0;
+    }
+    (2.0 * e.dot(delta) + delta.norm_squared()) / denom
+}
+
+/// h(F + Δ) - h(F) for every pair, Δ a displacement of the stacked means.
+fn distance_changes(
+    f: &DVector<f64>,
+    delta: &DVector<f64>,
+    pairs: &[PairMeasurement],
+) -> DVector<f64> {
+    DVector::from_iterator(
+        pairs.len(),
+        pairs.iter().map(|p| {
+            let e = Vector2::new(f[2 * p.a] - f[2 * p.b], f[2 * p.a + 1] - f[2 * p.b + 1]);
+            let d = Vector2::new(
+                delta[2 * p.a] - delta[2 * p.b],
+                delta[2 * p.a + 1] - delta[2 * p.b + 1],
+            );
+            distance_change(&e, &d)
+        }),
+    )
+}
+
 fn distances(f: &DVector<f64>, pairs: &[PairMeasurement]) -> DVector<f64> {
     DVector::from_iterator(
         pairs.len(),

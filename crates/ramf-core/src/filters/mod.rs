@@ -100,6 +100,9 @@ pub struct EstimatorOptions {
     pub unscented: UnscentedParameters,
     /// Add the beam quantization variance res²/12 to σ_b² (RAMF.md §7); on by default.
     pub bearing_quantization: bool,
+    /// RAMF's own settings; None takes the profile's ([`RamfOptions::repaired`] for
+    /// `ramf`, [`RamfOptions::paper`] for `ramf-paper`).
+    pub ramf: Option<RamfOptions>,
 }
 
 impl Default for EstimatorOptions {
@@ -116,6 +119,7 @@ impl Default for EstimatorOptions {
                 kappa: 0.0,
             },
             bearing_quantization: true,
+            ramf: None,
         }
     }
 }
@@ -195,6 +199,7 @@ pub fn build(name: &str, setup: &Setup, options: &EstimatorOptions) -> Result<Bo
             } else {
                 ("ramf-paper", RamfOptions::paper(known))
             };
+            let profile = options.ramf.unwrap_or(profile);
             Box::new(Ramf::new(name, setup, options, profile)?)
         }
         _ => return Err(Error::UnknownEstimator(name.into(), ESTIMATORS.join(", "))),

@@ -117,6 +117,46 @@ impl RamfOptions {
         Self::common(known_correspondences)
     }
 
+    /// Checks the ranges of the numeric settings.
+    pub fn validate(&self) -> Result<()> {
+        use crate::error::Error;
+        if self.fusion_every == 0 {
+            return Err(Error::InvalidParameter {
+                name: "fusion_every",
+                value: 0.0,
+                reason: "must be at least 1",
+            });
+        }
+        if let Some(f) = self.redraw_below {
+            if !(f > 0.0 && f <= 1.0) {
+                return Err(Error::InvalidParameter {
+                    name: "redraw_below",
+                    value: f,
+                    reason: "must be in (0, 1]",
+                });
+            }
+        }
+        if let Some(g) = self.fusion_gate_sigmas {
+            crate::error::positive("fusion_gate_sigmas", g)?;
+        }
+        crate::error::positive("covariance_floor", self.covariance_floor)?;
+        UnscentedParameters::new(
+            self.unscented.alpha,
+            self.unscented.beta,
+            self.unscented.kappa,
+        )?;
+        let f = self.fusion_unscented;
+        UnscentedParameters::new(f.alpha, f.beta, f.kappa)?;
+        if f.beta < f.alpha * f.alpha {
+            return Err(Error::InvalidParameter {
+                name: "fusion beta",
+                value: f.beta,
+                reason: "must be >= alpha²",
+            });
+        }
+        Ok(())
+    }
+
     /// The repaired default: an ESS-triggered redraw against weight collapse, and a
     /// covariance floor on each landmark from the pose share of its best sighting.
     pub fn repaired(known_correspondences: bool) -> Self {

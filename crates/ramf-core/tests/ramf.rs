@@ -1,0 +1,431 @@
+//! RAMF's parts against independent references: the UGPF against a UKF on a near-linear
+//! problem, the relative map against the scalar Kalman filter's closed form, the fusion
+//! against its dense reference and against geometry.
+
+use nalgebra::{DMatrix, DVector, Matrix2, Vector2, Vector3};
+use ramf_core::filters::fusion::{fuse, fuse_dense, rigidity, PairMeasurement};
+use ramf_core::filters::kalman::unscented_update;
+use ramf_core::filters::rmf::{scan_distance, RelativeMap};
+use ramf_core::filters::ugpf::{Prediction, Sighting, Ugpf, UgpfOptions};
+use ramf_core::geometry::Pose2;
+use ramf_core::models::{MotionModel, PaperStep, RangeBearing};
+use ramf_core::random::{generator, Stream};
+use ramf_core::unscented::{unscented_transform, Angles, SigmaPoints, UnscentedParameters};
+use rand::Rng;
+use rand_distr::StandardNormal;
+
+const UT: UnscentedParameters = UnscentedParameters {
+    alpha: 1.0,
+    beta: 2.0,
+    kappa: 0.0,
+};
+
+/// The reference: a plain UKF on the pose alone, with the known map.
+fn ukf_step(
+    motion: &MotionModel,
+    sensor: &RangeBearing,
+    r: &Matrix2<f64>,
+    mean: &mut DVector<f64>,
+    cov: &mut DMatrix<f64>,
+    u: &Vector3<f64>,
+    zs: &[(Vector2<f64>, Vector2<f64>)],
+) {
+    let mut a = DVector::zeros(6);
+    a.rows_mut(0, 3).copy_from(mean);
+    let mut p = DMatrix::zeros(6, 6);
+    p.view_mut((0, 0), (3, 3)).copy_from(cov);
+    p.view_mut((3, 3), (3, 3))
+        .copy_from(&motion.control_covariance());
+    let sp = SigmaPoints::new_semidefinite(&UT, &a, &p).unwrap();
+    let t = unscented_transform(
+        &sp,
+        |a| {
+            let x = motion.apply(
+                &Pose2::new(a[0], a[1], a[2]),
+                &(u + Vector3::new(a[3], a[4], a[5])),
+            );
+            DVector::from_column_slice(x.to_vector().as_slice())
+        },
+        &Angles(&[2]),
+        &Angles(&[2]),
+    );
+    *mean = t.mean;
+    *cov = t.cov;
+    let rd = DMatrix::from_column_slice(2, 2, r.as_slice());
+    for (z, f) in zs {
+        let h = |x: &DVector<f64>| {
+            DVector::from_column_slice(sensor.predict(&Pose2::new(x[0], x[1], x[2]), f).as_slice())
+        };
+        let zd = DVector::from_column_slice(z.as_slice());
+        unscented_update(&UT, mean, cov, &[0, 1, 2], &[2], h, &zd, &[1], &rd, &[2]).unwrap();
+    }
+}
+
+#[test]
+fn ugpf_agrees_with_the_ukf_on_a_near_linear_problem() {
+    // Low noise, landmarks far away relative to the pose uncertainty: both filters are then
+    // near-exact, and the UGPF's moments differ from the UKF's by Monte-Carlo error only,
+    // σ_MC = √(P_ii / N) for the mean with N particles; 5σ bounds. Covariance entries:
+    // relative σ_MC ≈ √(2/N).
+    let motion = MotionModel::PaperStep(PaperStep::new(0.05, 0.2f64.to_radians()).unwrap());
+    let sensor = RangeBearing::new(
+        100.0,
+        0.0,
+        std::f64::consts::TAU,
+        0.0,
+        0.1,
+        0.2f64.to_radians(),
+        Pose2::default(),
+    )
+    .unwrap();
+    let r = sensor.noise_covariance(false);
+    let landmarks = [
+        Vector2::new(30.0, 5.0),
+        Vector2::new(-10.0, 40.0),
+        Vector2::new(20.0, -35.0),
+    ];
+    let n = 20_000;
+    let options = UgpfOptions {
+        particles: n,
+        prediction: Prediction::Retained,
+        redraw_below: Some(0.5),
+        covariance_floor: 1e-12,
+        unscented: UT,
+    };
+    let x0 = Pose2::new(0.0, 0.0, 0.3);
+    let mut ugpf = Ugpf::new(options, 11, x0);
+    let mut mean = DVector::from_column_slice(x0.to_vector().as_slice());
+    let mut cov = DMatrix::identity(3, 3) * 1e-12;
+    let mut truth = x0;
+    let mut rng = generator(5, Stream::Sensor);
+    let u = Vector3::new(1.0, 0.05, 0.0);
+    for _ in 0..5 {
+        truth = motion.apply(&truth, &u);
+        let zs: Vec<(Vector2<f64>, Vector2<f64>)> = landmarks
+            .iter()
+            .map(|f| {
+                let z = sensor.predict(&truth, f);
+                let noise = Vector2::new(
+                    0.1 * rng.sample::<f64, _>(StandardNormal),
+                    0.2f64.to_radians() * rng.sample::<f64, _>(StandardNormal),
+                );
+                (z + noise, *f)
+            })
+            .collect();
+        ugpf.predict(&motion, &u).unwrap();
+        let sightings: Vec<Sighting> = zs
+            .iter()
+            .map(|(z, f)| Sighting {
+                z: *z,
+                landmark: *f,
+                landmark_cov: Matrix2::zeros(),
+            })
+            .collect();
+        ugpf.update(&sensor, &r, &sightings).unwrap();
+        ukf_step(&motion, &sensor, &r, &mut mean, &mut cov, &u, &zs);
+    }
+    let (m, p) = ugpf.belief();
+    let d = m.residual(&Pose2::new(mean[0], mean[1], mean[2]));
+    for i in 0..3 {
+        let sigma_mc = (cov[(i, i)] / n as f64).sqrt();
+        assert!(
+            d[i].abs() < 5.0 * sigma_mc,
+            "mean[{i}] off by {} (σ_MC {sigma_mc})",
+            d[i]
+        );
+        let rel = (p[(i, i)] - cov[(i, i)]).abs() / cov[(i, i)];
+        assert!(
+            rel < 5.0 * (2.0 / n as f64).sqrt() + 0.01,
+            "var[{i}] rel. off by {rel}"
+        );
+    }
+}
+
+#[test]
+fn relative_map_is_the_scalar_kalman_filter() {
+    // n readings of one pair: d̂ = Σ (d_k/σ_k²) / Σ (1/σ_k²), P = 1 / Σ (1/σ_k²); with equal
+    // σ, P = σ²/n. The estimate lies within 5√P of the truth.
+    let r = Matrix2::new(0.2f64.powi(2), 0.0, 0.0, 1f64.to_radians().powi(2));
+    let (f1, f2) = (Vector2::new(10.0, 3.0), Vector2::new(-4.0, 12.0));
+    let sensor = RangeBearing::new(
+        50.0,
+        0.0,
+        std::f64::consts::TAU,
+        0.0,
+        0.2,
+        1f64.to_radians(),
+        Pose2::default(),
+    )
+    .unwrap();
+    let mut rng = generator(3, Stream::Sensor);
+    let mut rmf = RelativeMap::default();
+    let (mut info, mut weighted) = (0.0, 0.0);
+    for k in 0..400 {
+        let x = Pose2::new(0.01 * k as f64, -0.02 * k as f64, 0.001 * k as f64);
+        let noisy = |f: &Vector2<f64>, rng: &mut rand_chacha::ChaCha8Rng| {
+            sensor.predict(&x, f)
+                + Vector2::new(
+                    0.2 * rng.sample::<f64, _>(StandardNormal),
+                    1f64.to_radians() * rng.sample::<f64, _>(StandardNormal),
+                )
+        };
+        let (z1, z2) = (noisy(&f1, &mut rng), noisy(&f2, &mut rng));
+        let (d, var) = scan_distance(&z1, &z2, &r);
+        info += 1.0 / var;
+        weighted += d / var;
+        rmf.observe(&[(3, z1), (8, z2)], &r);
+    }
+    let pair = rmf.pairs[&(3, 8)];
+    assert_eq!(pair.count, 400);
+    assert!((pair.var - 1.0 / info).abs() < 1e-12 * pair.var.max(1e-12) + 1e-15);
+    assert!((pair.mean - weighted / info).abs() < 1e-9);
+    assert!((pair.mean - (f1 - f2).norm()).abs() < 5.0 * pair.var.sqrt());
+}
+
+#[test]
+fn scan_distance_variance_matches_monte_carlo() {
+    // The first-order σ² of d against the sample variance of 100 000 noisy readings:
+    // the sample variance's relative σ is √(2/n) ≈ 0.45%; 3% leaves room for the
+    // linearization (σ_b r / d ≈ 2%, its effect second order).
+    let r = Matrix2::new(0.2f64.powi(2), 0.0, 0.0, 1f64.to_radians().powi(2));
+    let (zm, zn) = (Vector2::new(15.0, 0.4), Vector2::new(8.0, -1.2));
+    let (d0, var) = scan_distance(&zm, &zn, &r);
+    let mut rng = generator(1, Stream::Sensor);
+    let n = 100_000;
+    let ds: Vec<f64> = (0..n)
+        .map(|_| {
+            let e = |z: &Vector2<f64>, rng: &mut rand_chacha::ChaCha8Rng| {
+                z + Vector2::new(
+                    0.2 * rng.sample::<f64, _>(StandardNormal),
+                    1f64.to_radians() * rng.sample::<f64, _>(StandardNormal),
+                )
+            };
+            scan_distance(&e(&zm, &mut rng), &e(&zn, &mut rng), &r).0
+        })
+        .collect();
+    let mean = ds.iter().sum::<f64>() / n as f64;
+    let sample = ds.iter().map(|d| (d - mean).powi(2)).sum::<f64>() / (n as f64 - 1.0);
+    assert!((sample / var - 1.0).abs() < 0.03, "{sample} vs {var}");
+    assert!((mean - d0).abs() < 0.01);
+}
+
+fn grid(k: usize, spacing: f64) -> Vec<Vector2<f64>> {
+    (0..k * k)
+        .map(|i| Vector2::new(spacing * (i % k) as f64, spacing * (i / k) as f64))
+        .collect()
+}
+
+fn all_pairs(truth: &[Vector2<f64>], var: f64) -> Vec<PairMeasurement> {
+    let mut pairs = Vec::new();
+    for a in 0..truth.len() {
+        for b in a + 1..truth.len() {
+            pairs.push(PairMeasurement {
+                a,
+                b,
+                distance: (truth[a] - truth[b]).norm(),
+                var,
+            });
+        }
+    }
+    pairs
+}
+
+fn aligned_rmse(est: &[Vector2<f64>], truth: &[Vector2<f64>]) -> f64 {
+    // Least-squares rigid alignment in closed form (2D Procrustes).
+    let n = est.len() as f64;
+    let (me, mt) = (
+        est.iter().sum::<Vector2<f64>>() / n,
+        truth.iter().sum::<Vector2<f64>>() / n,
+    );
+    let (mut s_cos, mut s_sin) = (0.0, 0.0);
+    for (e, t) in est.iter().zip(truth) {
+        let (a, b) = (e - me, t - mt);
+        s_cos += a.dot(&b);
+        s_sin += a[0] * b[1] - a[1] * b[0];
+    }
+    let angle = s_sin.atan2(s_cos);
+    let rot = ramf_core::geometry::rotation(angle);
+    (est.iter()
+        .zip(truth)
+        .map(|(e, t)| (rot * (e - me) + mt - t).norm_squared())
+        .sum::<f64>()
+        / n)
+        .sqrt()
+}
+
+#[test]
+fn fusion_straightens_a_distorted_map() {
+    // A 4 × 4 grid, 10 m apart, scaled by 1.05 and sheared by 0.05, each landmark with
+    // σ = 1 m; exact distances (σ = 1 mm) over the complete, rigid pair graph. One fusion
+    // is one Gauss-Newton step on the distances, whose error is quadratic in the
+    // distortion (≈ (0.05)² of 30 m): the aligned error must fall to under 10% of before.
+    let truth = grid(4, 10.0);
+    let distorted: Vec<Vector2<f64>> = truth
+        .iter()
+        .map(|p| Vector2::new(1.05 * p[0] + 0.05 * p[1], 1.05 * p[1]))
+        .collect();
+    let covs = vec![Matrix2::identity(); truth.len()];
+    let pairs = all_pairs(&truth, 1e-6);
+    assert!(rigidity(&truth, &pairs).rigid());
+    let params = UnscentedParameters {
+        alpha: 1e-3,
+        beta: 2.0,
+        kappa: 0.0,
+    };
+    let fused = fuse(&params, &distorted, &covs, &pairs, None).unwrap();
+    let before = aligned_rmse(&distorted, &truth);
+    let after = aligned_rmse(&fused.means, &truth);
+    assert!(after < 0.1 * before, "aligned RMSE {before} -> {after}");
+    for (c0, c1) in covs.iter().zip(&fused.covs) {
+        let shrink = (c0 - c1).symmetric_eigenvalues();
+        assert!(
+            shrink.iter().all(|&l| l >= -1e-12),
+            "covariance grew: {shrink}"
+        );
+        assert!(c1.cholesky().is_some() && (c1 - c1.transpose()).amax() < 1e-15);
+    }
+}
+
+#[test]
+fn fusion_leaves_a_true_map_in_place() {
+    // True means, noise-free distances: the only pull is the UT's second-order mean shift
+    // E‖F_a - F_b‖ - ‖F̂_a - F̂_b‖ ≈ σ²/(2d) ≈ 5e-6 m here (σ = 1 cm, d ≥ 10 m); allow 1e-4.
+    let truth = grid(3, 10.0);
+    let covs = vec![Matrix2::identity() * 1e-4; truth.len()];
+    let pairs = all_pairs(&truth, 1e-10);
+    let params = UnscentedParameters {
+        alpha: 1e-3,
+        beta: 2.0,
+        kappa: 0.0,
+    };
+    let fused = fuse(&params, &truth, &covs, &pairs, None).unwrap();
+    for (a, b) in fused.means.iter().zip(&truth) {
+        assert!((a - b).norm() < 1e-4, "moved by {}", (a - b).norm());
+    }
+}
+
+#[test]
+fn sparse_fusion_equals_dense_fusion() {
+    let mut rng = generator(21, Stream::Estimator);
+    let k = 7;
+    let means: Vec<Vector2<f64>> = (0..k)
+        .map(|_| Vector2::new(rng.random::<f64>() * 40.0, rng.random::<f64>() * 40.0))
+        .collect();
+    let covs: Vec<Matrix2<f64>> = (0..k)
+        .map(|_| {
+            let a = Matrix2::new(
+                rng.random::<f64>(),
+                rng.random::<f64>(),
+                rng.random::<f64>(),
+                rng.random::<f64>(),
+            );
+            a * a.transpose() + Matrix2::identity() * 0.05
+        })
+        .collect();
+    let mut pairs: Vec<PairMeasurement> = Vec::new();
+    for p in all_pairs(&means, 0.01) {
+        if rng.random::<f64>() < 0.6 {
+            let noise: f64 = rng.sample(StandardNormal);
+            pairs.push(PairMeasurement {
+                distance: p.distance + 0.3 * noise,
+                ..p
+            });
+        }
+    }
+    let mut with_outlier = pairs.clone();
+    with_outlier[0].distance += 5.0; // a 50σ outlier for the gate to catch
+                                     // The dense form is eq. 17 as written: with α = 1e-3 its W₀⁽ᶜ⁾ m mᵀ ≈ -1e6 m mᵀ cancels
+                                     // against the other points' +1e6 m mᵀ, costing it ~6 digits, so it is compared at 1e-6
+                                     // there and at 1e-9 where the weights are O(1).
+    for (params, tol) in [
+        (
+            UnscentedParameters {
+                alpha: 0.5,
+                beta: 2.0,
+                kappa: 1.0,
+            },
+            1e-9,
+        ),
+        (
+            UnscentedParameters {
+                alpha: 1.0,
+                beta: 2.0,
+                kappa: 0.0,
+            },
+            1e-9,
+        ),
+        (
+            UnscentedParameters {
+                alpha: 1e-3,
+                beta: 2.0,
+                kappa: 0.0,
+            },
+            1e-6,
+        ),
+    ] {
+        for (pairs, gate) in [
+            (&pairs, None),
+            (&pairs, Some(3.0)),
+            (&with_outlier, Some(3.0)),
+        ] {
+            let sparse = fuse(&params, &means, &covs, pairs, gate).unwrap();
+            let (dense, full) = fuse_dense(&params, &means, &covs, pairs, gate).unwrap();
+            assert_eq!(sparse.pairs_used, dense.pairs_used);
+            for l in 0..k {
+                let (dm, dc) = (
+                    (sparse.means[l] - dense.means[l]).amax(),
+                    (sparse.covs[l] - dense.covs[l]).amax(),
+                );
+                assert!(
+                    dm < tol && dc < tol,
+                    "α {} {gate:?} landmark {l}: mean {dm:e}, cov {dc:e}",
+                    params.alpha
+                );
+            }
+            // The dense result is a symmetric PD joint covariance.
+            assert!((&full - full.transpose()).amax() < 1e-12);
+            assert!(full.clone().cholesky().is_some());
+        }
+    }
+    let gated = fuse(
+        &UnscentedParameters {
+            alpha: 1e-3,
+            beta: 2.0,
+            kappa: 0.0,
+        },
+        &means,
+        &covs,
+        &with_outlier,
+        Some(3.0),
+    )
+    .unwrap();
+    assert!(gated.pairs_gated >= 1);
+}
+
+#[test]
+fn rigidity_of_simple_graphs() {
+    let square = [
+        Vector2::new(0.0, 0.0),
+        Vector2::new(1.0, 0.0),
+        Vector2::new(1.0, 1.0),
+        Vector2::new(0.0, 1.0),
+    ];
+    let cycle: Vec<PairMeasurement> = (0..4)
+        .map(|i| PairMeasurement {
+            a: i,
+            b: (i + 1) % 4,
+            distance: 1.0,
+            var: 1.0,
+        })
+        .collect();
+    let r = rigidity(&square, &cycle);
+    assert_eq!((r.rank, r.needed, r.rigid()), (4, 5, false));
+    let mut braced = cycle.clone();
+    braced.push(PairMeasurement {
+        a: 0,
+        b: 2,
+        distance: 2f64.sqrt(),
+        var: 1.0,
+    });
+    assert!(rigidity(&square, &braced).rigid());
+}
