@@ -175,13 +175,13 @@ pub fn fuse_dense(
         lambda / spread + 1.0 - params.alpha.powi(2) + params.beta,
     );
     let z0 = distances(&f, pairs);
-    // Sigma points as deviations from the centre: Z_s - Z₀, computed directly.
+    // Sigma points as deviations from the centre, Z_s - Z₀, computed without cancellation.
     let dev: Vec<(DVector<f64>, DVector<f64>)> = (0..n)
         .flat_map(|i| {
             let c = root.column(i).into_owned();
             [
-                (c.clone(), distances(&(&f + &c), pairs) - &z0),
-                (-c.clone(), distances(&(&f - &c), pairs) - &z0),
+                (c.clone(), distance_changes(&f, &c, pairs)),
+                (-c.clone(), distance_changes(&f, &-c.clone(), pairs)),
             ]
         })
         .collect();
@@ -275,7 +275,6 @@ pub fn fuse(
         for c in 0..2 {
             for sign in [1.0, -1.0] {
                 let s = sign * root.column(c).into_owned();
-                let moved = means[l] + s;
                 deltas.push(
                     touching[l]
                         .iter()
@@ -285,7 +284,7 @@ pub fn fuse(
                             } else {
                                 pairs[p].a
                             };
-                            (p, (moved - means[other]).norm() - z0[p])
+                            (p, distance_change(&(means[l] - means[other]), &s))
                         })
                         .collect(),
                 );
