@@ -715,6 +715,7 @@ fn ramf_options_from(d: &Bound<'_, PyDict>, mut o: RamfOptions) -> PyResult<Ramf
             "covariance_floor" => o.covariance_floor = v.extract()?,
             "unscented" => o.unscented = ut(&v)?,
             "map_update" => o.map_update = choice(&key, &v, &[("independent", MapUpdate::Independent), ("floor", MapUpdate::Floor)])?,
+            "pose_floor" => o.pose_floor = v.extract()?,
             "scan_split" => o.scan_split = choice(&key, &v, &[("shared", ScanSplit::Shared), ("alternate", ScanSplit::Alternate)])?,
             "fusion" => {
                 o.fusion = choice(
@@ -735,7 +736,7 @@ fn ramf_options_from(d: &Bound<'_, PyDict>, mut o: RamfOptions) -> PyResult<Ramf
             "fusion_gate_sigmas" => o.fusion_gate_sigmas = v.extract()?,
             _ => {
                 return Err(input_error(format!(
-                    "ramf_options: unknown key '{key}' (known: prediction, redraw_below, covariance_floor, unscented, map_update, scan_split, fusion, fusion_every, loop_gap, feedback, fusion_unscented, fusion_gate_sigmas)"
+                    "ramf_options: unknown key '{key}' (known: prediction, redraw_below, covariance_floor, unscented, map_update, pose_floor, scan_split, fusion, fusion_every, loop_gap, feedback, fusion_unscented, fusion_gate_sigmas)"
                 )))
             }
         }

@@ -39,6 +39,9 @@ pub struct AbsoluteLandmark {
     pub track: Track,
     /// G_x P G_xᵀ at the sighting with the smallest trace so far.
     pub floor: Matrix2<f64>,
+    /// The pose covariance P at that sighting: re-observing the landmark cannot make the
+    /// pose more certain than it was then.
+    pub pose_floor: Matrix3<f64>,
     /// The step of the last sighting.
     pub last_seen: u64,
 }
@@ -119,6 +122,7 @@ impl AbsoluteMap {
                 cov: 0.5 * (cov + cov.transpose()),
                 track: Track::first_sighting(),
                 floor: pose_share(sensor, x, p_x, z),
+                pose_floor: *p_x,
                 last_seen: step,
             },
         );
@@ -168,6 +172,7 @@ impl AbsoluteMap {
         let share = pose_share(sensor, x, p_x, z);
         if share.trace() < lm.floor.trace() {
             lm.floor = share;
+            lm.pose_floor = *p_x;
         }
         if rule == MapUpdate::Floor {
             lm.cov = raise_to(&lm.cov, &lm.floor);

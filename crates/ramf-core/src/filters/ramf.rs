@@ -71,6 +71,9 @@ pub struct RamfOptions {
     /// UKF scaling of the importance density and the map updates (≤ 5 states).
     pub unscented: UnscentedParameters,
     pub map_update: MapUpdate,
+    /// After the pose update, raise P to at least the pose covariance of the sighted
+    /// landmark whose best sighting was the most certain (the floor at re-entry).
+    pub pose_floor: bool,
     pub scan_split: ScanSplit,
     pub fusion: FusionSchedule,
     /// Steps between partial (or periodic) fusions.
@@ -96,6 +99,7 @@ impl RamfOptions {
                 kappa: 0.0,
             },
             map_update: MapUpdate::Independent,
+            pose_floor: false,
             scan_split: ScanSplit::Shared,
             fusion: FusionSchedule::Loop,
             fusion_every: 5,
@@ -157,12 +161,16 @@ impl RamfOptions {
         Ok(())
     }
 
-    /// The repaired default: an ESS-triggered redraw against weight collapse, and a
-    /// covariance floor on each landmark from the pose share of its best sighting.
+    /// The repaired default (measured in docs/ramf.md): an ESS-triggered redraw against
+    /// weight collapse; a covariance floor on each landmark from the pose share of its best
+    /// sighting, and on the pose from the best-placed landmark it sees (information the
+    /// independent map would count twice); the fused map fed back into the absolute map.
     pub fn repaired(known_correspondences: bool) -> Self {
         Self {
             redraw_below: Some(0.5),
             map_update: MapUpdate::Floor,
+            pose_floor: true,
+            feedback: Feedback::Replace,
             ..Self::common(known_correspondences)
         }
     }
@@ -191,6 +199,19 @@ pub struct Ramf {
     loop_closed: bool,
     /// Loop closures detected.
     pub loop_closures: usize,
+    /// Times the pose floor raised the pose covariance.
+    pub pose_floor_events: usize,
+}
+
+/// P raised to dominate `floor` (3 × 3): floor + (P - floor)₊.
+fn raise_to3(p: &Matrix3<f64>, floor: &Matrix3<f64>) -> Matrix3<f64> {
+    let d = 0.5 * ((p - floor) + (p - floor).transpose());
+    let eig = nalgebra::SymmetricEigen::new(d);
+    if eig.eigenvalues.iter().all(|&l| l >= 0.0) {
+        return *p;
+    }
+    let l = eig.eigenvalues.map(|l| l.max(0.0));
+    floor + eig.eigenvectors * Matrix3::from_diagonal(&l) * eig.eigenvectors.transpose()
 }
 
 impl Ramf {
@@ -228,6 +249,7 @@ impl Ramf {
             pairs_gated: 0,
             loop_closed: false,
             loop_closures: 0,
+            pose_floor_events: 0,
         })
     }
 
@@ -321,16 +343,30 @@ impl Ramf {
 
     /// The association map for this step: the absolute map, overlaid with a fusion when
     /// the schedule asks for one (written back under `Feedback::Replace`).
-    fn association_map(&mut self, near: &[Vec<usize>]) -> Result<LandmarkMap> {
+    /// The confirmed landmarks predicted in view from the current pose mean, sorted.
+    fn in_view(&self) -> Vec<usize> {
+        let (x, _) = self.ugpf.belief();
+        let sensor = &self.setup.sensor;
+        let known = self.options.association.known_correspondences;
+        let mut ids: Vec<usize> = self
+            .amf
+            .near(&x.position(), sensor.max_range)
+            .into_iter()
+            .filter(|id| {
+                let l = &self.amf.landmarks[id];
+                l.track.confirmed(&self.options.tracks, known)
+                    && sensor.in_view(&sensor.predict(&x, &l.mean))
+            })
+            .collect();
+        ids.sort_unstable();
+        ids
+    }
+
+    fn association_map(&mut self) -> Result<LandmarkMap> {
         let due = self.step % self.ramf.fusion_every == 0;
         let ids: Option<Vec<usize>> = match self.ramf.fusion {
             FusionSchedule::Loop if self.loop_closed => Some(self.confirmed()),
-            FusionSchedule::Loop if due => {
-                let mut ids: Vec<usize> = near.iter().flatten().copied().collect();
-                ids.sort_unstable();
-                ids.dedup();
-                Some(ids)
-            }
+            FusionSchedule::Loop if due => Some(self.in_view()),
             FusionSchedule::Periodic if due => Some(self.confirmed()),
             _ => None,
         };
@@ -378,7 +414,7 @@ impl Estimator for Ramf {
         } else {
             self.candidates(scan, &x_prior, &p_prior)
         };
-        let overlay = self.association_map(&near)?;
+        let overlay = self.association_map()?;
         let decisions = if known {
             let ids: Vec<Option<usize>> = scan.iter().map(|z| z.landmark).collect();
             association::known(&ids, |t| self.landmark_of_truth.get(&t).copied())
@@ -426,6 +462,23 @@ impl Estimator for Ramf {
                 })
                 .collect();
             self.ugpf.update(&sensor, &self.noise, &sightings)?;
+            if self.ramf.pose_floor {
+                let floor = decisions
+                    .iter()
+                    .filter_map(|d| match d {
+                        Decision::Landmark(id) => Some(self.amf.landmarks[id].pose_floor),
+                        _ => None,
+                    })
+                    .min_by(|a, b| a.trace().total_cmp(&b.trace()));
+                if let Some(floor) = floor {
+                    let (x, p) = self.ugpf.belief();
+                    let raised = raise_to3(&p, &floor);
+                    if raised != p {
+                        self.pose_floor_events += 1;
+                        self.ugpf.set_belief(x, raised)?;
+                    }
+                }
+            }
             let (x, p_x) = self.ugpf.belief();
             for (m, (obs, d)) in scan.iter().zip(&decisions).enumerate() {
                 let z = obs.z();
@@ -545,7 +598,11 @@ impl Estimator for Ramf {
             ("relative_pairs", self.rmf.pairs.len() as f64),
             ("rigidity_rank", rigidity.rank as f64),
             ("rigidity_needed", rigidity.needed as f64),
-            ("pose_floor_events", self.ugpf.floor_events as f64),
+            (
+                "pose_eigenvalue_floor_events",
+                self.ugpf.floor_events as f64,
+            ),
+            ("pose_floor_events", self.pose_floor_events as f64),
             ("particle_redraws", self.ugpf.redraws as f64),
         ]
     }

@@ -1,0 +1,103 @@
+"""The paper's claim over many seeds: every estimator on paper-sim1 and paper-sim2.
+
+    python experiments/paper_claim.py [--seeds 50] [--fov 360] [--known] [--out FILE.md]
+
+Prints (and writes, with --out) a Markdown table per scenario: mean ATE, mean aligned
+map RMSE, median pose NEES, and the count of runs whose NEES exceeds 1e6 (collapses).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import statistics
+import time
+from pathlib import Path
+
+import ramf
+
+ESTIMATORS = ["dr", "ekf", "ukf", "fastslam1", "fastslam2", "ramf-paper", "ramf"]
+COLLAPSE_NEES = 1e6
+
+
+def scenario(sim: int, seed: int, fov_deg: float) -> ramf.Scenario:
+    if fov_deg == 360:
+        return ramf.paper_scenario(sim, seed)
+    world = ramf.paper_world(sim)
+    s = world.simulate(seed)
+    sensor = s.sensor
+    narrow = ramf.RangeBearingSensor(
+        max_range=sensor.max_range,
+        min_range=sensor.min_range,
+        field_of_view=math.radians(fov_deg),
+        beam_resolution=sensor.beam_resolution,
+        sigma_range=sensor.sigma_range,
+        sigma_bearing=sensor.sigma_bearing,
+    )
+    # Keep only the readings inside the narrower field of view.
+    obs = s.observations
+    keep = abs(obs[:, 2]) <= math.radians(fov_deg) / 2
+    return ramf.Scenario.from_arrays(
+        f"{s.name}-fov{fov_deg:g}",
+        s.initial_pose,
+        s.controls,
+        obs[keep],
+        s.motion,
+        narrow,
+        landmarks=s.landmarks,
+        true_poses=s.true_poses,
+    )
+
+
+def mean(xs):
+    xs = [x for x in xs if x is not None]
+    return statistics.fmean(xs) if xs else float("nan")
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--seeds", type=int, default=50)
+    p.add_argument("--fov", type=float, default=360)
+    p.add_argument("--known", action="store_true", help="known correspondences")
+    p.add_argument("--out", type=Path, default=None)
+    args = p.parse_args()
+    lines = [
+        f"ramf {ramf.__version__}: {args.seeds} seeds, field of view {args.fov:g}°, "
+        f"{'known correspondences' if args.known else 'maximum-likelihood association'}, "
+        "200 particles",
+        "",
+    ]
+    for sim in (1, 2):
+        rows = {e: [] for e in ESTIMATORS}
+        start = time.perf_counter()
+        for seed in range(args.seeds):
+            s = scenario(sim, seed, args.fov)
+            for e in ESTIMATORS:
+                r = ramf.run(s, e, seed=seed, known_correspondences=args.known)
+                rows[e].append(ramf.evaluate(r, s))
+        lines += [
+            f"### paper-sim{sim} ({time.perf_counter() - start:.0f} s)",
+            "",
+            "| estimator | mean ATE m | median ATE m | mean map aligned m | median NEES | "
+            "NEES > 1e6 | spurious landmarks (mean) |",
+            "| --- | --- | --- | --- | --- | --- | --- |",
+        ]
+        for e, ms in rows.items():
+            nees = [m["nees_pose_median"] for m in ms if m["nees_pose_median"] is not None]
+            lines.append(
+                f"| {e} | {mean(m['ate_rmse_m'] for m in ms):.2f} "
+                f"| {statistics.median(m['ate_rmse_m'] for m in ms):.2f} "
+                f"| {mean(m['map_rmse_aligned_m'] for m in ms):.3f} "
+                f"| {statistics.median(nees):.3g} "
+                f"| {sum(n > COLLAPSE_NEES for n in nees)} "
+                f"| {mean(m['landmarks_spurious'] for m in ms):.1f} |"
+            )
+        lines.append("")
+    text = "\n".join(lines)
+    print(text)
+    if args.out:
+        args.out.write_text(text + "\n")
+
+
+if __name__ == "__main__":
+    main()

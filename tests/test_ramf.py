@@ -1,0 +1,87 @@
+"""RAMF against the baselines over 20 seeds of the paper's Sim II (360°, 200 particles,
+known correspondences, as RAMF.md §9 measured). The bounds are the issue's: reachable,
+as §9's second pass showed, not tuned to this code's output."""
+
+from __future__ import annotations
+
+import statistics
+
+import numpy as np
+import pytest
+
+import ramf
+
+SEEDS = range(20)
+
+
+@pytest.fixture(scope="module")
+def sim2():
+    runs: dict[str, list[dict]] = {}
+    for seed in SEEDS:
+        s = ramf.paper_scenario(2, seed)
+        for name, opts in [
+            ("ukf", None),
+            ("fastslam1", None),
+            ("ramf", None),
+            ("ramf-paper", None),
+            ("ramf-unfused", {"fusion": "never"}),
+        ]:
+            estimator = "ramf" if name == "ramf-unfused" else name
+            r = ramf.run(s, estimator, seed=seed, known_correspondences=True, ramf_options=opts)
+            runs.setdefault(name, []).append(ramf.evaluate(r, s))
+    return runs
+
+
+def mean(runs, key):
+    return statistics.fmean(m[key] for m in runs)
+
+
+def test_ramf_localizes_at_least_as_well_as_ukf_slam_and_better_than_fastslam(sim2):
+    assert mean(sim2["ramf"], "ate_rmse_m") <= mean(sim2["ukf"], "ate_rmse_m")
+    assert mean(sim2["ramf"], "ate_rmse_m") < mean(sim2["fastslam1"], "ate_rmse_m")
+
+
+def test_ramf_map_between_fastslam_and_ukf_slam(sim2):
+    ramf_map = mean(sim2["ramf"], "map_rmse_aligned_m")
+    assert ramf_map < mean(sim2["fastslam1"], "map_rmse_aligned_m")
+    assert ramf_map <= 2.5 * mean(sim2["ukf"], "map_rmse_aligned_m")
+
+
+def test_repair_makes_the_pose_covariance_credible(sim2):
+    def median_nees(runs):
+        return statistics.median(m["nees_pose_median"] for m in runs)
+
+    assert 10 * median_nees(sim2["ramf"]) <= median_nees(sim2["ramf-paper"])
+
+
+def test_fusion_improves_the_map_in_90_percent_of_seeds(sim2):
+    fused = np.array([m["map_rmse_aligned_m"] for m in sim2["ramf"]])
+    unfused = np.array([m["map_rmse_aligned_m"] for m in sim2["ramf-unfused"]])
+    assert np.mean(fused < unfused) >= 0.9
+
+
+def test_ramf_runs_with_association_and_reports_diagnostics():
+    s = ramf.paper_scenario(1, 1)
+    r = ramf.run(s, "ramf", seed=1)
+    m = ramf.evaluate(r, s)
+    assert m["association_errors"] is not None and m["landmarks_estimated"] > 0
+    d = r.diagnostics
+    assert d["rigidity_needed"] == 2 * m["landmarks_estimated"] - 3
+    assert d["fusions"] > 0 and d["relative_pairs"] > 0
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        ({"fusion": "sometimes"}, "'sometimes' is not one of"),
+        ({"colour": 1}, "unknown key 'colour'"),
+        ({"fusion_every": 0}, "fusion_every"),
+        ({"redraw_below": 1.5}, "redraw_below"),
+    ],
+)
+def test_bad_ramf_options(options, message):
+    s = ramf.paper_scenario(1, 1)
+    with pytest.raises(ramf.InputError, match=message):
+        ramf.run(s, "ramf", ramf_options=options)
+    with pytest.raises(ramf.InputError, match="only for ramf"):
+        ramf.run(s, "ukf", ramf_options={"fusion": "never"})
