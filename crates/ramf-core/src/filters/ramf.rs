@@ -56,7 +56,7 @@ pub enum Feedback {
     /// Keep its own estimates (the paper): the fused map is the output and the
     /// association map.
     Retain,
-    /// Take the fused estimates in place of its own.
+    /// Take the fused estimates in place of its own, where the fused pair graph is rigid.
     Replace,
 }
 
@@ -273,10 +273,14 @@ impl Ramf {
             .collect()
     }
 
-    /// Fuses the landmarks `ids` (sorted) with the relative map's pairs among them.
-    fn fuse(&self, ids: &[usize]) -> Result<Option<(LandmarkMap, usize)>> {
+    /// The fusion problem over the landmarks `ids` (sorted): their means, covariances and
+    /// the relative map's pairs among them.
+    fn problem(
+        &self,
+        ids: &[usize],
+    ) -> (Vec<Vector2<f64>>, Vec<Matrix2<f64>>, Vec<PairMeasurement>) {
         let index: HashMap<usize, usize> = ids.iter().enumerate().map(|(k, id)| (*id, k)).collect();
-        let pairs: Vec<PairMeasurement> = self
+        let pairs = self
             .rmf
             .among(ids)
             .into_iter()
@@ -287,11 +291,18 @@ impl Ramf {
                 var: d.var,
             })
             .collect();
+        let means = ids.iter().map(|id| self.amf.landmarks[id].mean).collect();
+        let covs = ids.iter().map(|id| self.amf.landmarks[id].cov).collect();
+        (means, covs, pairs)
+    }
+
+    /// Fuses the landmarks `ids` (sorted): the fused map, the pairs gated out, and whether
+    /// the pair graph was rigid (only then do distances fix the shape).
+    fn fuse(&self, ids: &[usize]) -> Result<Option<(LandmarkMap, usize, bool)>> {
+        let (means, covs, pairs) = self.problem(ids);
         if pairs.is_empty() {
             return Ok(None);
         }
-        let means: Vec<Vector2<f64>> = ids.iter().map(|id| self.amf.landmarks[id].mean).collect();
-        let covs: Vec<Matrix2<f64>> = ids.iter().map(|id| self.amf.landmarks[id].cov).collect();
         let fused = fusion::fuse(
             &self.ramf.fusion_unscented,
             &means,
@@ -299,30 +310,18 @@ impl Ramf {
             &pairs,
             self.ramf.fusion_gate_sigmas,
         )?;
+        let rigid = fusion::rigidity(&means, &pairs).rigid();
         let map = ids
             .iter()
             .zip(fused.means.into_iter().zip(fused.covs))
             .map(|(id, mc)| (*id, mc))
             .collect();
-        Ok(Some((map, fused.pairs_gated)))
+        Ok(Some((map, fused.pairs_gated, rigid)))
     }
 
     /// The rigidity of the whole confirmed map's pair graph.
     pub fn rigidity(&self) -> Rigidity {
-        let ids = self.confirmed();
-        let index: HashMap<usize, usize> = ids.iter().enumerate().map(|(k, id)| (*id, k)).collect();
-        let pairs: Vec<PairMeasurement> = self
-            .rmf
-            .among(&ids)
-            .into_iter()
-            .map(|((i, j), d)| PairMeasurement {
-                a: index[&i],
-                b: index[&j],
-                distance: d.mean,
-                var: d.var,
-            })
-            .collect();
-        let means: Vec<Vector2<f64>> = ids.iter().map(|id| self.amf.landmarks[id].mean).collect();
+        let (means, _, pairs) = self.problem(&self.confirmed());
         fusion::rigidity(&means, &pairs)
     }
 
@@ -373,10 +372,11 @@ impl Ramf {
         self.loop_closed = false;
         let mut overlay = BTreeMap::new();
         if let Some(ids) = ids.filter(|ids| ids.len() >= 2) {
-            if let Some((fused, gated)) = self.fuse(&ids)? {
+            if let Some((fused, gated, rigid)) = self.fuse(&ids)? {
                 self.fusions += 1;
                 self.pairs_gated += gated;
-                if self.ramf.feedback == Feedback::Replace {
+                // A flexible pair graph leaves some shape unconstrained: keep the map then.
+                if self.ramf.feedback == Feedback::Replace && rigid {
                     for (id, (m, c)) in &fused {
                         self.amf.set(*id, *m, *c);
                     }
@@ -573,7 +573,7 @@ impl Estimator for Ramf {
             None
         } else {
             // A fusion that fails numerically leaves the absolute map as the output.
-            self.fuse(&ids).ok().flatten().map(|(m, _)| m)
+            self.fuse(&ids).ok().flatten().map(|(m, _, _)| m)
         };
         let overlay = fused.unwrap_or_default();
         Estimate {
