@@ -10,6 +10,9 @@ script itself is not shipped here), so the ratio printed is against 36 ms.
 
 Case 2 — every estimator on paper-sim2 (seed 1), per-step time through the Python API.
 
+Case 3 — RAMF on paper-sim2 with 200 particles: steps per second without fusion
+(``fusion = never``), and the whole 2-lap run with its fusions.
+
 Medians over the repeats; one core (RAYON_NUM_THREADS=1 unless set).
 """
 
@@ -74,6 +77,14 @@ def main() -> None:
     for name in ramf.estimators():
         step = time_run(s, name, args.repeats, particles=200)
         print(f"  {name:<10} {step * 1e6:10.1f}")
+
+    print("\nramf on paper-sim2 seed 1, 200 particles, known correspondences")
+    bare = time_run(
+        s, "ramf", args.repeats, known_correspondences=True, ramf_options={"fusion": "never"}
+    )
+    whole = time_run(s, "ramf", args.repeats, known_correspondences=True) * s.steps
+    print(f"  without fusion: {1 / bare:,.0f} steps/s (target 20,000)")
+    print(f"  whole run with fusions: {whole * 1e3:.1f} ms (target 20 ms)")
 
 
 if __name__ == "__main__":

@@ -1,0 +1,85 @@
+//! Fusion cost against map size (a benchmark, not a test):
+//!
+//!     cargo run --release -p ramf-core --example fusion_scaling
+//!
+//! Square grids of K landmarks 20 m apart, each with σ = 0.5 m, and a measured distance for
+//! every pair closer than 50 m (the pairs a 25 m sensor sees together). Prints the median
+//! wall time of the sparse fusion and, where it is affordable, of the dense reference.
+
+use nalgebra::{Matrix2, Vector2};
+use ramf_core::filters::fusion::{fuse, fuse_dense, PairMeasurement};
+use ramf_core::unscented::UnscentedParameters;
+use std::time::Instant;
+
+fn problem(side: usize) -> (Vec<Vector2<f64>>, Vec<Matrix2<f64>>, Vec<PairMeasurement>) {
+    let means: Vec<Vector2<f64>> = (0..side * side)
+        .map(|i| {
+            Vector2::new(
+                20.0 * (i % side) as f64 + 0.3 * ((i * 7) % 5) as f64,
+                20.0 * (i / side) as f64,
+            )
+        })
+        .collect();
+    let covs = vec![Matrix2::identity() * 0.25; means.len()];
+    let mut pairs = Vec::new();
+    for a in 0..means.len() {
+        for b in a + 1..means.len() {
+            let d = (means[a] - means[b]).norm();
+            if d < 50.0 {
+                pairs.push(PairMeasurement {
+                    a,
+                    b,
+                    distance: d + 0.1,
+                    var: 0.01,
+                });
+            }
+        }
+    }
+    (means, covs, pairs)
+}
+
+fn median_seconds(repeats: usize, mut f: impl FnMut()) -> f64 {
+    let mut t: Vec<f64> = (0..repeats)
+        .map(|_| {
+            let start = Instant::now();
+            f();
+            start.elapsed().as_secs_f64()
+        })
+        .collect();
+    t.sort_by(f64::total_cmp);
+    t[repeats / 2]
+}
+
+fn main() {
+    let params = UnscentedParameters {
+        alpha: 1e-3,
+        beta: 2.0,
+        kappa: 0.0,
+    };
+    println!(
+        "{:>8} {:>8} {:>14} {:>14}",
+        "K", "pairs", "sparse ms", "dense ms"
+    );
+    for side in [9, 15, 20] {
+        let (means, covs, pairs) = problem(side);
+        let repeats = if side <= 15 { 7 } else { 3 };
+        let sparse = median_seconds(repeats, || {
+            fuse(&params, &means, &covs, &pairs, None).unwrap();
+        });
+        let dense = if side <= 15 {
+            let t = median_seconds(repeats, || {
+                fuse_dense(&params, &means, &covs, &pairs, None).unwrap();
+            });
+            format!("{:14.2}", t * 1e3)
+        } else {
+            format!("{:>14}", "-")
+        };
+        println!(
+            "{:>8} {:>8} {:14.2} {}",
+            side * side,
+            pairs.len(),
+            sparse * 1e3,
+            dense
+        );
+    }
+}
