@@ -41,6 +41,8 @@ where
     mean: OVector<f64, D>,
     cov: OMatrix<f64, D, D>,
     cholesky: Cholesky<f64, D>,
+    /// -½ (n ln 2π + ln det P), computed once.
+    log_normalizer: f64,
 }
 
 impl<D: Dim> Gaussian<D>
@@ -63,10 +65,13 @@ where
             });
         }
         let cholesky = check_covariance("Gaussian covariance", &cov)?;
+        let log_det = 2.0 * cholesky.l().diagonal().map(f64::ln).sum();
+        let log_normalizer = -0.5 * (mean.len() as f64 * TAU.ln() + log_det);
         Ok(Self {
             mean,
             cov,
             cholesky,
+            log_normalizer,
         })
     }
 
@@ -93,8 +98,7 @@ where
 
     /// log N(x; μ, P) of a residual d = x ⊖ μ, so that callers difference angles themselves.
     pub fn log_pdf_of_residual(&self, residual: &OVector<f64, D>) -> f64 {
-        let log_det = 2.0 * self.cholesky.l().diagonal().map(f64::ln).sum();
-        -0.5 * (self.dim() as f64 * TAU.ln() + log_det + self.mahalanobis_squared(residual))
+        self.log_normalizer - 0.5 * self.mahalanobis_squared(residual)
     }
 
     /// log N(x; μ, P) for a Euclidean x.

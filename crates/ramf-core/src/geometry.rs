@@ -9,6 +9,10 @@ use std::f64::consts::{PI, TAU};
 
 /// Wraps an angle to the half-open interval (-π, π].
 pub fn wrap_angle(angle: f64) -> f64 {
+    // Most angles are already wrapped: skip the division then.
+    if angle > -PI && angle <= PI {
+        return angle;
+    }
     let a = angle.rem_euclid(TAU);
     if a > PI {
         a - TAU

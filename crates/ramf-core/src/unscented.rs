@@ -130,8 +130,10 @@ impl SigmaPoints {
     }
 
     /// Sigma points of N(mean, cov) for a positive *semi*definite `cov` (a known start
-    /// pose, noise-free control components): the square root comes from the symmetric
-    /// eigendecomposition P = V Λ Vᵀ, √P = V √Λ, with round-off negatives clipped to 0.
+    /// pose, noise-free control components): the square root is the Cholesky factor where
+    /// P is definite, else from the symmetric eigendecomposition P = V Λ Vᵀ, √P = V √Λ,
+    /// with round-off negatives clipped to 0. Any root L with L Lᵀ = P gives the same
+    /// transform's moments.
     pub fn new_semidefinite(
         params: &UnscentedParameters,
         mean: &DVector<f64>,
@@ -153,7 +155,11 @@ impl SigmaPoints {
                 reason: "must be > 0 (raise alpha or kappa)",
             });
         }
-        let root = psd_sqrt("sigma point covariance", cov)? * spread.sqrt();
+        // Cholesky where it succeeds (the usual case, and cheaper); the eigen-root otherwise.
+        let root = match cov.clone().cholesky() {
+            Some(c) => c.unpack(),
+            None => psd_sqrt("sigma point covariance", cov)?,
+        } * spread.sqrt();
         Ok(Self::from_root(params, mean, &root))
     }
 

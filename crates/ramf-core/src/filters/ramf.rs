@@ -199,6 +199,8 @@ pub struct Ramf {
     loop_closed: bool,
     /// Loop closures detected.
     pub loop_closures: usize,
+    /// The step of the last one.
+    last_loop_closure: Option<u64>,
     /// Times the pose floor raised the pose covariance.
     pub pose_floor_events: usize,
 }
@@ -249,6 +251,7 @@ impl Ramf {
             pairs_gated: 0,
             loop_closed: false,
             loop_closures: 0,
+            last_loop_closure: None,
             pose_floor_events: 0,
         })
     }
@@ -484,11 +487,17 @@ impl Estimator for Ramf {
                 let z = obs.z();
                 associations[m] = match d {
                     Decision::Landmark(id) => {
+                        // A loop closes when a landmark unseen for `loop_gap` steps is seen
+                        // again; one closure is fused, then `loop_gap` steps pass before the
+                        // next (a revisit re-finds old landmarks at every step).
                         if self.amf.landmarks[id].last_seen + self.ramf.loop_gap < self.step
-                            && !self.loop_closed
+                            && self
+                                .last_loop_closure
+                                .is_none_or(|s| s + self.ramf.loop_gap < self.step)
                         {
                             self.loop_closed = true;
                             self.loop_closures += 1;
+                            self.last_loop_closure = Some(self.step);
                         }
                         self.amf.update(
                             &self.ramf.unscented,

@@ -158,9 +158,10 @@ impl Ugpf {
 
     fn draw(&self, mean: &Pose2, cov: &Matrix3<f64>, phase: u64) -> Result<Vec<Pose2>> {
         let g = Gaussian::new(Vector3::zeros(), *cov)?;
+        // One generator per (step, phase): the particles are drawn in order, on one thread.
+        let mut rng = particle_generator(self.seed, self.step, phase, 0);
         Ok((0..self.particles.len())
-            .map(|i| {
-                let mut rng = particle_generator(self.seed, self.step, phase, i);
+            .map(|_| {
                 let d = g.sample(&mut rng);
                 Pose2::new(mean.x + d[0], mean.y + d[1], mean.theta + d[2])
             })
@@ -186,8 +187,8 @@ impl Ugpf {
             self.redraw_from_belief(0)?;
         }
         let sigmas = motion.control_sigmas();
-        for (i, p) in self.particles.iter_mut().enumerate() {
-            let mut rng = particle_generator(self.seed, self.step, 1, i);
+        let mut rng = particle_generator(self.seed, self.step, 1, 0);
+        for p in self.particles.iter_mut() {
             let noise = sigmas.map(|s| s * rng.sample::<f64, _>(StandardNormal));
             *p = motion.apply(p, &(control + noise));
         }
@@ -220,17 +221,29 @@ impl Ugpf {
         let particles = self.draw(&mu, &sigma, 2)?;
         let prior = Gaussian::new(Vector3::zeros(), prior_cov)?;
         let proposal = Gaussian::new(Vector3::zeros(), sigma)?;
+        // p(z_m | x) = N(z_m; h(x, f_m), H_f P_m H_fᵀ + R), with H_f taken at μ_π for every
+        // particle: the landmark term varies little across them, and this keeps one
+        // Cholesky factor per reading instead of one per particle and reading.
+        let readings: Vec<(Vector2<f64>, Vector2<f64>, Gaussian<nalgebra::U2>)> = sightings
+            .iter()
+            .map(|s| {
+                let (_, h_f) = sensor.jacobians(&mu, &s.landmark);
+                let cov = noise + h_f * s.landmark_cov * h_f.transpose();
+                Ok((
+                    s.z,
+                    s.landmark,
+                    Gaussian::new(Vector2::zeros(), 0.5 * (cov + cov.transpose()))?,
+                ))
+            })
+            .collect::<Result<_>>()?;
         self.log_weights = particles
             .iter()
             .map(|x| {
                 let mut lw = prior.log_pdf_of_residual(&x.residual(&prior_mean))
                     - proposal.log_pdf_of_residual(&x.residual(&mu));
-                for s in sightings {
-                    let (_, h_f) = sensor.jacobians(x, &s.landmark);
-                    let cov = noise + h_f * s.landmark_cov * h_f.transpose();
-                    let nu = RangeBearing::residual(&s.z, &sensor.predict(x, &s.landmark));
-                    lw += crate::association::Candidate::new(0, &nu, &cov)
-                        .map_or(f64::NEG_INFINITY, |c| c.log_likelihood);
+                for (z, f, likelihood) in &readings {
+                    let nu = RangeBearing::residual(z, &sensor.predict(x, f));
+                    lw += likelihood.log_pdf_of_residual(&nu);
                 }
                 lw
             })
