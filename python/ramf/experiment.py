@@ -54,7 +54,9 @@ def run_experiment(
         )
         for name in filters
     ]
-    metrics = {r.estimator: evaluate(r, scenario) for r in results}
+    metrics = {
+        r.estimator: {**evaluate(r, scenario), "diagnostics": r.diagnostics} for r in results
+    }
     summary: dict[str, Any] = {
         "ramf_version": __version__,
         "scenario": scenario.name,
