@@ -70,7 +70,7 @@ fn check(means: &[Vector2<f64>], covs: &[Matrix2<f64>], pairs: &[PairMeasurement
     Ok(())
 }
 
-/// The rigidity of the pair graph at the given landmark positions (SVD rank).
+/// The rigidity of the pair graph at the given landmark positions (numerical rank).
 pub fn rigidity(means: &[Vector2<f64>], pairs: &[PairMeasurement]) -> Rigidity {
     let k = means.len();
     let needed = (2 * k).saturating_sub(3);
@@ -86,10 +86,12 @@ pub fn rigidity(means: &[Vector2<f64>], pairs: &[PairMeasurement]) -> Rigidity {
         r[(row, 2 * p.b)] = -u[0];
         r[(row, 2 * p.b + 1)] = -u[1];
     }
-    let sv = r.singular_values();
-    let tol = 1e-9 * sv.max().max(1.0);
+    // rank R = rank RᵀR (2K × 2K, cheaper than an SVD of the M × 2K R); eigenvalues σ².
+    let gram = r.transpose() * &r;
+    let eig = nalgebra::SymmetricEigen::new(gram).eigenvalues;
+    let largest = eig.iter().fold(1.0f64, |a, &b| a.max(b));
     Rigidity {
-        rank: sv.iter().filter(|&&s| s > tol).count(),
+        rank: eig.iter().filter(|&&l| l > 1e-12 * largest).count(),
         needed,
     }
 }

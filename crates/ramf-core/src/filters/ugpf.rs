@@ -73,9 +73,15 @@ pub struct Ugpf {
 
 /// Raises every eigenvalue of a symmetric P to at least `floor`; true if it had to.
 pub fn floor_eigenvalues(p: &Matrix3<f64>, floor: f64) -> (Matrix3<f64>, bool) {
-    let eig = SymmetricEigen::new(0.5 * (p + p.transpose()));
+    let sym = 0.5 * (p + p.transpose());
+    // P - floor·I positive definite ⇔ every eigenvalue above the floor: the common case,
+    // settled by a Cholesky factorization instead of an eigendecomposition.
+    if (sym - Matrix3::identity() * floor).cholesky().is_some() {
+        return (sym, false);
+    }
+    let eig = SymmetricEigen::new(sym);
     if eig.eigenvalues.iter().all(|&l| l >= floor) {
-        return (0.5 * (p + p.transpose()), false);
+        return (sym, false);
     }
     let l = eig.eigenvalues.map(|l| l.max(floor));
     (
