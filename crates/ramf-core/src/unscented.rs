@@ -93,6 +93,47 @@ impl Space for Angles<'_> {
 /// Euclidean space: no angular components.
 pub const EUCLIDEAN: Angles<'static> = Angles(&[]);
 
+/// n + λ for N(mean, cov), after checking that the sizes agree and n + λ > 0.
+fn checked_spread(
+    params: &UnscentedParameters,
+    mean: &DVector<f64>,
+    cov: &DMatrix<f64>,
+) -> Result<f64> {
+    let n = mean.len();
+    if cov.nrows() != n || cov.ncols() != n {
+        return Err(Error::DimensionMismatch {
+            what: "sigma point covariance",
+            expected: n,
+            got: cov.nrows(),
+        });
+    }
+    let spread = n as f64 + params.lambda(n);
+    if spread <= 0.0 {
+        return Err(Error::InvalidParameter {
+            name: "unscented n + lambda",
+            value: spread,
+            reason: "must be > 0 (raise alpha or kappa)",
+        });
+    }
+    Ok(spread)
+}
+
+/// The stacked Gaussian of independent parts: means end to end, covariances block-diagonal
+/// (a state augmented with its noise, for one).
+pub fn stack(parts: &[(&[f64], &[f64])]) -> (DVector<f64>, DMatrix<f64>) {
+    let n: usize = parts.iter().map(|(m, _)| m.len()).sum();
+    let mut mean = DVector::zeros(n);
+    let mut cov = DMatrix::zeros(n, n);
+    let mut at = 0;
+    for (m, c) in parts {
+        let k = m.len();
+        mean.rows_mut(at, k).copy_from_slice(m);
+        cov.view_mut((at, at), (k, k)).copy_from_slice(c);
+        at += k;
+    }
+    (mean, cov)
+}
+
 /// The 2n + 1 sigma points of N(x̄, P) with their mean and covariance weights.
 #[derive(Debug, Clone)]
 pub struct SigmaPoints {
@@ -109,22 +150,7 @@ impl SigmaPoints {
         mean: &DVector<f64>,
         cov: &DMatrix<f64>,
     ) -> Result<Self> {
-        let n = mean.len();
-        if cov.nrows() != n || cov.ncols() != n {
-            return Err(Error::DimensionMismatch {
-                what: "sigma point covariance",
-                expected: n,
-                got: cov.nrows(),
-            });
-        }
-        let spread = n as f64 + params.lambda(n);
-        if spread <= 0.0 {
-            return Err(Error::InvalidParameter {
-                name: "unscented n + lambda",
-                value: spread,
-                reason: "must be > 0 (raise alpha or kappa)",
-            });
-        }
+        let spread = checked_spread(params, mean, cov)?;
         let root = check_covariance("sigma point covariance", &(cov * spread))?.unpack();
         Ok(Self::from_root(params, mean, &root))
     }
@@ -139,22 +165,7 @@ impl SigmaPoints {
         mean: &DVector<f64>,
         cov: &DMatrix<f64>,
     ) -> Result<Self> {
-        let n = mean.len();
-        if cov.nrows() != n || cov.ncols() != n {
-            return Err(Error::DimensionMismatch {
-                what: "sigma point covariance",
-                expected: n,
-                got: cov.nrows(),
-            });
-        }
-        let spread = n as f64 + params.lambda(n);
-        if spread <= 0.0 {
-            return Err(Error::InvalidParameter {
-                name: "unscented n + lambda",
-                value: spread,
-                reason: "must be > 0 (raise alpha or kappa)",
-            });
-        }
+        let spread = checked_spread(params, mean, cov)?;
         // Cholesky where it succeeds (the usual case, and cheaper); the eigen-root otherwise.
         let root = match cov.clone().cholesky() {
             Some(c) => c.unpack(),

@@ -17,8 +17,10 @@ use crate::geometry::Pose2;
 use crate::map::Track;
 use crate::models::RangeBearing;
 use crate::spatial::Grid;
-use crate::unscented::{unscented_transform, Angles, SigmaPoints, UnscentedParameters, EUCLIDEAN};
-use nalgebra::{DMatrix, DVector, Matrix2, Matrix3, SymmetricEigen, Vector2};
+use crate::unscented::{
+    stack, unscented_transform, Angles, SigmaPoints, UnscentedParameters, EUCLIDEAN,
+};
+use nalgebra::{DVector, Matrix2, Matrix3, SymmetricEigen, Vector2};
 use std::collections::BTreeMap;
 
 /// How a landmark is updated from a pose belief.
@@ -95,11 +97,10 @@ impl AbsoluteMap {
         r: &Matrix2<f64>,
         step: u64,
     ) -> Result<usize> {
-        let mut a = DVector::zeros(5);
-        a.rows_mut(0, 3).copy_from(&x.to_vector());
-        let mut p_a = DMatrix::zeros(5, 5);
-        p_a.view_mut((0, 0), (3, 3)).copy_from(p_x);
-        p_a.view_mut((3, 3), (2, 2)).copy_from(r);
+        let (a, p_a) = stack(&[
+            (x.to_vector().as_slice(), p_x.as_slice()),
+            (&[0.0, 0.0], r.as_slice()),
+        ]);
         let sigma = SigmaPoints::new_semidefinite(params, &a, &p_a)?;
         let g = |a: &DVector<f64>| {
             let f = sensor.inverse(
@@ -147,12 +148,10 @@ impl AbsoluteMap {
             .landmarks
             .get_mut(&id)
             .ok_or(Error::InvalidScenario(format!("no landmark {id}")))?;
-        let mut a = DVector::zeros(5);
-        a.rows_mut(0, 2).copy_from(&lm.mean);
-        a.rows_mut(2, 3).copy_from(&x.to_vector());
-        let mut p_a = DMatrix::zeros(5, 5);
-        p_a.view_mut((0, 0), (2, 2)).copy_from(&lm.cov);
-        p_a.view_mut((2, 2), (3, 3)).copy_from(p_x);
+        let (a, p_a) = stack(&[
+            (lm.mean.as_slice(), lm.cov.as_slice()),
+            (x.to_vector().as_slice(), p_x.as_slice()),
+        ]);
         let sigma = SigmaPoints::new_semidefinite(params, &a, &p_a)?;
         let h = |a: &DVector<f64>| {
             let z = sensor.predict(&Pose2::new(a[2], a[3], a[4]), &Vector2::new(a[0], a[1]));

@@ -46,20 +46,8 @@ impl Linearization for Extended {
         let q = j_u * setup.motion.control_covariance() * j_u.transpose();
         let p_xx = j_x * state.pose_cov() * j_x.transpose() + q;
         let p_xm = j_x * state.cov.view((0, 3), (3, n - 3));
-        state
-            .cov
-            .view_mut((0, 0), (3, 3))
-            .copy_from(&(0.5 * (p_xx + p_xx.transpose())));
-        state.cov.view_mut((0, 3), (3, n - 3)).copy_from(&p_xm);
-        state
-            .cov
-            .view_mut((3, 0), (n - 3, 3))
-            .copy_from(&p_xm.transpose());
-        let next = setup.motion.apply(&x, control);
-        state
-            .mean
-            .fixed_rows_mut::<3>(0)
-            .copy_from(&next.to_vector());
+        let p_xm = DMatrix::from_column_slice(3, n - 3, p_xm.as_slice());
+        state.set_pose(&setup.motion.apply(&x, control), &p_xx, &p_xm);
         Ok(())
     }
 

@@ -52,6 +52,20 @@ impl JointState {
         self.cov.fixed_view::<3, 3>(0, 0).into_owned()
     }
 
+    /// Replaces the pose mean, its covariance (symmetrized) and its cross-covariance with
+    /// the map (3 × 2K): the result of a time update, which moves nothing else.
+    pub fn set_pose(&mut self, x: &Pose2, p_xx: &Matrix3<f64>, p_xm: &DMatrix<f64>) {
+        let n = self.mean.len();
+        self.mean.fixed_rows_mut::<3>(0).copy_from(&x.to_vector());
+        self.cov
+            .view_mut((0, 0), (3, 3))
+            .copy_from(&(0.5 * (p_xx + p_xx.transpose())));
+        self.cov.view_mut((0, 3), (3, n - 3)).copy_from(p_xm);
+        self.cov
+            .view_mut((3, 0), (n - 3, 3))
+            .copy_from(&p_xm.transpose());
+    }
+
     /// State indices of the pose and of the landmark in `slot`.
     pub fn pose_and_landmark(slot: usize) -> [usize; 5] {
         [0, 1, 2, 3 + 2 * slot, 4 + 2 * slot]

@@ -19,9 +19,10 @@ use crate::error::Result;
 use crate::geometry::Pose2;
 use crate::models::Control;
 use crate::unscented::{
-    psd_pseudo_inverse, unscented_transform, Angles, SigmaPoints, UnscentedParameters, EUCLIDEAN,
+    psd_pseudo_inverse, stack, unscented_transform, Angles, SigmaPoints, UnscentedParameters,
+    EUCLIDEAN,
 };
-use nalgebra::{DMatrix, DVector, Matrix2, Vector2, Vector3};
+use nalgebra::{DMatrix, DVector, Matrix2, Matrix3, Vector2, Vector3};
 
 /// The unscented transform as the linearization: the UKF.
 #[derive(Debug, Clone, Copy)]
@@ -57,12 +58,13 @@ impl Linearization for Unscented {
 
     fn predict(&self, state: &mut JointState, setup: &Setup, control: &Control) -> Result<()> {
         let n = state.mean.len();
-        let mut a = DVector::zeros(6);
-        a.rows_mut(0, 3).copy_from(&state.mean.rows(0, 3));
-        let mut p_a = DMatrix::zeros(6, 6);
-        p_a.view_mut((0, 0), (3, 3)).copy_from(&state.pose_cov());
-        p_a.view_mut((3, 3), (3, 3))
-            .copy_from(&setup.motion.control_covariance());
+        let (a, p_a) = stack(&[
+            (
+                state.pose().to_vector().as_slice(),
+                state.pose_cov().as_slice(),
+            ),
+            (&[0.0; 3], setup.motion.control_covariance().as_slice()),
+        ]);
         let sigma = SigmaPoints::new_semidefinite(&self.0, &a, &p_a)?;
         let f = |a: &DVector<f64>| {
             let u = control + Vector3::new(a[3], a[4], a[5]);
@@ -77,14 +79,8 @@ impl Linearization for Unscented {
         let pose_cov = DMatrix::from_column_slice(3, 3, state.pose_cov().as_slice());
         let gain = p_xxnew.transpose() * psd_pseudo_inverse("pose covariance", &pose_cov)?;
         let p_newm = gain * p_xm;
-        state.mean.rows_mut(0, 3).copy_from(&t.mean);
-        let p = 0.5 * (&t.cov + t.cov.transpose());
-        state.cov.view_mut((0, 0), (3, 3)).copy_from(&p);
-        state.cov.view_mut((0, 3), (3, n - 3)).copy_from(&p_newm);
-        state
-            .cov
-            .view_mut((3, 0), (n - 3, 3))
-            .copy_from(&p_newm.transpose());
+        let p_xx = Matrix3::from_iterator(t.cov.iter().copied());
+        state.set_pose(&Pose2::new(t.mean[0], t.mean[1], t.mean[2]), &p_xx, &p_newm);
         Ok(())
     }
 
@@ -144,11 +140,13 @@ impl Linearization for Unscented {
         z: &Vector2<f64>,
         r: &Matrix2<f64>,
     ) -> Result<(Vector2<f64>, Matrix2<f64>, DMatrix<f64>)> {
-        let mut a = DVector::zeros(5);
-        a.rows_mut(0, 3).copy_from(&state.mean.rows(0, 3));
-        let mut p_a = DMatrix::zeros(5, 5);
-        p_a.view_mut((0, 0), (3, 3)).copy_from(&state.pose_cov());
-        p_a.view_mut((3, 3), (2, 2)).copy_from(r);
+        let (a, p_a) = stack(&[
+            (
+                state.pose().to_vector().as_slice(),
+                state.pose_cov().as_slice(),
+            ),
+            (&[0.0; 2], r.as_slice()),
+        ]);
         let sigma = SigmaPoints::new_semidefinite(&self.0, &a, &p_a)?;
         let g = |a: &DVector<f64>| {
             let f = setup.sensor.inverse(
