@@ -62,10 +62,12 @@ pub struct AbsoluteMap {
 /// P raised to dominate `floor`: floor + (P - floor)₊ where (A)₊ clips A's negative
 /// eigenvalues to 0, so the result ⪰ floor and equals P when P ⪰ floor already.
 pub fn raise_to(p: &Matrix2<f64>, floor: &Matrix2<f64>) -> Matrix2<f64> {
-    let eig = SymmetricEigen::new(0.5 * ((p - floor) + (p - floor).transpose()));
-    if eig.eigenvalues.iter().all(|&l| l >= 0.0) {
+    let d = 0.5 * ((p - floor) + (p - floor).transpose());
+    // A symmetric 2 × 2 matrix is PSD iff its trace and determinant are ≥ 0.
+    if d.trace() >= 0.0 && d.determinant() >= 0.0 {
         return *p;
     }
+    let eig = SymmetricEigen::new(d);
     let l = eig.eigenvalues.map(|l| l.max(0.0));
     floor + eig.eigenvectors * Matrix2::from_diagonal(&l) * eig.eigenvectors.transpose()
 }

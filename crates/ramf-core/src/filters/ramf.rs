@@ -208,6 +208,10 @@ pub struct Ramf {
 /// P raised to dominate `floor` (3 × 3): floor + (P - floor)₊.
 fn raise_to3(p: &Matrix3<f64>, floor: &Matrix3<f64>) -> Matrix3<f64> {
     let d = 0.5 * ((p - floor) + (p - floor).transpose());
+    // P ⪰ floor already (the usual case): settled by a Cholesky factorization.
+    if d.cholesky().is_some() {
+        return *p;
+    }
     let eig = nalgebra::SymmetricEigen::new(d);
     if eig.eigenvalues.iter().all(|&l| l >= 0.0) {
         return *p;

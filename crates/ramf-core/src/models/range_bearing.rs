@@ -105,9 +105,15 @@ impl RangeBearing {
 
     /// ẑ = h(x, f).
     pub fn predict(&self, x: &Pose2, f: &Vector2<f64>) -> Vector2<f64> {
-        let (s, _) = self.sensor_pose(x);
-        let d = f - s.position();
-        Vector2::new(d.norm(), wrap_angle(d[1].atan2(d[0]) - s.theta))
+        // The hot path of every particle filter: no trigonometry for an unmounted sensor.
+        let (t, theta) = if self.offset == Pose2::default() {
+            (x.position(), x.theta)
+        } else {
+            let s = x.compose(&self.offset);
+            (s.position(), s.theta)
+        };
+        let d = f - t;
+        Vector2::new(d.norm(), wrap_angle(d[1].atan2(d[0]) - theta))
     }
 
     /// (H_x, H_f) = (∂h/∂x, ∂h/∂f). Undefined at zero range (the caller's min_range > 0
