@@ -23,7 +23,7 @@ from ._core import (
     World,
     paper_world,
 )
-from .errors import InputError, NumericalError, RamfError, ScenarioError
+from .errors import InputError, InternalError, NumericalError, RamfError, ScenarioError
 from .metrics import evaluate
 from .scenarios import load_scenario, load_world, paper_scenario
 
@@ -112,6 +112,7 @@ __all__ = [
     "PAPER_COMPARISON",
     "Filter",
     "InputError",
+    "InternalError",
     "MotionModel",
     "NumericalError",
     "Path",

@@ -32,3 +32,7 @@ class ScenarioError(InputError):
 
 class NumericalError(RamfError, ArithmeticError):
     """A numerical fault: a covariance that lost positive definiteness, for one."""
+
+
+class InternalError(RamfError, RuntimeError):
+    """A bug in ramf (a Rust panic caught at the boundary): please report it."""

@@ -117,15 +117,9 @@ impl Scenario {
             return Err(Error::NonFinite { what: "controls" });
         }
         for (k, scan) in self.scans.iter().enumerate() {
+            validate_scan(scan)
+                .map_err(|e| Error::InvalidScenario(format!("scan {}: {e}", k + 1)))?;
             for z in scan {
-                if !(z.range.is_finite() && z.bearing.is_finite()) || z.range < 0.0 {
-                    return Err(Error::InvalidScenario(format!(
-                        "scan {}: observation ({}, {}) is not a finite range >= 0 and bearing",
-                        k + 1,
-                        z.range,
-                        z.bearing
-                    )));
-                }
                 // Ids index the true landmarks where their positions are known.
                 if let (Some(id), false) = (z.landmark, self.landmarks.is_empty()) {
                     if id >= self.landmarks.len() {
@@ -141,6 +135,27 @@ impl Scenario {
         }
         Ok(())
     }
+}
+
+/// Checks one scan: every range finite and > 0 (at zero range the bearing is undefined),
+/// every bearing finite, no landmark id twice (one landmark gives one reading a scan).
+pub fn validate_scan(scan: &[Observation]) -> Result<()> {
+    for (m, z) in scan.iter().enumerate() {
+        if !(z.range.is_finite() && z.bearing.is_finite()) || z.range <= 0.0 {
+            return Err(Error::InvalidScenario(format!(
+                "observation {m}: ({}, {}) is not a finite range > 0 and a finite bearing",
+                z.range, z.bearing
+            )));
+        }
+        if let Some(id) = z.landmark {
+            if scan[..m].iter().any(|o| o.landmark == Some(id)) {
+                return Err(Error::InvalidScenario(format!(
+                    "observation {m}: landmark id {id} appears twice in one scan"
+                )));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// The three simulations of the paper.

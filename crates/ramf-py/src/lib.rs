@@ -40,6 +40,27 @@ fn to_py_err(err: Error) -> PyErr {
     )
 }
 
+/// A caught panic as `ramf.errors.InternalError`.
+fn internal_error(panic: Box<dyn std::any::Any + Send>) -> PyErr {
+    let what = panic
+        .downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| panic.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "unknown panic".into());
+    Python::attach(|py| {
+        match py
+            .import("ramf.errors")
+            .and_then(|m| m.getattr("InternalError"))
+        {
+            Ok(cls) => PyErr::from_type(
+                cls.cast_into().expect("an exception class"),
+                format!("internal error: {what}"),
+            ),
+            Err(e) => e,
+        }
+    })
+}
+
 fn input_error(message: String) -> PyErr {
     to_py_err(Error::InvalidScenario(message))
 }
@@ -779,13 +800,17 @@ fn run(
         ramf_options,
     )?;
     let scenario = Arc::clone(&scenario.0);
-    let result = py
-        .detach(|| {
+    let result = py.detach(|| {
+        // A panic is a bug; it must reach Python as an exception, not abort the process.
+        std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
             let mut estimator = filters::build(name, &Setup::of(&scenario), &options)?;
             filters::run(estimator.as_mut(), &scenario)
-        })
-        .py()?;
-    Ok(PyRunResult(result))
+        }))
+    });
+    match result {
+        Ok(r) => Ok(PyRunResult(r.py()?)),
+        Err(panic) => Err(internal_error(panic)),
+    }
 }
 
 /// The estimator names `run` and `Filter` accept.
@@ -888,9 +913,7 @@ impl PyFilter {
                 )))
             }
         };
-        if scan.iter().any(|z| z.range < 0.0) {
-            return Err(input_error("observations: negative range".into()));
-        }
+        sim::validate_scan(&scan).py()?;
         let report = self.0.update(&scan).py()?;
         Ok(Array1::from_iter(
             report

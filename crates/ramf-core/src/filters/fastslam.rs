@@ -74,6 +74,8 @@ pub struct FastSlam {
     particles: Vec<Particle>,
     resampling: ChaCha8Rng,
     step: u64,
+    /// Scans processed (landmark ids are numbered by it).
+    scans: u64,
     /// log p₀: the weight factor of an observation that starts a landmark.
     log_new_landmark: f64,
     /// Bound on any landmark's covariance trace (they start at G_z R G_zᵀ and shrink).
@@ -103,9 +105,9 @@ fn each_particle(
     }
 }
 
-/// Particles, observations per scan (each < 2²⁰) and steps (< 2²⁴) fit a landmark id.
-pub const MAX_PER_ID_FIELD: usize = 1 << 20;
-const MAX_STEPS: usize = 1 << 24;
+/// Observations per scan (< 2²⁴) and scans (< 2⁴⁰) that fit a landmark id.
+pub const MAX_SCAN_LEN: usize = 1 << 24;
+const MAX_SCANS: u64 = 1 << 40;
 
 fn log_gaussian(nu: &Vector2<f64>, s: &Matrix2<f64>) -> Option<f64> {
     Candidate::new(0, nu, s).map(|c| c.log_likelihood)
@@ -114,13 +116,6 @@ fn log_gaussian(nu: &Vector2<f64>, s: &Matrix2<f64>) -> Option<f64> {
 impl FastSlam {
     pub fn new(proposal: Proposal, setup: Setup, options: EstimatorOptions) -> Result<Self> {
         options.validate()?;
-        if options.particles >= MAX_PER_ID_FIELD {
-            return Err(Error::InvalidParameter {
-                name: "particles",
-                value: options.particles as f64,
-                reason: "must be below 2^20",
-            });
-        }
         let noise = setup.sensor.noise_covariance(options.bearing_quantization);
         let particle = Particle {
             pose: setup.initial_pose,
@@ -143,6 +138,7 @@ impl FastSlam {
             options,
             noise,
             step: 0,
+            scans: 0,
             weight_resets: 0,
             resamplings: 0,
         })
@@ -318,7 +314,7 @@ impl FastSlam {
                     Some(*id)
                 }
                 Decision::New => {
-                    let id = self.new_id(index, m);
+                    let id = self.new_id(m);
                     let (_, g_z) = sensor.inverse_jacobians(&x, &z);
                     let f = sensor.inverse(&x, &z);
                     let cov = g_z * self.noise * g_z.transpose();
@@ -369,10 +365,11 @@ impl FastSlam {
         Ok(())
     }
 
-    /// A landmark id unique to (step, particle, observation) — step · 2⁴⁰ + particle · 2²⁰
-    /// + observation — so ids do not depend on the order in which particles are processed.
-    fn new_id(&self, particle: usize, observation: usize) -> usize {
-        ((self.step as usize) << 40) | (particle << 20) | observation
+    /// The id of the landmark that observation m of this scan starts: scan · 2²⁴ + m. Every
+    /// particle that starts a landmark from the same reading gives it the same id, so ids
+    /// mean the same across particles and never depend on processing order.
+    fn new_id(&self, observation: usize) -> usize {
+        ((self.scans as usize) << 24) | observation
     }
 }
 
@@ -411,11 +408,12 @@ impl Estimator for FastSlam {
     }
 
     fn update(&mut self, scan: &[Observation]) -> Result<UpdateReport> {
-        if scan.len() >= MAX_PER_ID_FIELD || self.step as usize >= MAX_STEPS {
+        if scan.len() >= MAX_SCAN_LEN || self.scans >= MAX_SCANS {
             return Err(Error::InvalidScenario(format!(
-                "FastSLAM handles scans of under {MAX_PER_ID_FIELD} observations and runs of under {MAX_STEPS} steps"
+                "FastSLAM handles scans of under {MAX_SCAN_LEN} observations and runs of under {MAX_SCANS} scans"
             )));
         }
+        self.scans += 1;
         let mut particles = std::mem::take(&mut self.particles);
         let result = each_particle(&mut particles, |i, p| self.update_particle(p, i, scan));
         self.particles = particles;

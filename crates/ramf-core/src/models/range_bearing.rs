@@ -191,7 +191,8 @@ impl RangeBearing {
         }
     }
 
-    /// A simulated reading of landmark f from the true pose x: None if out of view, else
+    /// A simulated reading of landmark f from the true pose x: None if out of view (or if
+    /// the noise would make the range non-positive: no return), else
     /// h(x, f) + N(0, diag(σ_r², σ_b²)) with the bearing quantized to the beams.
     pub fn observe<R: Rng + ?Sized>(
         &self,
@@ -205,8 +206,8 @@ impl RangeBearing {
         }
         let n_r: f64 = rng.sample(StandardNormal);
         let n_b: f64 = rng.sample(StandardNormal);
-        let range = (z[0] + self.sigma_range * n_r).max(0.0);
+        let range = z[0] + self.sigma_range * n_r;
         let bearing = self.quantize_bearing(z[1] + self.sigma_bearing * n_b);
-        Some(Vector2::new(range, bearing))
+        (range > 0.0).then(|| Vector2::new(range, bearing))
     }
 }
