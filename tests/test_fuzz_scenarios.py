@@ -1,7 +1,8 @@
 """Fuzzing the scenario-file loader (hypothesis): whatever the bytes, it either loads a
 world or raises ScenarioError — never another exception, never a hang.
 
-CI runs a short budget; for a long run: RAMF_FUZZ_EXAMPLES=100000 pytest tests/test_fuzz_scenarios.py
+CI runs a short budget; for a long run:
+    RAMF_FUZZ_EXAMPLES=100000 pytest tests/test_fuzz_scenarios.py
 """
 
 from __future__ import annotations
