@@ -98,3 +98,32 @@ def test_errors_form_one_hierarchy():
         issubclass(e, ramf.RamfError)
         for e in (ramf.InputError, ramf.NumericalError, ramf.InternalError)
     )
+
+
+def test_same_seed_same_bits_across_processes():
+    # Two fresh interpreters, every estimator, one seed: identical outputs to the bit.
+    import hashlib
+    import subprocess
+    import sys
+
+    code = (
+        "import hashlib, ramf\n"
+        "h = hashlib.sha256()\n"
+        "s = ramf.paper_scenario(2, 4)\n"
+        "for e in ramf.estimators():\n"
+        "    r = ramf.run(s, e, seed=7, particles=50)\n"
+        "    for a in (r.poses, r.pose_covs, r.landmark_means, r.landmark_covs, r.associations):\n"
+        "        h.update(a.tobytes())\n"
+        "print(h.hexdigest())\n"
+    )
+    digests = {
+        subprocess.run(
+            [sys.executable, "-c", code],
+            capture_output=True,
+            text=True,
+            check=True,
+            env={**__import__("os").environ, "RAYON_NUM_THREADS": n},
+        ).stdout.strip()
+        for n in ("1", "2")
+    }
+    assert len(digests) == 1 and len(hashlib.sha256().hexdigest()) == len(digests.pop())

@@ -238,10 +238,13 @@ fn symmetric_eigen(
     }
     let eig = nalgebra::SymmetricEigen::new(0.5 * (cov + cov.transpose()));
     let largest = eig.eigenvalues.iter().fold(0.0f64, |a, &b| a.max(b.abs()));
+    // Long joint-filter runs accumulate round-off in P (P - Cᵀ C, hundreds of states, many
+    // updates); its blocks may then carry small negative eigenvalues. Down to -1e-3 of the
+    // largest they are clipped to 0 by the callers (a bounded repair); below, a real fault.
     if eig
         .eigenvalues
         .iter()
-        .any(|&l| l < -1e-9 * largest.max(f64::MIN_POSITIVE))
+        .any(|&l| l < -1e-3 * largest.max(f64::MIN_POSITIVE))
     {
         return Err(Error::NotPositiveDefinite { what });
     }

@@ -69,6 +69,8 @@ pub struct Ugpf {
     pub floor_events: usize,
     /// Times the particles were redrawn because their effective size was low.
     pub redraws: usize,
+    /// Times every weight underflowed and the weights were reset to uniform.
+    pub weight_resets: usize,
 }
 
 /// Raises every eigenvalue of a symmetric P to at least `floor`; true if it had to.
@@ -141,6 +143,7 @@ impl Ugpf {
             options,
             floor_events: 0,
             redraws: 0,
+            weight_resets: 0,
         }
     }
 
@@ -255,6 +258,11 @@ impl Ugpf {
             })
             .collect();
         self.particles = particles;
+        if !self.log_weights.iter().any(|l| l.is_finite()) {
+            // Every likelihood underflowed: the weights fall back to uniform, counted.
+            self.weight_resets += 1;
+            self.log_weights.iter_mut().for_each(|w| *w = 0.0);
+        }
         let (w, _) = normalize(&self.log_weights);
         let (mean, cov) = weighted_moments(&self.particles, &w);
         self.mean = mean;
