@@ -141,6 +141,9 @@ pub struct SigmaPoints {
     pub points: Vec<DVector<f64>>,
     pub weights_mean: Vec<f64>,
     pub weights_cov: Vec<f64>,
+    /// Whether the covariance had negative eigenvalues beyond round-off that were clipped
+    /// to build the points (counted by the estimators as covariance repairs).
+    pub repaired: bool,
 }
 
 impl SigmaPoints {
@@ -167,11 +170,19 @@ impl SigmaPoints {
     ) -> Result<Self> {
         let spread = checked_spread(params, mean, cov)?;
         // Cholesky where it succeeds (the usual case, and cheaper); the eigen-root otherwise.
+        let mut repaired = false;
         let root = match cov.clone().cholesky() {
             Some(c) => c.unpack(),
-            None => psd_sqrt("sigma point covariance", cov)?,
+            None => {
+                let (root, clipped) = psd_root("sigma point covariance", cov)?;
+                repaired = clipped;
+                root
+            }
         } * spread.sqrt();
-        Ok(Self::from_root(params, mean, &root))
+        Ok(Self {
+            repaired,
+            ..Self::from_root(params, mean, &root)
+        })
     }
 
     fn from_root(params: &UnscentedParameters, mean: &DVector<f64>, root: &DMatrix<f64>) -> Self {
@@ -191,6 +202,7 @@ impl SigmaPoints {
             points,
             weights_mean,
             weights_cov,
+            repaired: false,
         }
     }
 
@@ -206,12 +218,20 @@ const PSD_TOLERANCE: f64 = 1e-12;
 /// The symmetric square root factor V √Λ of a positive semidefinite matrix; fails if an
 /// eigenvalue is negative beyond round-off (below -1e-9 of the largest).
 pub fn psd_sqrt(what: &'static str, cov: &DMatrix<f64>) -> Result<DMatrix<f64>> {
+    Ok(psd_root(what, cov)?.0)
+}
+
+/// The root of [`psd_sqrt`] and whether eigenvalues below round-off (-1e-12 of the
+/// largest) had to be clipped: a repair of a covariance that lost definiteness.
+fn psd_root(what: &'static str, cov: &DMatrix<f64>) -> Result<(DMatrix<f64>, bool)> {
     let eig = symmetric_eigen(what, cov)?;
+    let largest = eig.eigenvalues.iter().fold(0.0f64, |a, &b| a.max(b.abs()));
+    let clipped = eig.eigenvalues.iter().any(|&l| l < -1e-12 * largest);
     let mut root = eig.eigenvectors;
     for (mut col, &l) in root.column_iter_mut().zip(eig.eigenvalues.iter()) {
         col *= l.max(0.0).sqrt();
     }
-    Ok(root)
+    Ok((root, clipped))
 }
 
 /// The Moore-Penrose pseudo-inverse P⁺ of a positive semidefinite matrix (eigenvalues

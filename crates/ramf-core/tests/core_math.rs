@@ -232,3 +232,25 @@ fn sigma_points_refuse_bad_input() {
         Err(Error::InvalidParameter { .. })
     ));
 }
+
+#[test]
+fn semidefinite_sigma_points_repair_round_off_and_refuse_real_faults() {
+    // A covariance with an eigenvalue of -1e-6 of its largest: clipped, and flagged as a
+    // repair; one of -0.1 of its largest is no round-off and is refused.
+    let mean = DVector::zeros(2);
+    let params = UnscentedParameters::default();
+    let slightly = DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, -1e-6]);
+    let sp = SigmaPoints::new_semidefinite(&params, &mean, &slightly).unwrap();
+    assert!(sp.repaired && sp.points.iter().all(|p| p.iter().all(|v| v.is_finite())));
+    let fine = DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, 0.0]);
+    assert!(
+        !SigmaPoints::new_semidefinite(&params, &mean, &fine)
+            .unwrap()
+            .repaired
+    );
+    let bad = DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, -0.1]);
+    assert!(matches!(
+        SigmaPoints::new_semidefinite(&params, &mean, &bad),
+        Err(Error::NotPositiveDefinite { .. })
+    ));
+}

@@ -57,6 +57,8 @@ pub struct AbsoluteMap {
     /// Bound on every landmark's covariance trace (the largest at initialization: the
     /// Kalman updates only shrink, the floor never exceeds the initial pose share).
     pub max_trace: f64,
+    /// Covariance blocks repaired (negative eigenvalues clipped) to build sigma points.
+    pub covariance_repairs: usize,
 }
 
 /// P raised to dominate `floor`: floor + (P - floor)₊ where (A)₊ clips A's negative
@@ -79,6 +81,7 @@ impl AbsoluteMap {
             grid: Grid::new(cell_size),
             next_id: 0,
             max_trace: 0.0,
+            covariance_repairs: 0,
         }
     }
 
@@ -104,6 +107,7 @@ impl AbsoluteMap {
             (&[0.0, 0.0], r.as_slice()),
         ]);
         let sigma = SigmaPoints::new_semidefinite(params, &a, &p_a)?;
+        self.covariance_repairs += sigma.repaired as usize;
         let g = |a: &DVector<f64>| {
             let f = sensor.inverse(
                 &Pose2::new(a[0], a[1], a[2]),
@@ -155,6 +159,7 @@ impl AbsoluteMap {
             (x.to_vector().as_slice(), p_x.as_slice()),
         ]);
         let sigma = SigmaPoints::new_semidefinite(params, &a, &p_a)?;
+        self.covariance_repairs += sigma.repaired as usize;
         let h = |a: &DVector<f64>| {
             let z = sensor.predict(&Pose2::new(a[2], a[3], a[4]), &Vector2::new(a[0], a[1]));
             DVector::from_column_slice(z.as_slice())

@@ -160,6 +160,10 @@ pub trait Linearization: Send + Sync {
         z: &Vector2<f64>,
         r: &Matrix2<f64>,
     ) -> Result<(Vector2<f64>, Matrix2<f64>, DMatrix<f64>)>;
+    /// Named counters of the linearization (covariance repairs, for one).
+    fn diagnostics(&self) -> Vec<(&'static str, f64)> {
+        Vec::new()
+    }
 }
 
 /// A joint-Gaussian SLAM filter: association, track management and bookkeeping around a
@@ -325,6 +329,10 @@ impl<L: Linearization> Estimator for JointSlam<L> {
 
     fn pose(&self) -> (Pose2, Matrix3<f64>) {
         (self.state.pose(), self.state.pose_cov())
+    }
+
+    fn diagnostics(&self) -> Vec<(&'static str, f64)> {
+        self.linearization.diagnostics()
     }
 
     fn estimate(&self) -> Estimate {

@@ -618,6 +618,7 @@ impl Estimator for Ramf {
             ("pose_floor_events", self.pose_floor_events as f64),
             ("particle_redraws", self.ugpf.redraws as f64),
             ("weight_resets", self.ugpf.weight_resets as f64),
+            ("covariance_repairs", self.amf.covariance_repairs as f64),
         ]
     }
 }

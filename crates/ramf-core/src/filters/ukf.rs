@@ -23,17 +23,37 @@ use crate::unscented::{
     EUCLIDEAN,
 };
 use nalgebra::{DMatrix, DVector, Matrix2, Matrix3, Vector2, Vector3};
+use std::sync::atomic::{AtomicUsize, Ordering};
 
-/// The unscented transform as the linearization: the UKF.
-#[derive(Debug, Clone, Copy)]
-pub struct Unscented(pub UnscentedParameters);
+/// The unscented transform as the linearization: the UKF. Counts the covariance blocks it
+/// had to repair (negative eigenvalues clipped) to build sigma points.
+#[derive(Debug)]
+pub struct Unscented {
+    pub params: UnscentedParameters,
+    repairs: AtomicUsize,
+}
+
+impl Unscented {
+    pub fn new(params: UnscentedParameters) -> Self {
+        Self {
+            params,
+            repairs: AtomicUsize::new(0),
+        }
+    }
+
+    fn count(&self, repaired: bool) {
+        if repaired {
+            self.repairs.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+}
 
 /// UKF-SLAM.
 pub type UkfSlam = JointSlam<Unscented>;
 
 /// UKF-SLAM for `setup`, with the sigma-point scaling of `options.unscented`.
 pub fn ukf_slam(setup: Setup, options: EstimatorOptions) -> Result<UkfSlam> {
-    JointSlam::new(Unscented(options.unscented), setup, options)
+    JointSlam::new(Unscented::new(options.unscented), setup, options)
 }
 
 const POSE: [usize; 3] = [0, 1, 2];
@@ -65,7 +85,8 @@ impl Linearization for Unscented {
             ),
             (&[0.0; 3], setup.motion.control_covariance().as_slice()),
         ]);
-        let sigma = SigmaPoints::new_semidefinite(&self.0, &a, &p_a)?;
+        let sigma = SigmaPoints::new_semidefinite(&self.params, &a, &p_a)?;
+        self.count(sigma.repaired);
         let f = |a: &DVector<f64>| {
             let u = control + Vector3::new(a[3], a[4], a[5]);
             let x = setup.motion.apply(&Pose2::new(a[0], a[1], a[2]), &u);
@@ -93,8 +114,8 @@ impl Linearization for Unscented {
         r: &Matrix2<f64>,
     ) -> Result<(Vector2<f64>, Matrix2<f64>)> {
         let cols = JointState::pose_and_landmark(slot);
-        let (nu, s, _) = kalman::unscented_innovation(
-            &self.0,
+        let (nu, s, _, _) = kalman::unscented_innovation(
+            &self.params,
             &state.mean,
             &state.cov,
             &cols,
@@ -119,8 +140,8 @@ impl Linearization for Unscented {
         r: &Matrix2<f64>,
     ) -> Result<()> {
         let cols = JointState::pose_and_landmark(slot);
-        kalman::unscented_update(
-            &self.0,
+        let repaired = kalman::unscented_update(
+            &self.params,
             &mut state.mean,
             &mut state.cov,
             &cols,
@@ -130,7 +151,16 @@ impl Linearization for Unscented {
             &[1],
             &dmatrix2(r),
             &[HEADING],
-        )
+        )?;
+        self.count(repaired);
+        Ok(())
+    }
+
+    fn diagnostics(&self) -> Vec<(&'static str, f64)> {
+        vec![(
+            "covariance_repairs",
+            self.repairs.load(Ordering::Relaxed) as f64,
+        )]
     }
 
     fn initialize(
@@ -147,7 +177,8 @@ impl Linearization for Unscented {
             ),
             (&[0.0; 2], r.as_slice()),
         ]);
-        let sigma = SigmaPoints::new_semidefinite(&self.0, &a, &p_a)?;
+        let sigma = SigmaPoints::new_semidefinite(&self.params, &a, &p_a)?;
+        self.count(sigma.repaired);
         let g = |a: &DVector<f64>| {
             let f = setup.sensor.inverse(
                 &Pose2::new(a[0], a[1], a[2]),
