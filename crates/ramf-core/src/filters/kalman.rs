@@ -76,8 +76,20 @@ pub fn ekf_update(
     apply_gain(mean, cov, &cross, &s, nu, angles)
 }
 
-/// The unscented innovation of z = h(x[cols]) + v: (ν = z ⊖ ẑ, S = P_zz + R, P_az, and
-/// whether P_aa had to be repaired to build the sigma points).
+/// An unscented innovation.
+#[derive(Debug, Clone)]
+pub struct Innovation {
+    /// ν = z ⊖ ẑ
+    pub nu: DVector<f64>,
+    /// S = P_zz + R
+    pub s: DMatrix<f64>,
+    /// P_az
+    pub cross: DMatrix<f64>,
+    /// Whether P_aa had to be repaired to build the sigma points.
+    pub repaired: bool,
+}
+
+/// The unscented innovation of z = h(x[cols]) + v.
 /// `local_angles` index angles within x[cols]; `z_angles` within z.
 #[allow(clippy::too_many_arguments)]
 pub fn unscented_innovation(
@@ -90,14 +102,19 @@ pub fn unscented_innovation(
     z: &DVector<f64>,
     z_angles: &[usize],
     r: &DMatrix<f64>,
-) -> Result<(DVector<f64>, DMatrix<f64>, DMatrix<f64>, bool)> {
+) -> Result<Innovation> {
     let a = DVector::from_iterator(cols.len(), cols.iter().map(|&c| mean[c]));
     let p_aa = block(cov, cols, cols);
     let sigma = SigmaPoints::new_semidefinite(params, &a, &p_aa)?;
     let zs = Angles(z_angles);
     let t = unscented_transform(&sigma, h, &Angles(local_angles), &zs);
     let nu = crate::unscented::Space::residual(&zs, z, &t.mean);
-    Ok((nu, t.cov + r, t.cross_cov, sigma.repaired))
+    Ok(Innovation {
+        nu,
+        s: t.cov + r,
+        cross: t.cross_cov,
+        repaired: sigma.repaired,
+    })
 }
 
 /// UKF update: the innovation of [`unscented_innovation`], spread to every state by
@@ -115,11 +132,10 @@ pub fn unscented_update(
     r: &DMatrix<f64>,
     angles: &[usize],
 ) -> Result<bool> {
-    let (nu, s, p_az, repaired) =
-        unscented_innovation(params, mean, cov, cols, local_angles, h, z, z_angles, r)?;
-    let cross = regress(cov, cols, &p_az)?;
-    apply_gain(mean, cov, &cross, &s, &nu, angles)?;
-    Ok(repaired)
+    let i = unscented_innovation(params, mean, cov, cols, local_angles, h, z, z_angles, r)?;
+    let cross = regress(cov, cols, &i.cross)?;
+    apply_gain(mean, cov, &cross, &i.s, &i.nu, angles)?;
+    Ok(i.repaired)
 }
 
 /// P_{:,y} = P_{:,a} P_aa⁺ P_ay: the covariance of every state with y, given that of the

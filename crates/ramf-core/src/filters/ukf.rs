@@ -114,7 +114,7 @@ impl Linearization for Unscented {
         r: &Matrix2<f64>,
     ) -> Result<(Vector2<f64>, Matrix2<f64>)> {
         let cols = JointState::pose_and_landmark(slot);
-        let (nu, s, _, _) = kalman::unscented_innovation(
+        let i = kalman::unscented_innovation(
             &self.params,
             &state.mean,
             &state.cov,
@@ -126,8 +126,8 @@ impl Linearization for Unscented {
             &dmatrix2(r),
         )?;
         Ok((
-            Vector2::new(nu[0], nu[1]),
-            Matrix2::from_iterator(s.iter().copied()),
+            Vector2::new(i.nu[0], i.nu[1]),
+            Matrix2::from_iterator(i.s.iter().copied()),
         ))
     }
 
