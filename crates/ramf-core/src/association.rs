@@ -96,13 +96,18 @@ impl Candidate {
         nu: &nalgebra::Vector2<f64>,
         s: &nalgebra::Matrix2<f64>,
     ) -> Option<Self> {
-        let chol = s.cholesky()?;
-        let d2 = nu.dot(&chol.solve(nu));
-        let log_det = 2.0 * chol.l().diagonal().map(f64::ln).sum();
+        // Closed form for 2 × 2: S is PD iff s₀₀ > 0 and det S > 0;
+        // d² = (s₁₁ ν₀² - 2 s₀₁ ν₀ ν₁ + s₀₀ ν₁²) / det S.
+        let (a, b, c) = (s[(0, 0)], 0.5 * (s[(0, 1)] + s[(1, 0)]), s[(1, 1)]);
+        let det = a * c - b * b;
+        if !(a > 0.0 && det > 0.0 && det.is_finite()) {
+            return None;
+        }
+        let d2 = (c * nu[0] * nu[0] - 2.0 * b * nu[0] * nu[1] + a * nu[1] * nu[1]) / det;
         Some(Self {
             landmark,
             d2,
-            log_likelihood: -0.5 * (d2 + log_det) - std::f64::consts::TAU.ln(),
+            log_likelihood: -0.5 * (d2 + det.ln()) - std::f64::consts::TAU.ln(),
         })
     }
 }

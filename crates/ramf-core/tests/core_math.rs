@@ -254,3 +254,37 @@ fn semidefinite_sigma_points_repair_round_off_and_refuse_real_faults() {
         Err(Error::NotPositiveDefinite { .. })
     ));
 }
+
+#[test]
+fn association_scores_match_the_gaussian_density() {
+    // The closed-form 2 × 2 score against the Cholesky-based Gaussian log-pdf.
+    use ramf_core::association::Candidate;
+    for (s, nu) in [
+        (Matrix2::new(2.0, 0.3, 0.3, 0.5), Vector2::new(0.7, -0.2)),
+        (
+            Matrix2::new(1e-4, -2e-5, -2e-5, 3e-4),
+            Vector2::new(1e-2, 3e-2),
+        ),
+        (
+            Matrix2::new(400.0, 10.0, 10.0, 0.01),
+            Vector2::new(-30.0, 0.1),
+        ),
+    ] {
+        let c = Candidate::new(7, &nu, &s).unwrap();
+        let g = Gaussian::new(Vector2::zeros(), s).unwrap();
+        assert!((c.log_likelihood - g.log_pdf(&nu)).abs() < 1e-9 * g.log_pdf(&nu).abs().max(1.0));
+        assert!((c.d2 - g.mahalanobis_squared(&nu)).abs() < 1e-9 * c.d2.max(1.0));
+    }
+    assert!(Candidate::new(
+        0,
+        &Vector2::new(1.0, 0.0),
+        &Matrix2::new(1.0, 2.0, 2.0, 1.0)
+    )
+    .is_none());
+    assert!(Candidate::new(
+        0,
+        &Vector2::new(1.0, 0.0),
+        &Matrix2::new(f64::NAN, 0.0, 0.0, 1.0)
+    )
+    .is_none());
+}
