@@ -266,7 +266,7 @@ fn association_scores_match_the_gaussian_density() {
             Vector2::new(1e-2, 3e-2),
         ),
         (
-            Matrix2::new(400.0, 10.0, 10.0, 0.01),
+            Matrix2::new(400.0, 1.0, 1.0, 0.01),
             Vector2::new(-30.0, 0.1),
         ),
     ] {
