@@ -22,6 +22,7 @@ EPILOG = """\
 examples:
   ramf                                     the paper's Sim II with the default filters
   ramf run paper-sim1 --filters dr --seed 3
+  ramf run paper-sim2 --filters ukf,ramf-paper,ramf --known-correspondences
   ramf run my_world.toml --out runs/mine --no-plot
   ramf run paper-sim2 --json               print summary.json instead of the table
 
