@@ -303,8 +303,9 @@ impl Ramf {
         (means, covs, pairs)
     }
 
-    /// Fuses the landmarks `ids` (sorted): the fused map, the pairs gated out, and whether
-    /// the pair graph was rigid (only then do distances fix the shape).
+    /// Fuses the landmarks `ids` (sorted): the fused map, the pairs gated out, and — under
+    /// `Feedback::Replace` — whether the pair graph was rigid (only then do distances fix
+    /// the shape; false otherwise).
     fn fuse(&self, ids: &[usize]) -> Result<Option<(LandmarkMap, usize, bool)>> {
         let (means, covs, pairs) = self.problem(ids);
         if pairs.is_empty() {
@@ -317,7 +318,9 @@ impl Ramf {
             &pairs,
             self.ramf.fusion_gate_sigmas,
         )?;
-        let rigid = fusion::rigidity(&means, &pairs).rigid();
+        // Only the feedback needs to know (an eigendecomposition of 2K × 2K).
+        let rigid =
+            self.ramf.feedback == Feedback::Replace && fusion::rigidity(&means, &pairs).rigid();
         let map = ids
             .iter()
             .zip(fused.means.into_iter().zip(fused.covs))
