@@ -72,7 +72,19 @@ impl Space for Angles<'_> {
         let reference = &points[0];
         let mut mean = DVector::zeros(reference.len());
         for (p, w) in points.iter().zip(weights) {
-            mean += *w * self.residual(p, reference);
+            // Σ w (p ⊖ reference), accumulated in place: no vector per point.
+            for (i, (m, (a, b))) in mean
+                .iter_mut()
+                .zip(p.iter().zip(reference.iter()))
+                .enumerate()
+            {
+                let d = if self.0.contains(&i) {
+                    wrap_angle(a - b)
+                } else {
+                    a - b
+                };
+                *m += w * d;
+            }
         }
         mean += reference;
         for &k in self.0 {
@@ -297,8 +309,8 @@ pub fn unscented_transform(
     for ((x, y), w) in sigma.points.iter().zip(&ys).zip(&sigma.weights_cov) {
         let dy = output.residual(y, &mean);
         let dx = input.residual(x, sigma.center());
-        cov += *w * &dy * dy.transpose();
-        cross_cov += *w * dx * dy.transpose();
+        cov.ger(*w, &dy, &dy, 1.0);
+        cross_cov.ger(*w, &dx, &dy, 1.0);
     }
     Transformed {
         mean,
