@@ -10,6 +10,9 @@
 //! too close to a known landmark to be new, and that landmark is taken or out of the gate.
 
 use crate::error::{Error, Result};
+use crate::geometry::Pose2;
+use crate::models::RangeBearing;
+use nalgebra::{Matrix2, Matrix3, Vector2};
 use std::cmp::Ordering;
 
 /// The χ² quantile with 2 degrees of freedom: P(d² ≤ q) = p ⇔ q = -2 ln(1 - p).
@@ -110,6 +113,28 @@ impl Candidate {
             log_likelihood: -0.5 * (d2 + det.ln()) - std::f64::consts::TAU.ln(),
         })
     }
+}
+
+/// The disc holding every landmark that observation z, taken from x̂ ~ N(x̂, P_x), could be
+/// associated with inside the χ² gate `gate`: centre g(x̂, z), radius
+/// √(2 gate (tr(G_x P_x G_xᵀ + G_z R G_zᵀ) + max tr P_f)). d² ≤ gate bounds the
+/// position-space error by gate · λmax(S_pos), and Cov(a - b) ⪯ 2 (Cov a + Cov b) covers
+/// any correlation between the reading and the landmark.
+pub fn search_disc(
+    sensor: &RangeBearing,
+    x: &Pose2,
+    p_x: &Matrix3<f64>,
+    z: &Vector2<f64>,
+    r: &Matrix2<f64>,
+    gate: f64,
+    max_landmark_trace: f64,
+) -> (Vector2<f64>, f64) {
+    let (g_x, g_z) = sensor.inverse_jacobians(x, z);
+    let spread = (g_x * p_x * g_x.transpose() + g_z * r * g_z.transpose()).trace();
+    (
+        sensor.inverse(x, z),
+        (2.0 * gate * (spread + max_landmark_trace)).sqrt(),
+    )
 }
 
 /// What to do with one observation.

@@ -113,3 +113,26 @@ where
         &self.mean + self.cholesky.l() * z
     }
 }
+
+/// P raised to dominate `floor` in the Loewner order: floor + (P - floor)₊, where (A)₊
+/// clips A's negative eigenvalues to 0. Equals P (symmetrized) when P ⪰ floor already —
+/// the usual case, settled by a Cholesky factorization instead of an eigendecomposition.
+/// With floor = f·I it raises every eigenvalue of P to at least f.
+pub fn raise_to<D>(p: &OMatrix<f64, D, D>, floor: &OMatrix<f64, D, D>) -> OMatrix<f64, D, D>
+where
+    D: nalgebra::DimSub<nalgebra::U1>,
+    DefaultAllocator:
+        Allocator<D, D> + Allocator<D> + Allocator<nalgebra::DimDiff<D, nalgebra::U1>>,
+{
+    let sym = (p + p.transpose()) * 0.5;
+    let d = &sym - floor;
+    if d.clone().cholesky().is_some() {
+        return sym;
+    }
+    let eig = nalgebra::SymmetricEigen::new(d);
+    if eig.eigenvalues.iter().all(|&l| l >= 0.0) {
+        return sym;
+    }
+    let clipped = eig.eigenvalues.map(|l| l.max(0.0));
+    floor + &eig.eigenvectors * OMatrix::from_diagonal(&clipped) * eig.eigenvectors.transpose()
+}

@@ -288,3 +288,33 @@ fn association_scores_match_the_gaussian_density() {
     )
     .is_none());
 }
+
+#[test]
+fn raise_to_dominates_the_floor_and_keeps_what_already_does() {
+    use ramf_core::gaussian::raise_to;
+    let p = Matrix2::new(1.0, 0.2, 0.2, 0.05);
+    let floor = Matrix2::new(0.3, 0.0, 0.0, 0.3);
+    let r = raise_to(&p, &floor);
+    // r ⪰ floor and r ⪰ p (eigenvalues of the differences ≥ 0).
+    assert!((r - floor)
+        .symmetric_eigenvalues()
+        .iter()
+        .all(|&l| l >= -1e-12));
+    assert!((r - p).symmetric_eigenvalues().iter().all(|&l| l >= -1e-12));
+    // Already above the floor: unchanged.
+    assert_eq!(raise_to(&p, &(Matrix2::identity() * 1e-3)), p);
+    // floor = f·I raises each eigenvalue of P to max(λ, f).
+    let q = Matrix3::new(2.0, 0.5, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0, 1e-6);
+    let raised = raise_to(&q, &(Matrix3::identity() * 0.01));
+    let mut before: Vec<f64> = q
+        .symmetric_eigenvalues()
+        .iter()
+        .map(|l| l.max(0.01))
+        .collect();
+    let mut after: Vec<f64> = raised.symmetric_eigenvalues().iter().copied().collect();
+    before.sort_by(f64::total_cmp);
+    after.sort_by(f64::total_cmp);
+    for (a, b) in after.iter().zip(&before) {
+        assert!((a - b).abs() < 1e-12, "{after:?} vs {before:?}");
+    }
+}

@@ -13,6 +13,7 @@
 //! better than that pose.
 
 use crate::error::{Error, Result};
+use crate::gaussian::raise_to;
 use crate::geometry::Pose2;
 use crate::map::Track;
 use crate::models::RangeBearing;
@@ -20,7 +21,7 @@ use crate::spatial::Grid;
 use crate::unscented::{
     stack, unscented_transform, Angles, SigmaPoints, UnscentedParameters, EUCLIDEAN,
 };
-use nalgebra::{DVector, Matrix2, Matrix3, SymmetricEigen, Vector2};
+use nalgebra::{DVector, Matrix2, Matrix3, Vector2};
 use std::collections::BTreeMap;
 
 /// How a landmark is updated from a pose belief.
@@ -59,19 +60,6 @@ pub struct AbsoluteMap {
     pub max_trace: f64,
     /// Covariance blocks repaired (negative eigenvalues clipped) to build sigma points.
     pub covariance_repairs: usize,
-}
-
-/// P raised to dominate `floor`: floor + (P - floor)₊ where (A)₊ clips A's negative
-/// eigenvalues to 0, so the result ⪰ floor and equals P when P ⪰ floor already.
-pub fn raise_to(p: &Matrix2<f64>, floor: &Matrix2<f64>) -> Matrix2<f64> {
-    let d = 0.5 * ((p - floor) + (p - floor).transpose());
-    // A symmetric 2 × 2 matrix is PSD iff its trace and determinant are ≥ 0.
-    if d.trace() >= 0.0 && d.determinant() >= 0.0 {
-        return *p;
-    }
-    let eig = SymmetricEigen::new(d);
-    let l = eig.eigenvalues.map(|l| l.max(0.0));
-    floor + eig.eigenvectors * Matrix2::from_diagonal(&l) * eig.eigenvectors.transpose()
 }
 
 impl AbsoluteMap {

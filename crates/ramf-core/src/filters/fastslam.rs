@@ -232,13 +232,17 @@ impl FastSlam {
                 .iter()
                 .map(|obs| {
                     let z = obs.z();
-                    let (g_x, g_z) = sensor.inverse_jacobians(&predicted, &z);
-                    let spread = (g_x * prior * g_x.transpose()
-                        + g_z * self.noise * g_z.transpose())
-                    .trace();
-                    let radius = (2.0 * gate * (spread + self.max_landmark_trace)).sqrt();
+                    let (centre, radius) = association::search_disc(
+                        sensor,
+                        &predicted,
+                        &prior,
+                        &z,
+                        &self.noise,
+                        gate,
+                        self.max_landmark_trace,
+                    );
                     p.grid
-                        .near(&sensor.inverse(&predicted, &z), radius)
+                        .near(&centre, radius)
                         .into_iter()
                         .filter_map(|id| {
                             let lm = &p.landmarks[&id];

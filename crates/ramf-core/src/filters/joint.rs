@@ -220,11 +220,15 @@ impl<L: Linearization> JointSlam<L> {
         let mut candidates = Vec::with_capacity(scan.len());
         for obs in scan {
             let z = obs.z();
-            let (g_x, g_z) = self.setup.sensor.inverse_jacobians(&x, &z);
-            let spread =
-                (g_x * p_xx * g_x.transpose() + g_z * self.noise * g_z.transpose()).trace();
-            let radius = (2.0 * gate * (spread + self.max_landmark_trace)).sqrt();
-            let p = self.setup.sensor.inverse(&x, &z);
+            let (p, radius) = association::search_disc(
+                &self.setup.sensor,
+                &x,
+                &p_xx,
+                &z,
+                &self.noise,
+                gate,
+                self.max_landmark_trace,
+            );
             let mut cs = Vec::new();
             for id in self.grid.near(&p, radius) {
                 let slot = self.slot_of[&id];

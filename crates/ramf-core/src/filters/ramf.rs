@@ -19,6 +19,7 @@ use super::ugpf::{Prediction, Sighting, Ugpf, UgpfOptions};
 use super::{Estimate, Estimator, EstimatorOptions, LandmarkEstimate, Setup, UpdateReport};
 use crate::association::{self, Candidate, Decision};
 use crate::error::Result;
+use crate::gaussian::raise_to;
 use crate::geometry::Pose2;
 use crate::models::{Control, Observation, RangeBearing};
 use crate::unscented::UnscentedParameters;
@@ -205,21 +206,6 @@ pub struct Ramf {
     pub pose_floor_events: usize,
 }
 
-/// P raised to dominate `floor` (3 × 3): floor + (P - floor)₊.
-fn raise_to3(p: &Matrix3<f64>, floor: &Matrix3<f64>) -> Matrix3<f64> {
-    let d = 0.5 * ((p - floor) + (p - floor).transpose());
-    // P ⪰ floor already (the usual case): settled by a Cholesky factorization.
-    if d.cholesky().is_some() {
-        return *p;
-    }
-    let eig = nalgebra::SymmetricEigen::new(d);
-    if eig.eigenvalues.iter().all(|&l| l >= 0.0) {
-        return *p;
-    }
-    let l = eig.eigenvalues.map(|l| l.max(0.0));
-    floor + eig.eigenvectors * Matrix3::from_diagonal(&l) * eig.eigenvectors.transpose()
-}
-
 impl Ramf {
     /// RAMF with the given profile (`name` is what the command line calls it).
     pub fn new(
@@ -340,12 +326,16 @@ impl Ramf {
         let gate = self.options.association.new_landmark_gate();
         scan.iter()
             .map(|obs| {
-                let z = obs.z();
-                let (g_x, g_z) = self.setup.sensor.inverse_jacobians(x, &z);
-                let spread =
-                    (g_x * p_x * g_x.transpose() + g_z * self.noise * g_z.transpose()).trace();
-                let radius = (2.0 * gate * (spread + self.amf.max_trace)).sqrt();
-                self.amf.near(&self.setup.sensor.inverse(x, &z), radius)
+                let (centre, radius) = association::search_disc(
+                    &self.setup.sensor,
+                    x,
+                    p_x,
+                    &obs.z(),
+                    &self.noise,
+                    gate,
+                    self.amf.max_trace,
+                );
+                self.amf.near(&centre, radius)
             })
             .collect()
     }
@@ -482,7 +472,7 @@ impl Estimator for Ramf {
                     .min_by(|a, b| a.trace().total_cmp(&b.trace()));
                 if let Some(floor) = floor {
                     let (x, p) = self.ugpf.belief();
-                    let raised = raise_to3(&p, &floor);
+                    let raised = raise_to(&p, &floor);
                     if raised != p {
                         self.pose_floor_events += 1;
                         self.ugpf.set_belief(x, raised)?;

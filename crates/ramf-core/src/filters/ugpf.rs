@@ -16,12 +16,12 @@
 //! covariance gets an eigenvalue floor, and the times it acts are counted.
 
 use crate::error::Result;
-use crate::gaussian::Gaussian;
+use crate::gaussian::{raise_to, Gaussian};
 use crate::geometry::{wrap_angle, Pose2};
 use crate::models::{Control, MotionModel, RangeBearing};
 use crate::random::particle_generator;
 use crate::unscented::{unscented_transform, Angles, SigmaPoints, UnscentedParameters};
-use nalgebra::{DMatrix, DVector, Matrix2, Matrix3, SymmetricEigen, Vector2, Vector3};
+use nalgebra::{DMatrix, DVector, Matrix2, Matrix3, Vector2, Vector3};
 use rand::Rng;
 use rand_distr::StandardNormal;
 
@@ -76,20 +76,9 @@ pub struct Ugpf {
 /// Raises every eigenvalue of a symmetric P to at least `floor`; true if it had to.
 pub fn floor_eigenvalues(p: &Matrix3<f64>, floor: f64) -> (Matrix3<f64>, bool) {
     let sym = 0.5 * (p + p.transpose());
-    // P - floor·I positive definite ⇔ every eigenvalue above the floor: the common case,
-    // settled by a Cholesky factorization instead of an eigendecomposition.
-    if (sym - Matrix3::identity() * floor).cholesky().is_some() {
-        return (sym, false);
-    }
-    let eig = SymmetricEigen::new(sym);
-    if eig.eigenvalues.iter().all(|&l| l >= floor) {
-        return (sym, false);
-    }
-    let l = eig.eigenvalues.map(|l| l.max(floor));
-    (
-        eig.eigenvectors * Matrix3::from_diagonal(&l) * eig.eigenvectors.transpose(),
-        true,
-    )
+    let raised = raise_to(&sym, &(Matrix3::identity() * floor));
+    let changed = raised != sym;
+    (raised, changed)
 }
 
 /// Weighted mean (circular in θ) and covariance of poses; weights sum to one.
