@@ -1,4 +1,5 @@
-"""The command line: ``ramf run`` (and ``ramf`` alone, which runs the paper's Sim II).
+"""The command line: ``ramf run``, ``ramf sweep``, ``ramf report`` (and ``ramf`` alone,
+which runs the paper's Sim II).
 
 Exit status: 0 on success, 2 for bad usage or bad input (one line naming what was wrong),
 1 for an internal error (set RAMF_DEBUG=1 for the traceback).
@@ -10,12 +11,12 @@ import argparse
 import json
 import os
 import sys
-import tomllib
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from . import PAPER_COMPARISON, __version__, estimators
+from .config import read_toml
 from .errors import InputError, RamfError
 
 EPILOG = """\
@@ -25,9 +26,15 @@ examples:
   ramf run paper-sim2 --filters ukf,ramf-paper,ramf --known-correspondences
   ramf run my_world.toml --out runs/mine --no-plot
   ramf run paper-sim2 --json               print summary.json instead of the table
+  ramf sweep paper --out sweeps/paper      100 seeds × Sim I, Sim II × every filter (Dask)
+  ramf sweep noise-ladder --workers 2      motion noise from none to 1.5 × Sim II
+  ramf sweep my.toml --scheduler tcp://10.0.0.5:8786 --resume
+  ramf report sweeps/paper                 tables (mean ± 95% CI, paired) and plots
 
 scenarios: paper-sim1, paper-sim2 (default), paper-noiseless, or a scenario file *.toml
 (its format: python -c "import ramf.scenarios; help(ramf.scenarios)").
+sweep files: the built-ins paper, noise-ladder, or a file *.toml
+(its format: python -c "import ramf.sweep; help(ramf.sweep)").
 """
 
 RUN_CONFIG_KEYS = {
@@ -99,17 +106,82 @@ def parser() -> argparse.ArgumentParser:
     )
     r.add_argument("--json", action="store_true", help="print summary.json instead of the table")
     r.add_argument("--no-plot", action="store_true", help="do not draw figure.png")
+
+    w = sub.add_parser(
+        "sweep",
+        help="run a grid of scenarios × filters × parameters × seeds on Dask",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    w.add_argument("config", help="a sweep file (*.toml) or a built-in: paper, noise-ladder")
+    w.add_argument("--out", type=Path, default=None, help="output folder (default sweeps/<name>/)")
+    where = w.add_mutually_exclusive_group()
+    where.add_argument(
+        "--scheduler", default=None, help="address of a running Dask scheduler (tcp://HOST:PORT)"
+    )
+    where.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="worker processes of the local cluster (default: one per core; 0: no Dask)",
+    )
+    w.add_argument(
+        "--resume", action="store_true", help="keep the stored rows, run only the missing ones"
+    )
+    w.add_argument("--json", action="store_true", help="print what the sweep did as JSON")
+
+    rp = sub.add_parser(
+        "report",
+        help="tables and plots of a sweep's results",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    rp.add_argument("directory", type=Path, help="the sweep's output folder")
     return p
+
+
+def command_sweep(args: argparse.Namespace) -> int:
+    from .sweep import load_sweep, run_sweep
+
+    sweep = load_sweep(args.config)
+    out = args.out if args.out is not None else Path("sweeps") / sweep.name
+    done = run_sweep(
+        sweep,
+        out,
+        scheduler=args.scheduler,
+        workers=args.workers,
+        resume=args.resume,
+        progress=False if args.json else None,
+    )
+    if args.json:
+        print(json.dumps(done.as_dict(), indent=2))
+    else:
+        print(
+            f"{sweep.name}: {done.runs} runs ({done.stored} stored before, {done.new} run now, "
+            f"{done.failed} failed) in {done.wall_s:.1f} s wall; the runs took "
+            f"{done.run_s:.1f} s, of which estimation {done.estimation_s:.1f} s"
+        )
+        print(f"written to {done.results}; tables and plots: ramf report {out}")
+    if done.lost:
+        print(
+            f"ramf: error: {done.lost} runs not done (workers lost); --resume runs them",
+            file=sys.stderr,
+        )
+        return 1
+    return 0
+
+
+def command_report(args: argparse.Namespace) -> int:
+    from .report import report
+
+    print(report(args.directory))
+    print(f"written to {args.directory / 'report.md'}")
+    return 0
 
 
 def read_run_config(path: Path) -> dict[str, Any]:
     """The run options of a --config file, checked key by key."""
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as e:
-        raise InputError(f"{path}: cannot read file ({e.strerror})") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise InputError(f"{path}: invalid TOML: {e}") from None
+    data = read_toml(path)
     for key, value in data.items():
         if key not in RUN_CONFIG_KEYS:
             raise InputError(f"{path}: {key}: unknown key (known: {', '.join(RUN_CONFIG_KEYS)})")
@@ -169,8 +241,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser().parse_args(argv)
     if args.command is None:
         args = parser().parse_args(["run"])
+    commands = {"run": command_run, "sweep": command_sweep, "report": command_report}
     try:
-        return command_run(args)
+        return commands[args.command](args)
     except RamfError as e:
         print(f"ramf: error: {e}", file=sys.stderr)
         return 2

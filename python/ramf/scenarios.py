@@ -359,11 +359,20 @@ def load_scenario(path: str | FilePath, seed: int = 0) -> _core.Scenario:
         raise ScenarioError(str(e), source=str(path)) from None
 
 
-def scenario_by_name(name: str, seed: int = 0) -> _core.Scenario:
-    """A scenario from its command-line name: a paper simulation or a ``.toml`` file."""
+def world_by_name(name: str) -> _core.World:
+    """A world from its command-line name: a paper simulation or a ``.toml`` file."""
     if name in PAPER_SCENARIOS:
-        return paper_scenario(PAPER_SCENARIOS[name], seed)
+        return _core.paper_world(PAPER_SCENARIOS[name])
     if name.endswith(".toml"):
-        return load_scenario(name, seed)
+        return load_world(name)
     known = ", ".join(PAPER_SCENARIOS)
     raise InputError(f"unknown scenario '{name}' (known: {known}, or a scenario file *.toml)")
+
+
+def scenario_by_name(name: str, seed: int = 0) -> _core.Scenario:
+    """A scenario from its command-line name, simulated with ``seed``."""
+    world = world_by_name(name)
+    try:
+        return world.simulate(seed)
+    except InputError as e:
+        raise ScenarioError(str(e), source=name) from None

@@ -378,9 +378,40 @@ impl PyWorld {
         Ok(PyScenario(Arc::new(scenario)))
     }
 
+    /// This world with another name, motion model or sensor (e.g. to sweep the noise).
+    #[pyo3(signature = (*, name=None, motion=None, sensor=None))]
+    fn replace(
+        &self,
+        name: Option<String>,
+        motion: Option<&PyMotionModel>,
+        sensor: Option<&PySensor>,
+    ) -> Self {
+        let mut world = self.0.clone();
+        if let Some(name) = name {
+            world.name = name;
+        }
+        if let Some(motion) = motion {
+            world.motion = motion.0;
+        }
+        if let Some(sensor) = sensor {
+            world.sensor = sensor.0;
+        }
+        Self(world)
+    }
+
     #[getter]
     fn name(&self) -> &str {
         &self.0.name
+    }
+
+    #[getter]
+    fn motion(&self) -> PyMotionModel {
+        PyMotionModel(self.0.motion)
+    }
+
+    #[getter]
+    fn sensor(&self) -> PySensor {
+        PySensor(self.0.sensor)
     }
 }
 

@@ -1,0 +1,594 @@
+"""Monte-Carlo sweeps: scenarios × estimators × parameters × seeds, on Dask.
+
+A sweep file (TOML) names the grid; ``ramf sweep FILE`` runs it and stores one row per run
+in ``OUT/results.parquet``. Example (the built-in ``noise-ladder``)::
+
+    name = "noise-ladder"
+    scenarios = ["paper-sim2"]           # paper-sim1 | paper-sim2 | paper-noiseless | *.toml
+    filters = ["dr", "ukf", "ramf"]      # default: every estimator
+    seeds = 50                           # seeds 0..49, or a list [3, 7, 11]
+    runs_per_task = 16                   # runs batched into one Dask task (default 16)
+
+    [parameters]                         # every combination of these lists
+    particles = [100, 200]
+
+    [ladder]                             # stepped together (equal lengths), crossed with
+    sigma_turn_deg = [0, 7.5, 15]        # [parameters]
+    sigma_distance = [0, 0.75, 1.5]
+
+Parameters (:data:`PARAMETERS`): ``particles``, ``known_correspondences``,
+``gate_probability``, ``resample_threshold`` (passed to :func:`ramf.run`);
+``sigma_distance`` [m] and ``sigma_turn_deg`` (the paper-step motion noise, simulated and
+assumed by the filters); ``sigma_range`` [m], ``sigma_bearing_deg`` and
+``field_of_view_deg`` (the sensor). A value given once (not as a list) is fixed.
+
+The seed seeds the simulation and every estimator, as in ``ramf run``. A run that raises
+is stored with its error message in the ``error`` column and the sweep goes on. Rows are
+written in atomic batches (a temporary file renamed over ``results.parquet``), so an
+interrupted sweep keeps every finished row and ``--resume`` runs only the missing ones.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import os
+import time
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from contextlib import ExitStack
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from . import __version__, _core, run
+from .config import read_toml
+from .errors import InputError
+from .metrics import evaluate
+from .scenarios import world_by_name
+
+RESULTS = "results.parquet"
+"""The file a sweep writes in its output folder."""
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """A sweepable parameter: its type, bounds and what it sets."""
+
+    kind: type
+    doc: str
+    minimum: float | None = None  # inclusive
+    maximum: float | None = None  # inclusive
+    positive: bool = False  # strictly > 0
+    below_one: bool = False  # strictly < 1
+
+    def check(self, name: str, value: Any) -> Any:
+        if self.kind is bool:
+            if not isinstance(value, bool):
+                raise InputError(f"{name}: expected true or false, got {value!r}")
+            return value
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise InputError(f"{name}: expected a number, got {value!r}")
+        if self.kind is int and not isinstance(value, int):
+            raise InputError(f"{name}: expected an integer, got {value!r}")
+        if not math.isfinite(value):
+            raise InputError(f"{name}: must be finite, got {value}")
+        if self.positive and value <= 0:
+            raise InputError(f"{name}: must be > 0, got {value}")
+        if self.minimum is not None and value < self.minimum:
+            raise InputError(f"{name}: must be >= {self.minimum}, got {value}")
+        if self.maximum is not None and value > self.maximum:
+            raise InputError(f"{name}: must be <= {self.maximum}, got {value}")
+        if self.below_one and value >= 1:
+            raise InputError(f"{name}: must be < 1, got {value}")
+        return self.kind(value)
+
+
+PARAMETERS: dict[str, Parameter] = {
+    "particles": Parameter(int, "particles of the particle filters", minimum=1),
+    "known_correspondences": Parameter(bool, "give the filters the true landmark ids"),
+    "gate_probability": Parameter(
+        float, "χ² gate mass of the association", positive=True, below_one=True
+    ),
+    "resample_threshold": Parameter(
+        float, "resample below this N_eff fraction", minimum=0, maximum=1
+    ),
+    "sigma_distance": Parameter(float, "σ of the distance per step [m] (paper-step)", minimum=0),
+    "sigma_turn_deg": Parameter(float, "σ of the turn per step [deg] (paper-step)", minimum=0),
+    "sigma_range": Parameter(float, "σ_r of the sensor [m]", positive=True),
+    "sigma_bearing_deg": Parameter(float, "σ_b of the sensor [deg]", positive=True),
+    "field_of_view_deg": Parameter(
+        float, "the sensor's field of view [deg]", positive=True, maximum=360
+    ),
+}
+"""Every parameter a sweep may vary."""
+
+RUN_PARAMETERS = ("particles", "known_correspondences", "gate_probability", "resample_threshold")
+MOTION_PARAMETERS = ("sigma_distance", "sigma_turn_deg")
+SENSOR_PARAMETERS = ("sigma_range", "sigma_bearing_deg", "field_of_view_deg")
+WORLD_PARAMETERS = MOTION_PARAMETERS + SENSOR_PARAMETERS
+
+METRICS: dict[str, str] = {
+    "ate_rmse_m": "double",
+    "ate_rmse_aligned_m": "double",
+    "heading_rmse_deg": "double",
+    "map_rmse_m": "double",
+    "map_rmse_aligned_m": "double",
+    "landmarks_estimated": "int64",
+    "landmarks_matched": "int64",
+    "landmarks_spurious": "int64",
+    "association_errors": "int64",
+    "nees_pose_mean": "double",
+    "nees_pose_median": "double",
+    "runtime_s": "double",
+    "step_mean_us": "double",
+}
+"""The metric columns (the keys of summary.json) and their Arrow types."""
+
+SWEEP_KEYS = ("name", "scenarios", "filters", "seeds", "runs_per_task", "parameters", "ladder")
+BUILTIN = ("paper", "noise-ladder")
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of a sweep."""
+
+    scenario: str
+    estimator: str
+    seed: int
+    parameters: tuple[tuple[str, Any], ...]  # sorted by name
+
+    @property
+    def key(self) -> str:
+        """A stable identity: what ``--resume`` compares."""
+        params = json.dumps(dict(self.parameters), sort_keys=True)
+        return f"{self.scenario}|{self.estimator}|{self.seed}|{params}"
+
+    def world_key(self) -> tuple[Any, ...]:
+        """What the simulated scenario depends on (runs sharing it are batched together)."""
+        p = dict(self.parameters)
+        return (self.scenario, tuple(p.get(n) for n in WORLD_PARAMETERS), self.seed)
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """A checked sweep file."""
+
+    name: str
+    scenarios: tuple[str, ...]
+    filters: tuple[str, ...]
+    seeds: tuple[int, ...]
+    runs_per_task: int = 16
+    grid: dict[str, list[Any]] = field(default_factory=dict)
+    ladder: dict[str, list[Any]] = field(default_factory=dict)
+
+    def parameter_sets(self) -> list[dict[str, Any]]:
+        """The product of the grid's lists with the ladder's steps."""
+        names = list(self.grid)
+        combos = [
+            dict(zip(names, values, strict=True))
+            for values in itertools.product(*(self.grid[n] for n in names))
+        ]
+        if not self.ladder:
+            return combos
+        steps = len(next(iter(self.ladder.values())))
+        rungs = [{n: v[i] for n, v in self.ladder.items()} for i in range(steps)]
+        return [{**c, **r} for c in combos for r in rungs]
+
+    def runs(self) -> list[RunSpec]:
+        """Every run, ordered so that runs sharing a simulated scenario are adjacent."""
+        specs = [
+            RunSpec(s, f, seed, tuple(sorted(p.items())))
+            for s in self.scenarios
+            for p in self.parameter_sets()
+            for seed in self.seeds
+            for f in self.filters
+        ]
+        return specs
+
+
+def builtin_path(name: str) -> Path:
+    """The file of a built-in sweep (``paper``, ``noise-ladder``)."""
+    return Path(str(resources.files("ramf") / "sweeps" / f"{name}.toml"))
+
+
+def load_sweep(source: str | Path) -> Sweep:
+    """Reads and checks a sweep file or a built-in name; every fault names file and key.
+
+    Checks everything a run needs (estimators, scenario files, parameter bounds, that motion
+    parameters meet a paper-step world) before any work starts.
+    """
+    path = builtin_path(str(source)) if str(source) in BUILTIN else Path(source)
+    where = str(source)
+    data = read_toml(path, where)
+
+    def fail(key: str, message: str) -> InputError:
+        return InputError(f"{where}: {key}: {message}")
+
+    for key in data:
+        if key not in SWEEP_KEYS:
+            raise fail(key, f"unknown key (known: {', '.join(SWEEP_KEYS)})")
+    name = data.get("name", path.stem)
+    if not isinstance(name, str) or not name:
+        raise fail("name", "expected a non-empty string")
+    scenarios = _strings(data.get("scenarios"), "scenarios", fail)
+    known = _core.estimators()
+    filters = _strings(data.get("filters", list(known)), "filters", fail)
+    for f in filters:
+        if f not in known:
+            raise fail("filters", f"unknown estimator '{f}' (available: {', '.join(known)})")
+    if len(set(filters)) != len(filters):
+        raise fail("filters", "an estimator is listed twice")
+    seeds = _seeds(data.get("seeds"), fail)
+    runs_per_task = data.get("runs_per_task", 16)
+    if isinstance(runs_per_task, bool) or not isinstance(runs_per_task, int) or runs_per_task < 1:
+        raise fail("runs_per_task", f"expected an integer >= 1, got {runs_per_task!r}")
+    grid = _parameters(data.get("parameters", {}), "parameters", where)
+    ladder = _parameters(data.get("ladder", {}), "ladder", where)
+    if len({len(v) for v in ladder.values()}) > 1:
+        raise fail("ladder", "every list must have the same length (they are stepped together)")
+    both = set(grid) & set(ladder)
+    if both:
+        raise fail("ladder", f"{', '.join(sorted(both))} also in [parameters]")
+    relative = path.parent
+    resolved = tuple(
+        str(relative / s) if s.endswith(".toml") and not Path(s).is_absolute() else s
+        for s in scenarios
+    )
+    for s in resolved:
+        try:
+            world = world_by_name(s)
+        except InputError as e:
+            raise fail("scenarios", str(e)) from None
+        if set(MOTION_PARAMETERS) & (set(grid) | set(ladder)) and world.motion.kind != "paper_step":
+            raise fail(
+                "parameters",
+                f"sigma_distance/sigma_turn_deg set the paper-step model, but {s} uses "
+                f"{world.motion.kind}",
+            )
+    return Sweep(name, resolved, tuple(filters), seeds, runs_per_task, grid, ladder)
+
+
+def _strings(value: Any, key: str, fail: Callable[[str, str], InputError]) -> list[str]:
+    if isinstance(value, str):
+        value = [value]
+    if not isinstance(value, list) or not value or not all(isinstance(v, str) and v for v in value):
+        raise fail(key, "expected a non-empty list of names")
+    return value
+
+
+def _seeds(value: Any, fail: Callable[[str, str], InputError]) -> tuple[int, ...]:
+    if isinstance(value, int) and not isinstance(value, bool):
+        if value < 1:
+            raise fail("seeds", f"expected a count >= 1, got {value}")
+        return tuple(range(value))
+    if (
+        isinstance(value, list)
+        and value
+        and all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in value)
+    ):
+        if len(set(value)) != len(value):
+            raise fail("seeds", "a seed is listed twice")
+        return tuple(value)
+    raise fail("seeds", f"expected a count or a list of seeds >= 0, got {value!r}")
+
+
+def _parameters(table: Any, section: str, where: str) -> dict[str, list[Any]]:
+    if not isinstance(table, dict):
+        raise InputError(f"{where}: {section}: expected a table")
+    out: dict[str, list[Any]] = {}
+    for name, values in table.items():
+        label = f"{where}: {section}.{name}"
+        if name not in PARAMETERS:
+            raise InputError(f"{label}: unknown parameter (known: {', '.join(PARAMETERS)})")
+        values = values if isinstance(values, list) else [values]
+        if not values:
+            raise InputError(f"{label}: empty list")
+        out[name] = [PARAMETERS[name].check(label, v) for v in values]
+    return out
+
+
+# --- running -------------------------------------------------------------------------------
+
+
+def world_for(spec: RunSpec) -> _core.World:
+    """The spec's world with its noise and sensor parameters applied."""
+    p = dict(spec.parameters)
+    world = world_by_name(spec.scenario)
+    motion = sensor = None
+    if any(n in p for n in MOTION_PARAMETERS):
+        sigma_distance, sigma_turn, _ = world.motion.control_sigmas
+        motion = _core.MotionModel.paper_step(
+            p.get("sigma_distance", sigma_distance),
+            math.radians(p["sigma_turn_deg"]) if "sigma_turn_deg" in p else sigma_turn,
+        )
+    if any(n in p for n in SENSOR_PARAMETERS):
+        s = world.sensor
+        sensor = _core.RangeBearingSensor(
+            max_range=s.max_range,
+            min_range=s.min_range,
+            sigma_range=p.get("sigma_range", s.sigma_range),
+            sigma_bearing=math.radians(p["sigma_bearing_deg"])
+            if "sigma_bearing_deg" in p
+            else s.sigma_bearing,
+            field_of_view=math.radians(p["field_of_view_deg"])
+            if "field_of_view_deg" in p
+            else s.field_of_view,
+            beam_resolution=s.beam_resolution,
+            offset=s.offset,
+        )
+    return world.replace(motion=motion, sensor=sensor)
+
+
+def _effective_noise(world: _core.World) -> dict[str, float | None]:
+    """The motion and sensor noise a run used, for the report's plots."""
+    out: dict[str, float | None] = dict.fromkeys(WORLD_PARAMETERS)
+    if world.motion.kind == "paper_step":
+        sigma_distance, sigma_turn, _ = world.motion.control_sigmas
+        out["sigma_distance"] = sigma_distance
+        out["sigma_turn_deg"] = math.degrees(sigma_turn)
+    s = world.sensor
+    out["sigma_range"] = s.sigma_range
+    out["sigma_bearing_deg"] = math.degrees(s.sigma_bearing)
+    out["field_of_view_deg"] = math.degrees(s.field_of_view)
+    return out
+
+
+def run_one(
+    spec: RunSpec, scenario: _core.Scenario | Exception, world: _core.World
+) -> dict[str, Any]:
+    """One run's row: identity, effective parameters, metrics or the error it raised.
+
+    ``scenario`` is the exception its simulation raised, if it did.
+    """
+    p = dict(spec.parameters)
+    started = time.perf_counter()
+    row: dict[str, Any] = {
+        "run_key": spec.key,
+        "scenario": spec.scenario,
+        "estimator": spec.estimator,
+        "seed": spec.seed,
+        "particles": p.get("particles", 200),
+        "known_correspondences": p.get("known_correspondences", False),
+        "gate_probability": p.get("gate_probability", 0.99),
+        "resample_threshold": p.get("resample_threshold", 0.5),
+        **_effective_noise(world),
+        **dict.fromkeys(METRICS),
+        "error": None,
+        "ramf_version": __version__,
+        "host": os.uname().nodename,
+    }
+    try:
+        if isinstance(scenario, Exception):
+            raise scenario
+        result = run(
+            scenario,
+            spec.estimator,
+            seed=spec.seed,
+            **{n: p[n] for n in RUN_PARAMETERS if n in p},
+        )
+        metrics = evaluate(result, scenario)
+        row.update({k: metrics[k] for k in METRICS})
+    except Exception as e:  # stored in the row; the sweep goes on
+        row["error"] = f"{type(e).__name__}: {e}"
+    row["wall_s"] = time.perf_counter() - started
+    return row
+
+
+def run_batch(specs: Sequence[RunSpec]) -> list[dict[str, Any]]:
+    """The rows of a batch (one Dask task); each scenario is simulated once per batch."""
+    cache: dict[tuple[Any, ...], tuple[_core.Scenario | Exception, _core.World]] = {}
+    rows = []
+    for spec in specs:
+        key = spec.world_key()
+        if key not in cache:
+            world = world_for(spec)
+            try:
+                cache[key] = (world.simulate(spec.seed), world)
+            except Exception as e:
+                cache[key] = (e, world)
+        rows.append(run_one(spec, *cache[key]))
+    return rows
+
+
+def batches(specs: Sequence[RunSpec], size: int) -> list[list[RunSpec]]:
+    """Consecutive chunks of ``size`` runs (the specs are ordered by simulated scenario)."""
+    return [list(specs[i : i + size]) for i in range(0, len(specs), size)]
+
+
+# --- storing -------------------------------------------------------------------------------
+
+
+def schema() -> Any:
+    """The Arrow schema of results.parquet."""
+    import pyarrow as pa
+
+    types = {"double": pa.float64(), "int64": pa.int64()}
+    fields = [
+        ("run_key", pa.string()),
+        ("scenario", pa.string()),
+        ("estimator", pa.string()),
+        ("seed", pa.int64()),
+        ("particles", pa.int64()),
+        ("known_correspondences", pa.bool_()),
+        ("gate_probability", pa.float64()),
+        ("resample_threshold", pa.float64()),
+        *((n, pa.float64()) for n in WORLD_PARAMETERS),
+        *((k, types[t]) for k, t in METRICS.items()),
+        ("error", pa.string()),
+        ("ramf_version", pa.string()),
+        ("host", pa.string()),
+        ("wall_s", pa.float64()),
+    ]
+    return pa.schema(fields)
+
+
+def read_rows(path: Path) -> list[dict[str, Any]]:
+    """The rows of a results.parquet (none if it does not exist)."""
+    import pyarrow.parquet as pq
+
+    if not path.exists():
+        return []
+    return pq.read_table(path).to_pylist()
+
+
+class ResultStore:
+    """results.parquet, rewritten atomically (temporary file + rename) at each flush."""
+
+    def __init__(self, path: Path, rows: Iterable[dict[str, Any]] = ()):
+        self.path = path
+        self.rows: dict[str, dict[str, Any]] = {r["run_key"]: r for r in rows}
+        self.dirty = False
+        self.last_flush = time.monotonic()
+
+    def add(self, rows: Iterable[dict[str, Any]]) -> None:
+        for r in rows:
+            self.rows[r["run_key"]] = _finite(r)
+            self.dirty = True
+
+    def flush(self, every_s: float = 0.0) -> None:
+        """Writes the rows if any are new and ``every_s`` has passed since the last write."""
+        if not self.dirty or time.monotonic() - self.last_flush < every_s:
+            return
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        table = pa.Table.from_pylist(list(self.rows.values()), schema=schema())
+        tmp = self.path.with_name(f".{self.path.name}.tmp")
+        pq.write_table(table, tmp)
+        os.replace(tmp, self.path)
+        self.dirty = False
+        self.last_flush = time.monotonic()
+
+
+def _finite(row: dict[str, Any]) -> dict[str, Any]:
+    return {k: None if isinstance(v, float) and not math.isfinite(v) else v for k, v in row.items()}
+
+
+# --- the sweep -------------------------------------------------------------------------------
+
+
+@dataclass
+class SweepReport:
+    """What a sweep did."""
+
+    runs: int  # in the grid
+    stored: int  # already in results.parquet (skipped with resume)
+    new: int  # run now
+    failed: int  # new rows with an error
+    lost: int  # runs whose task could not be completed (worker failures); not stored
+    wall_s: float
+    run_s: float  # Σ of the new runs' wall time (simulation, estimation, metrics)
+    estimation_s: float  # Σ of the estimators' own step time
+    results: str
+
+    def as_dict(self) -> dict[str, Any]:
+        return dict(self.__dict__)
+
+
+def run_sweep(
+    sweep: Sweep,
+    out: Path,
+    *,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    resume: bool = False,
+    progress: bool | None = None,
+    on_rows: Callable[[list[dict[str, Any]]], None] | None = None,
+) -> SweepReport:
+    """Runs ``sweep`` and stores its rows in ``out/results.parquet``.
+
+    Args:
+        scheduler: address of a running Dask scheduler (``tcp://host:port``); default: a
+            LocalCluster on 127.0.0.1.
+        workers: worker processes of the local cluster (default: one per core); 0 runs
+            in this process without Dask.
+        resume: keep the stored rows and run only the missing ones (without it an existing
+            results.parquet is refused).
+        progress: show a progress bar with ETA; ``None``: only on a terminal.
+        on_rows: called with each finished batch's rows (after they are stored).
+    """
+    if scheduler is not None and workers is not None:
+        raise InputError("--scheduler and --workers exclude each other")
+    if workers is not None and workers < 0:
+        raise InputError(f"--workers: must be >= 0, got {workers}")
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / RESULTS
+    if path.exists() and not resume:
+        raise InputError(f"{path} exists: pass --resume to complete it, or another --out")
+    store = ResultStore(path, read_rows(path) if resume else ())
+    specs = sweep.runs()
+    todo = [s for s in specs if s.key not in store.rows]
+    started = time.perf_counter()
+    new_rows: list[dict[str, Any]] = []
+    lost = 0
+
+    from tqdm import tqdm
+
+    bar = tqdm(total=len(todo), unit="run", disable=None if progress is None else not progress)
+    try:
+        for rows in _execute(batches(todo, sweep.runs_per_task), scheduler, workers):
+            if isinstance(rows, int):
+                lost += rows
+                continue
+            store.add(rows)
+            new_rows.extend(rows)
+            store.flush(every_s=1.0)
+            bar.update(len(rows))
+            if on_rows is not None:
+                on_rows(rows)
+    finally:
+        store.flush()
+        bar.close()
+    return SweepReport(
+        runs=len(specs),
+        stored=len(specs) - len(todo),
+        new=len(new_rows),
+        failed=sum(r["error"] is not None for r in new_rows),
+        lost=lost,
+        wall_s=time.perf_counter() - started,
+        run_s=sum(r["wall_s"] for r in new_rows),
+        estimation_s=sum(r["runtime_s"] or 0.0 for r in new_rows),
+        results=str(path),
+    )
+
+
+def _execute(
+    work: list[list[RunSpec]], scheduler: str | None, workers: int | None
+) -> Iterator[list[dict[str, Any]] | int]:
+    """Each finished batch's rows, in completion order; an int counts a lost batch's runs."""
+    if workers == 0:
+        for batch in work:
+            yield run_batch(batch)
+        return
+    if not work:
+        return
+    import logging
+
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    with ExitStack() as stack:
+        if scheduler is None:
+            cluster = stack.enter_context(
+                LocalCluster(
+                    n_workers=workers or os.cpu_count() or 1,
+                    threads_per_worker=1,
+                    processes=True,
+                    host="127.0.0.1",
+                    dashboard_address=None,
+                    silence_logs=logging.ERROR,
+                )
+            )
+            client = stack.enter_context(Client(cluster))
+        else:
+            try:
+                client = stack.enter_context(Client(scheduler, timeout=10))
+            except OSError as e:
+                raise InputError(f"--scheduler: cannot reach {scheduler} ({e})") from None
+        futures = {client.submit(run_batch, b, pure=False): len(b) for b in work}
+        for future in as_completed(futures):
+            try:
+                yield future.result()
+            except Exception:  # the task itself never raises: a worker was lost for good
+                yield futures[future]

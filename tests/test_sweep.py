@@ -1,0 +1,273 @@
+"""Sweeps: config checking, the grid, stored rows, resume, error rows, Dask clusters."""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import stats
+
+import ramf
+from ramf import sweep as S
+from ramf.cli import main
+from ramf.errors import InputError
+from ramf.report import mean_ci, paired
+
+TIMING = {"runtime_s", "step_mean_us", "wall_s", "host"}
+
+SMALL = """
+name = "small"
+scenarios = ["paper-sim1"]
+filters = ["dr", "ekf", "fastslam1"]
+seeds = 4
+runs_per_task = 2
+
+[parameters]
+particles = [20]
+"""
+
+
+def write(tmp_path: Path, text: str, name: str = "sweep.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def comparable(rows: list[dict]) -> dict[str, dict]:
+    return {r["run_key"]: {k: v for k, v in r.items() if k not in TIMING} for r in rows}
+
+
+def serial_rows(sweep: S.Sweep) -> list[dict]:
+    return [row for b in S.batches(sweep.runs(), sweep.runs_per_task) for row in S.run_batch(b)]
+
+
+@pytest.mark.parametrize(
+    ("text", "key"),
+    [
+        ('filters = ["ekf", "nope"]', "filters: unknown estimator 'nope'"),
+        ('filters = ["ekf", "ekf"]', "filters: an estimator is listed twice"),
+        ("[parameters]\nparticles = [0]", "parameters.particles: must be >= 1"),
+        ("[parameters]\nsigma_turn_deg = [-1.0]", "parameters.sigma_turn_deg: must be >= 0"),
+        ("[parameters]\ngate_probability = 1.0", "parameters.gate_probability: must be < 1"),
+        ("[parameters]\nparticles = [1.5]", "parameters.particles: expected an integer"),
+        ("[parameters]\nbogus = [1]", "parameters.bogus: unknown parameter"),
+        ("[ladder]\nsigma_distance = [0.1, 0.2]\nsigma_turn_deg = [1.0]", "ladder: every list"),
+        ("seeds_ = 3", "seeds_: unknown key"),
+        ('runs_per_task = "a"', "runs_per_task: expected an integer"),
+    ],
+)
+def test_a_broken_config_is_refused_naming_the_key(tmp_path, text, key):
+    base = 'name = "x"\nscenarios = ["paper-sim1"]\nseeds = 2\n'
+    if text.startswith("filters") or text.startswith("runs_per_task") or text.startswith("seeds_"):
+        body = base + text + "\n"
+    else:
+        body = base + 'filters = ["dr"]\n' + text + "\n"
+    path = write(tmp_path, body)
+    with pytest.raises(InputError, match=key.replace("[", r"\[").replace("(", r"\(")):
+        S.load_sweep(path)
+
+
+def test_a_bad_config_stops_the_cli_before_any_work(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["sweep", str(tmp_path / "missing.toml"), "--out", str(out)]) == 2
+    assert "missing.toml: cannot read file" in capsys.readouterr().err
+    bad = write(tmp_path, 'scenarios = ["paper-sim1"]\nseeds = 2\nfilters = ["dr", "x"]\n')
+    assert main(["sweep", str(bad), "--out", str(out)]) == 2
+    assert "filters: unknown estimator 'x'" in capsys.readouterr().err
+    bad = write(tmp_path, 'scenarios = ["nowhere.toml"]\nseeds = 2\n')
+    assert main(["sweep", str(bad), "--out", str(out)]) == 2
+    assert "scenarios:" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_motion_noise_parameters_need_a_paper_step_world(tmp_path):
+    square = Path(__file__).parents[1] / "examples" / "square.toml"
+    path = write(tmp_path, f'scenarios = ["{square}"]\nseeds = 1\n[ladder]\nsigma_distance = 1.0\n')
+    with pytest.raises(InputError, match="uses unicycle"):
+        S.load_sweep(path)
+
+
+def test_the_grid_is_the_product_of_parameters_and_the_ladder(tmp_path):
+    path = write(
+        tmp_path,
+        'scenarios = ["paper-sim1", "paper-sim2"]\nfilters = ["dr", "ekf"]\nseeds = [3, 5, 8]\n'
+        "[parameters]\nparticles = [10, 20]\nknown_correspondences = [true, false]\n"
+        "[ladder]\nsigma_distance = [0.0, 0.5, 1.0]\nsigma_turn_deg = [0.0, 5.0, 10.0]\n",
+    )
+    sweep = S.load_sweep(path)
+    runs = sweep.runs()
+    assert len(runs) == 2 * 2 * 2 * 3 * 3 * 2
+    assert len({r.key for r in runs}) == len(runs)
+    rungs = {
+        (dict(r.parameters)["sigma_distance"], dict(r.parameters)["sigma_turn_deg"]) for r in runs
+    }
+    assert rungs == {(0.0, 0.0), (0.5, 5.0), (1.0, 10.0)}
+
+
+def test_the_builtin_sweeps_are_as_documented():
+    paper = S.load_sweep("paper")
+    assert set(paper.scenarios) == {"paper-sim1", "paper-sim2"}
+    assert set(paper.filters) == set(ramf.estimators())
+    assert len(paper.seeds) >= 100
+    ladder = S.load_sweep("noise-ladder")
+    assert ladder.ladder["sigma_turn_deg"][0] == 0 and ladder.ladder["sigma_turn_deg"][-1] == 15
+    assert ladder.ladder["sigma_distance"][0] == 0 and ladder.ladder["sigma_distance"][-1] == 1.5
+
+
+def test_noise_parameters_reach_the_simulation(tmp_path):
+    # Without motion noise the odometry is exact, so dead reckoning follows the true path
+    # to rounding; with Sim II's noise it drifts by metres.
+    path = write(
+        tmp_path,
+        'scenarios = ["paper-sim2"]\nfilters = ["dr"]\nseeds = 2\n'
+        "[ladder]\nsigma_distance = [0.0, 1.0]\nsigma_turn_deg = [0.0, 10.0]\n",
+    )
+    rows = serial_rows(S.load_sweep(path))
+    quiet = [r["ate_rmse_m"] for r in rows if r["sigma_turn_deg"] == 0.0]
+    noisy = [r["ate_rmse_m"] for r in rows if r["sigma_turn_deg"] == 10.0]
+    assert max(quiet) < 1e-9
+    assert min(noisy) > 1.0
+
+
+def test_a_row_holds_what_ramf_run_gives(tmp_path):
+    sweep = S.load_sweep(write(tmp_path, SMALL))
+    rows = {r["run_key"]: r for r in serial_rows(sweep)}
+    spec = next(s for s in sweep.runs() if s.estimator == "fastslam1" and s.seed == 2)
+    scenario = ramf.paper_scenario(sim=1, seed=2)
+    metrics = ramf.evaluate(ramf.run(scenario, "fastslam1", particles=20, seed=2), scenario)
+    row = rows[spec.key]
+    for key in S.METRICS:
+        if key not in TIMING:
+            assert row[key] == metrics[key], key
+    assert row["error"] is None and row["ramf_version"] == ramf.__version__
+    assert row["sigma_distance"] == 0.5 and row["sigma_turn_deg"] == pytest.approx(2.0)
+
+
+def test_a_run_that_raises_is_stored_with_its_error(tmp_path, monkeypatch):
+    real = S.run
+
+    def flaky(scenario, estimator, **kw):
+        if estimator == "ekf":
+            raise ramf.NumericalError("covariance lost definiteness")
+        return real(scenario, estimator, **kw)
+
+    monkeypatch.setattr(S, "run", flaky)
+    sweep = S.load_sweep(write(tmp_path, SMALL))
+    done = S.run_sweep(sweep, tmp_path / "out", workers=0, progress=False)
+    rows = S.read_rows(tmp_path / "out" / S.RESULTS)
+    assert done.new == len(rows) == 12 and done.failed == 4
+    bad = [r for r in rows if r["error"]]
+    assert {r["estimator"] for r in bad} == {"ekf"}
+    assert all(
+        "covariance lost definiteness" in r["error"] and r["ate_rmse_m"] is None for r in bad
+    )
+
+
+def test_an_existing_result_needs_resume(tmp_path):
+    sweep = S.load_sweep(write(tmp_path, SMALL))
+    S.run_sweep(sweep, tmp_path / "out", workers=0, progress=False)
+    with pytest.raises(InputError, match="--resume"):
+        S.run_sweep(sweep, tmp_path / "out", workers=0, progress=False)
+
+
+def test_resume_after_an_interruption_adds_only_the_missing_rows(tmp_path):
+    sweep = S.load_sweep(write(tmp_path, SMALL))
+    out = tmp_path / "out"
+    seen: list[dict] = []
+
+    def interrupt(rows):
+        seen.extend(rows)
+        if len(seen) >= 4:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        S.run_sweep(sweep, out, workers=0, progress=False, on_rows=interrupt)
+    kept = S.read_rows(out / S.RESULTS)
+    assert comparable(kept) == comparable(seen)  # every finished row survived, nothing else
+    again: list[dict] = []
+    done = S.run_sweep(sweep, out, workers=0, resume=True, progress=False, on_rows=again.extend)
+    assert done.stored == len(kept) and done.new == 12 - len(kept)
+    assert not {r["run_key"] for r in again} & {r["run_key"] for r in kept}
+    final = S.read_rows(out / S.RESULTS)
+    assert len(final) == 12
+    assert comparable(final) == comparable(serial_rows(sweep))
+
+
+def test_a_local_cluster_gives_the_serial_rows(tmp_path):
+    sweep = S.load_sweep(write(tmp_path, SMALL))
+    done = S.run_sweep(sweep, tmp_path / "out", workers=2, progress=False)
+    assert done.new == 12 and done.lost == 0
+    rows = S.read_rows(tmp_path / "out" / S.RESULTS)
+    assert comparable(rows) == comparable(serial_rows(sweep))
+
+
+@pytest.mark.skipif(
+    "RAMF_TEST_SCHEDULER" not in os.environ,
+    reason="needs the Dask scheduler and workers that .ci/run starts",
+)
+def test_a_real_cluster_survives_a_killed_worker(tmp_path):
+    sweep = S.load_sweep(
+        write(tmp_path, SMALL.replace("seeds = 4", "seeds = 8").replace('"dr", ', '"dr", "ukf", '))
+    )
+    pids = [int(p) for p in os.environ["RAMF_TEST_WORKER_PIDS"].split(",")]
+    killed: list[int] = []
+
+    def kill_one(rows):
+        if not killed:
+            os.kill(pids[0], signal.SIGKILL)
+            killed.append(pids[0])
+
+    done = S.run_sweep(
+        sweep,
+        tmp_path / "out",
+        scheduler=os.environ["RAMF_TEST_SCHEDULER"],
+        progress=False,
+        on_rows=kill_one,
+    )
+    assert killed and done.lost == 0
+    rows = S.read_rows(tmp_path / "out" / S.RESULTS)
+    keys = [r["run_key"] for r in rows]
+    assert len(keys) == len(set(keys)) == len(sweep.runs()) == 32
+    assert comparable(rows) == comparable(serial_rows(sweep))
+
+
+def test_confidence_intervals_are_student_t():
+    values = [1.0, 2.0, 4.0, 7.0]
+    mean, half, n = mean_ci(values)
+    low, high = stats.t.interval(0.95, 3, loc=np.mean(values), scale=stats.sem(values))
+    assert (mean, n) == (3.5, 4)
+    assert math.isclose(mean - half, low) and math.isclose(mean + half, high)
+    assert mean_ci([None, math.nan, 2.0])[:1] == (2.0,)
+
+
+def test_paired_comparison_counts_wins_on_equal_seeds():
+    def row(est, seed, ate):
+        return {"estimator": est, "seed": seed, "ate_rmse_m": ate, "error": None}
+
+    group = [row("ramf", 0, 1.0), row("ramf", 1, 3.0), row("ramf", 2, 1.0), row("ukf", 0, 2.0)]
+    group += [row("ukf", 1, 2.0), row("ukf", 3, 9.0)]  # seed 2 and 3 are unpaired
+    win, mean, _, n = paired(group, "ramf", "ukf", "ate_rmse_m")
+    assert (win, mean, n) == (0.5, 0.0, 2)
+
+
+def test_report_writes_tables_and_figures(tmp_path, capsys):
+    path = write(
+        tmp_path,
+        'scenarios = ["paper-sim1"]\nfilters = ["dr", "ekf", "ramf"]\nseeds = 3\n'
+        "[parameters]\nparticles = [20, 40]\n"
+        "[ladder]\nsigma_distance = [0.2, 0.5]\nsigma_turn_deg = [1.0, 2.0]\n",
+    )
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "--out", str(out), "--workers", "0", "--json"]) == 0
+    assert main(["report", str(out)]) == 0
+    text = (out / "report.md").read_text()
+    assert "## paper-sim1, N = 20, σ_d = 0.2 m, σ_θ = 1°" in text
+    assert "| ramf | 3 | 0 |" in text
+    assert "Paired on equal seeds: `ramf`" in text
+    for figure in ("noise.png", "box.png", "runtime.png"):
+        assert (out / figure).stat().st_size > 10_000
+    assert main(["report", str(tmp_path / "empty")]) == 2
