@@ -6,7 +6,8 @@
 - Paired comparisons on equal seeds: each RAMF profile against every other estimator, for
   the ATE and the aligned map RMSE — the fraction of seeds it wins (lower error) and the
   mean difference (RAMF minus the other) with its 95% half-width.
-- A parameter that varies alone (a noise ladder) also gets one compact table per metric.
+- On one scenario, a parameter that varies alone, or parameters stepped together (a noise
+  ladder), also get one compact table per metric: a row per rung, a column per estimator.
 - Plots: ``noise.png`` (error against motion noise, when that varies), ``box.png`` (ATE
   per estimator for each setting), ``runtime.png`` (µs per step against particles, when
   those vary).
@@ -79,6 +80,12 @@ def varying(rows: Sequence[dict[str, Any]]) -> list[str]:
     return [p for p in PARAMETERS if len({r[p] for r in rows}) > 1]
 
 
+def stepped_together(rows: Sequence[dict[str, Any]], params: Sequence[str]) -> bool:
+    """Whether the varying parameters form one ladder (each value fixes all the others)."""
+    rungs = {tuple(r[p] for p in params) for r in rows}
+    return all(len({r[p] for r in rows}) == len(rungs) for p in params)
+
+
 def setting_label(scenario: str, names: Sequence[str], values: Sequence[Any]) -> str:
     parts = [scenario]
     for n, v in zip(names, values, strict=True):
@@ -119,8 +126,8 @@ def report(directory: Path) -> str:
         lines += setting_table(group)
         lines += [""]
         lines += paired_table(group)
-    if len(params) == 1:
-        lines += ladder_tables(rows, params[0])
+    if params and stepped_together(rows, params) and len({r["scenario"] for r in rows}) == 1:
+        lines += ladder_tables(rows, params)
     figures = plots(rows, params, settings, keys, directory)
     if figures:
         lines += ["## Figures", ""]
@@ -187,23 +194,25 @@ def paired_table(group: Sequence[dict[str, Any]]) -> list[str]:
     return lines
 
 
-def ladder_tables(rows: Sequence[dict[str, Any]], param: str) -> list[str]:
-    """One table per metric: a row per value of ``param``, a column per estimator."""
+def ladder_tables(rows: Sequence[dict[str, Any]], params: Sequence[str]) -> list[str]:
+    """One table per metric: a row per rung of ``params``, a column per estimator."""
     names = ordered({r["estimator"] for r in rows})
-    values = sorted({r[param] for r in rows})
-    symbol, unit = LABELS[param]
+    rungs = sorted({tuple(r[p] for p in params) for r in rows})
+    head = " / ".join(f"{LABELS[p][0]}{LABELS[p][1]}" for p in params)
     lines: list[str] = []
     for metric in PAIRED + ("nees_pose_mean",):
-        lines += [f"## {COLUMNS[metric]} against {symbol}", ""]
-        lines += ["| " + " | ".join([f"{symbol}{unit}", *names]) + " |"]
+        lines += [f"## {COLUMNS[metric]} against {head}", ""]
+        lines += ["| " + " | ".join([head, *names]) + " |"]
         lines += ["|" + "---|" * (len(names) + 1)]
-        for v in values:
-            cells = [f"{v:g}" if isinstance(v, float) else str(v)]
+        for rung in rungs:
+            cells = [" / ".join(f"{v:g}" if isinstance(v, float) else str(v) for v in rung)]
             for n in names:
                 sel = [
                     r[metric]
                     for r in rows
-                    if r["estimator"] == n and r[param] == v and r["error"] is None
+                    if r["estimator"] == n
+                    and tuple(r[p] for p in params) == rung
+                    and r["error"] is None
                 ]
                 cells.append(fmt(*mean_ci(sel)[:2]))
             lines.append("| " + " | ".join(cells) + " |")
@@ -225,6 +234,8 @@ def plots(
 
     written = []
     names = ordered({r["estimator"] for r in rows})
+    cycle = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    colors = {n: cycle[i % len(cycle)] for i, n in enumerate(names)}  # the same in every panel
     noise = next((p for p in ("sigma_turn_deg", "sigma_distance") if p in params), None)
     if noise is not None:
         fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
@@ -245,7 +256,17 @@ def plots(
                 if np.all(np.isnan(mean)):
                     continue
                 half = np.nan_to_num(np.array([s[1] for s in stats_]))
-                ax.errorbar(values, mean, yerr=half, marker="o", ms=3, capsize=2, label=n)
+                low = np.minimum(half, 0.9 * mean)  # a log axis cannot show bars through 0
+                ax.errorbar(
+                    values,
+                    np.where(mean > 0, mean, np.nan),
+                    yerr=[low, half],
+                    marker="o",
+                    ms=3,
+                    capsize=2,
+                    color=colors[n],
+                    label=n,
+                )
             symbol, unit = LABELS[noise]
             ax.set_xlabel(f"{symbol} [{unit.strip()}]")
             ax.set_ylabel(COLUMNS[metric])
@@ -295,7 +316,7 @@ def plots(
                 )
                 for c in counts
             ]
-            ax.plot(counts, med, marker="o", label=n)
+            ax.plot(counts, med, marker="o", color=colors[n], label=n)
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("particles")

@@ -327,12 +327,17 @@ def _effective_noise(world: _core.World) -> dict[str, float | None]:
     if world.motion.kind == "paper_step":
         sigma_distance, sigma_turn, _ = world.motion.control_sigmas
         out["sigma_distance"] = sigma_distance
-        out["sigma_turn_deg"] = math.degrees(sigma_turn)
+        out["sigma_turn_deg"] = _degrees(sigma_turn)
     s = world.sensor
     out["sigma_range"] = s.sigma_range
-    out["sigma_bearing_deg"] = math.degrees(s.sigma_bearing)
-    out["field_of_view_deg"] = math.degrees(s.field_of_view)
+    out["sigma_bearing_deg"] = _degrees(s.sigma_bearing)
+    out["field_of_view_deg"] = _degrees(s.field_of_view)
     return out
+
+
+def _degrees(radians: float) -> float:
+    """Degrees rounded to 1e-9, so that 1.5° survives the round trip through radians."""
+    return round(math.degrees(radians), 9)
 
 
 def run_one(
