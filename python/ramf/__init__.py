@@ -12,6 +12,8 @@ Arrays are numpy, lengths metres, angles radians. Estimators: :func:`estimators`
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 from . import _core
 from ._core import (
     Filter,
@@ -53,6 +55,7 @@ def run(
     unscented: tuple[float, float, float] = (1.0, 2.0, 0.0),
     bearing_quantization: bool = True,
     ramf_options: dict[str, object] | None = None,
+    progress: Callable[[int], object] | None = None,
 ) -> RunResult:
     """Runs one estimator over a whole scenario (the loop runs in Rust).
 
@@ -88,6 +91,8 @@ def run(
             "periodic" | "end" | "never"), ``fusion_every``, ``loop_gap``, ``feedback``
             ("retain" | "replace"), ``fusion_unscented``, ``fusion_gate_sigmas`` (or None).
             docs/ramf.md gives each default and the measurements behind it.
+        progress: called with the number of steps done, every 1,000 steps and at the end
+            (a progress bar; the CLI shows one on long runs).
     """
     if estimator not in _core.estimators():
         raise InputError(f"unknown estimator '{estimator}' (known: {', '.join(estimators())})")
@@ -105,6 +110,7 @@ def run(
         unscented=unscented,
         bearing_quantization=bearing_quantization,
         ramf_options=ramf_options,
+        progress=progress,
     )
 
 

@@ -1,6 +1,6 @@
 """Type stubs of the native module ramf._core (Rust, PyO3)."""
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -169,6 +169,7 @@ def run(
     unscented: tuple[float, float, float] = (1.0, 2.0, 0.0),
     bearing_quantization: bool = True,
     ramf_options: dict[str, object] | None = None,
+    progress: Callable[[int], object] | None = None,
 ) -> RunResult: ...
 def estimators() -> list[str]: ...
 

@@ -26,13 +26,18 @@ examples:
   ramf run paper-sim2 --filters ukf,ramf-paper,ramf --known-correspondences
   ramf run my_world.toml --out runs/mine --no-plot
   ramf run paper-sim2 --json               print summary.json instead of the table
+  ramf run mrclam:DATA/mrclam-dataset7:1 --filters dr,ekf,fastslam1,ramf,gtsam
+  ramf run victoria:DATA/victoria-park --filters dr,ekf
+  ramf run freiburg:DATA/freiburg-course --known-correspondences
   ramf sweep paper --out sweeps/paper      100 seeds × Sim I, Sim II × every filter (Dask)
   ramf sweep noise-ladder --workers 2      motion noise from none to 1.5 × Sim II
   ramf sweep my.toml --scheduler tcp://10.0.0.5:8786 --resume
   ramf report sweeps/paper                 tables (mean ± 95% CI, paired) and plots
 
-scenarios: paper-sim1, paper-sim2 (default), paper-noiseless, or a scenario file *.toml
-(its format: python -c "import ramf.scenarios; help(ramf.scenarios)").
+scenarios: paper-sim1, paper-sim2 (default), paper-noiseless, a scenario file *.toml
+(its format: python -c "import ramf.scenarios; help(ramf.scenarios)"), or a dataset:
+mrclam:DIR[:robotN], victoria:DIR, freiburg:DIR (python -c "import ramf.datasets;
+help(ramf.datasets)"). gtsam, the smoothing reference, needs pip install 'ramf[gtsam]'.
 sweep files: the built-ins paper, noise-ladder, or a file *.toml
 (its format: python -c "import ramf.sweep; help(ramf.sweep)").
 """
@@ -73,7 +78,8 @@ def parser() -> argparse.ArgumentParser:
         "scenario",
         nargs="?",
         default=None,
-        help="paper-sim1 | paper-sim2 | paper-noiseless | FILE.toml (default paper-sim2)",
+        help="paper-sim1 | paper-sim2 | paper-noiseless | FILE.toml | mrclam:DIR[:robotN] | "
+        "victoria:DIR | freiburg:DIR (default paper-sim2)",
     )
     r.add_argument(
         "--filters",
@@ -192,6 +198,7 @@ def read_run_config(path: Path) -> dict[str, Any]:
 
 
 def command_run(args: argparse.Namespace) -> int:
+    from .datasets import DATASET_PREFIXES, recording_by_name
     from .experiment import parse_filters, run_experiment
     from .output import table
     from .scenarios import scenario_by_name
@@ -210,17 +217,23 @@ def command_run(args: argparse.Namespace) -> int:
         raise InputError(f"--particles: must be >= 1, got {particles}")
     filters = parse_filters(option("filters", default_filters()))
     name = option("scenario", "paper-sim2")
-    scenario = scenario_by_name(name, seed)
+    if name.startswith(DATASET_PREFIXES):
+        source: Any = recording_by_name(name)
+        scenario = source.scenario
+    else:
+        source = scenario = scenario_by_name(name, seed)
     out = option("out", None)
-    out = Path(out) if out is not None else Path("runs") / f"{Path(name).stem}-seed{seed}"
+    stem = scenario.name if source is not scenario else Path(name).stem
+    out = Path(out) if out is not None else Path("runs") / f"{stem}-seed{seed}"
     summary = run_experiment(
-        scenario,
+        source,
         filters,
         seed=seed,
         particles=particles,
         known_correspondences=bool(option("known_correspondences", False)),
         out=out,
         plot=not args.no_plot and config.get("plot", True),
+        progress=not args.json and sys.stderr.isatty(),
     )
     if args.json:
         print(json.dumps(summary, indent=2))

@@ -11,15 +11,19 @@ from pathlib import Path
 from typing import Any
 
 from . import __version__, _core, run
+from .datasets import Recording
 from .errors import InputError
 from .metrics import evaluate, landmarks_observed
 from .output import map_csv_text, summary_json, tum_text, write_atomic
+
+REFERENCE = "gtsam"
+"""The smoothing reference's name in filter lists (optional extra ``ramf[gtsam]``)."""
 
 
 def parse_filters(text: str | Sequence[str]) -> list[str]:
     """A comma list (or sequence) of estimator names, checked, duplicates refused."""
     names = [n.strip() for n in text.split(",")] if isinstance(text, str) else list(text)
-    known = _core.estimators()
+    known = [*_core.estimators(), REFERENCE]
     if not names or any(not n for n in names):
         raise InputError("--filters: empty filter name")
     for n in names:
@@ -27,11 +31,16 @@ def parse_filters(text: str | Sequence[str]) -> list[str]:
             raise InputError(f"--filters: unknown filter '{n}' (available: {', '.join(known)})")
     if len(set(names)) != len(names):
         raise InputError("--filters: a filter is listed twice")
+    if REFERENCE in names:
+        from .smoothing import INSTALL_HINT, available
+
+        if not available():
+            raise InputError(f"--filters: {INSTALL_HINT}")
     return names
 
 
 def run_experiment(
-    scenario: _core.Scenario,
+    source: _core.Scenario | Recording,
     filters: Sequence[str],
     *,
     seed: int,
@@ -39,23 +48,30 @@ def run_experiment(
     known_correspondences: bool = False,
     out: Path | None = None,
     plot: bool = True,
+    progress: bool = False,
 ) -> dict[str, Any]:
-    """Runs each filter on ``scenario``; writes the output files to ``out`` if given.
+    """Runs each filter on a scenario or a recorded dataset; writes the output files to
+    ``out`` if given. ``progress`` shows a bar per filter on runs of 10,000 steps or more.
 
     Returns the summary (the content of summary.json).
     """
+    recording = source if isinstance(source, Recording) else None
+    scenario = recording.scenario if recording else source
+    has_ids = bool((scenario.observations[:, 3] >= 0).any())
+    if known_correspondences and not has_ids:
+        raise InputError(f"--known-correspondences: {scenario.name} has no landmark ids")
     results = [
-        run(
-            scenario,
-            name,
-            particles=particles,
-            seed=seed,
-            known_correspondences=known_correspondences,
-        )
+        _run_one(scenario, name, seed, particles, known_correspondences, progress)
         for name in filters
     ]
+    times = recording.times if recording else None
+    reference = recording.reference if recording else None
     metrics = {
-        r.estimator: {**evaluate(r, scenario), "diagnostics": r.diagnostics} for r in results
+        r.estimator: {
+            **evaluate(r, scenario, times=times, reference=reference),
+            "diagnostics": r.diagnostics,
+        }
+        for r in results
     }
     summary: dict[str, Any] = {
         "ramf_version": __version__,
@@ -66,18 +82,58 @@ def run_experiment(
         "landmarks_observed": landmarks_observed(scenario),
         "particles": particles,
         "known_correspondences": known_correspondences,
-        "filters": metrics,
     }
+    if recording is not None:
+        summary["source"] = recording.source
+        summary["dropped"] = recording.dropped
+        summary["reference"] = "gps" if reference is not None else None
+    summary["filters"] = metrics
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         for r in results:
-            write_atomic(out / f"{r.estimator}.tum", tum_text(r))
+            write_atomic(out / f"{r.estimator}.tum", tum_text(r, times))
             write_atomic(out / f"{r.estimator}_map.csv", map_csv_text(r))
         if plot:
             from .plot import figure
 
             tmp = out / ".figure.png.tmp.png"
-            figure(scenario, results, metrics, tmp)
+            figure(scenario, results, metrics, tmp, reference=reference, times=times)
             os.replace(tmp, out / "figure.png")
         write_atomic(out / "summary.json", summary_json(summary))
     return summary
+
+
+def _run_one(
+    scenario: _core.Scenario,
+    name: str,
+    seed: int,
+    particles: int,
+    known_correspondences: bool,
+    progress: bool,
+) -> Any:
+    """One estimator's run (the smoothing reference included), with a progress bar."""
+    if name == REFERENCE:
+        from .smoothing import smooth
+
+        if (scenario.observations[:, 3] >= 0).any():
+            return smooth(scenario)
+        # No true ids: the reference takes EKF-SLAM's associations and starts from its path.
+        ekf = run(scenario, "ekf", seed=seed)
+        return smooth(scenario, associations=ekf.associations, initial_poses=ekf.poses)
+    bar = None
+    if progress and scenario.steps >= 10_000:
+        from tqdm import tqdm
+
+        bar = tqdm(total=scenario.steps, desc=name, unit="step", leave=False)
+    try:
+        return run(
+            scenario,
+            name,
+            particles=particles,
+            seed=seed,
+            known_correspondences=known_correspondences,
+            progress=(lambda k: bar.update(k - bar.n)) if bar is not None else None,
+        )
+    finally:
+        if bar is not None:
+            bar.close()

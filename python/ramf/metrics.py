@@ -135,7 +135,26 @@ def _finite_or_none(x: float | None) -> float | None:
     return None if x is None or not np.isfinite(x) else float(x)
 
 
-def evaluate(result: _core.RunResult, scenario: _core.Scenario) -> dict[str, Any]:
+def reference_ate(poses: Array, times: Array, reference: Array) -> float | None:
+    """Aligned ATE against a position reference (t, x, y) such as GPS: the estimated
+    positions interpolated at the reference times inside the run, SE(2)-aligned onto it."""
+    inside = (reference[:, 0] >= times[0]) & (reference[:, 0] <= times[-1])
+    ref = reference[inside]
+    if len(ref) < 2:
+        return None
+    at = np.column_stack(
+        [np.interp(ref[:, 0], times, poses[:, 0]), np.interp(ref[:, 0], times, poses[:, 1])]
+    )
+    return aligned_rmse(at, ref[:, 1:3])
+
+
+def evaluate(
+    result: _core.RunResult,
+    scenario: _core.Scenario,
+    *,
+    times: Array | None = None,
+    reference: Array | None = None,
+) -> dict[str, Any]:
     """The metrics of one run, with the keys of summary.json (INTERFACE.md).
 
     Keys: ``ate_rmse_m``, ``ate_rmse_aligned_m``, ``heading_rmse_deg``, ``map_rmse_m``,
@@ -143,6 +162,10 @@ def evaluate(result: _core.RunResult, scenario: _core.Scenario) -> dict[str, Any
     ``landmarks_spurious`` (estimated but matched to no true landmark),
     ``association_errors``, ``nees_pose_mean``, ``nees_pose_median``, ``runtime_s``,
     ``step_mean_us``.
+
+    Without true poses, a position ``reference`` (rows t, x, y, e.g. GPS) with the
+    estimates' ``times`` gives ``ate_rmse_aligned_m`` (:func:`reference_ate`); the
+    reference's frame is arbitrary, so the unaligned ATE stays None.
     """
     truth = scenario.true_poses
     poses = result.poses
@@ -161,6 +184,8 @@ def evaluate(result: _core.RunResult, scenario: _core.Scenario) -> dict[str, Any
         out["ate_rmse_aligned_m"] = aligned_rmse(poses[:, :2], truth[:, :2])
         dtheta = wrap_angle(poses[:, 2] - truth[:, 2])
         out["heading_rmse_deg"] = float(np.degrees(np.sqrt(np.mean(dtheta**2))))
+    elif reference is not None and times is not None:
+        out["ate_rmse_aligned_m"] = reference_ate(poses, times, reference)
 
     estimated = len(result.landmark_ids)
     pairs = match_landmarks(result, scenario) if estimated else []

@@ -38,8 +38,14 @@ def figure(
     results: Sequence[_core.RunResult],
     metrics: Mapping[str, Mapping[str, object]] | None = None,
     path: str | Path | None = None,
+    *,
+    reference: np.ndarray | None = None,
+    times: np.ndarray | None = None,
 ):
     """One panel per result (two columns, as the paper's Fig. 9); saved to ``path`` if given.
+
+    ``reference`` (rows t, x, y: GPS) is drawn aligned onto each estimated path, as the
+    aligned ATE compares them, using the poses' ``times``.
 
     Returns the matplotlib figure.
     """
@@ -68,10 +74,16 @@ def figure(
         if len(truth) > 1:
             ax.plot(truth[:, 0], truth[:, 1], "-", color="0.6", lw=1, label="true path")
         poses = result.poses
-        ax.plot(poses[:, 0], poses[:, 1], ".", color="tab:blue", ms=4, label="estimated path")
+        if reference is not None and times is not None and len(truth) <= 1:
+            gps = _aligned_reference(poses, times, reference)
+            ax.plot(gps[:, 0], gps[:, 1], ".", color="0.6", ms=1, label="GPS (aligned)")
+        dot = 4 if len(poses) < 2000 else 1
+        ax.plot(poses[:, 0], poses[:, 1], ".", color="tab:blue", ms=dot, label="estimated path")
         means = result.landmark_means
         if len(means):
             for m, c in zip(means, result.landmark_covs, strict=True):
+                if not np.all(np.isfinite(c)):
+                    continue
                 e = ellipse_points(m, c)
                 ax.plot(e[:, 0], e[:, 1], "-", color="tab:red", lw=0.6)
             ax.plot(
@@ -81,6 +93,8 @@ def figure(
         m = (metrics or {}).get(result.estimator, {})
         if m.get("ate_rmse_m") is not None:
             title += f"  (ATE {m['ate_rmse_m']:.2f} m)"
+        elif m.get("ate_rmse_aligned_m") is not None:
+            title += f"  (aligned ATE {m['ate_rmse_aligned_m']:.1f} m)"
         ax.set_title(title)
         ax.set_aspect("equal", adjustable="datalim")
         ax.set_xlabel("x [m]")
@@ -95,3 +109,16 @@ def figure(
         fig.savefig(path, dpi=110)
         plt.close(fig)
     return fig
+
+
+def _aligned_reference(poses: np.ndarray, times: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """The reference positions moved by the SE(2) transform that best fits them onto the
+    estimate interpolated at the reference times."""
+    from .metrics import align_se2
+
+    ref = reference[(reference[:, 0] >= times[0]) & (reference[:, 0] <= times[-1])]
+    at = np.column_stack(
+        [np.interp(ref[:, 0], times, poses[:, 0]), np.interp(ref[:, 0], times, poses[:, 1])]
+    )
+    rotation, shift = align_se2(ref[:, 1:3], at)
+    return ref[:, 1:3] @ rotation.T + shift

@@ -797,8 +797,9 @@ fn ramf_options_from(d: &Bound<'_, PyDict>, mut o: RamfOptions) -> PyResult<Ramf
 }
 
 /// Runs the estimator `name` over the whole scenario (the loop runs in Rust, GIL released).
+/// `progress(k)` is called after every `PROGRESS_EVERY`-th step and the last.
 #[pyfunction]
-#[pyo3(signature = (scenario, name, *, seed=0, particles=200, known_correspondences=false, gate_probability=0.99, new_landmark_probability=0.9999, confirm_after=2, drop_after=3, resample_threshold=0.5, unscented=(1.0, 2.0, 0.0), bearing_quantization=true, ramf_options=None))]
+#[pyo3(signature = (scenario, name, *, seed=0, particles=200, known_correspondences=false, gate_probability=0.99, new_landmark_probability=0.9999, confirm_after=2, drop_after=3, resample_threshold=0.5, unscented=(1.0, 2.0, 0.0), bearing_quantization=true, ramf_options=None, progress=None))]
 #[allow(clippy::too_many_arguments)]
 fn run(
     py: Python<'_>,
@@ -815,6 +816,7 @@ fn run(
     unscented: (f64, f64, f64),
     bearing_quantization: bool,
     ramf_options: Option<&Bound<'_, PyDict>>,
+    progress: Option<Py<PyAny>>,
 ) -> PyResult<PyRunResult> {
     let options = options(
         seed,
@@ -835,7 +837,16 @@ fn run(
         // A panic is a bug; it must reach Python as an exception, not abort the process.
         std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
             let mut estimator = filters::build(name, &Setup::of(&scenario), &options)?;
-            filters::run(estimator.as_mut(), &scenario)
+            let steps = scenario.steps();
+            let mut report = |k: usize| {
+                if let Some(callback) = &progress {
+                    if k % PROGRESS_EVERY == 0 || k == steps {
+                        // A failing progress display must not stop the run.
+                        Python::attach(|py| callback.call1(py, (k,)).map(drop).ok());
+                    }
+                }
+            };
+            filters::run_observed(estimator.as_mut(), &scenario, &mut report)
         }))
     });
     match result {
@@ -843,6 +854,9 @@ fn run(
         Err(panic) => Err(internal_error(panic)),
     }
 }
+
+/// Steps between two progress reports of `run`.
+const PROGRESS_EVERY: usize = 1000;
 
 /// The estimator names `run` and `Filter` accept.
 #[pyfunction]

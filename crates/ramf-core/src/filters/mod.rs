@@ -226,6 +226,15 @@ pub struct RunResult {
 
 /// Runs an estimator over a whole scenario: predict with each control, update with each scan.
 pub fn run(estimator: &mut dyn Estimator, scenario: &Scenario) -> Result<RunResult> {
+    run_observed(estimator, scenario, &mut |_| {})
+}
+
+/// [`run`], calling `on_step(k)` after each step k (1-based): a progress report.
+pub fn run_observed(
+    estimator: &mut dyn Estimator,
+    scenario: &Scenario,
+    on_step: &mut dyn FnMut(usize),
+) -> Result<RunResult> {
     scenario.validate()?;
     let t = scenario.steps();
     let (x0, p0) = estimator.pose();
@@ -244,6 +253,7 @@ pub fn run(estimator: &mut dyn Estimator, scenario: &Scenario) -> Result<RunResu
         poses.push(x);
         pose_covs.push(p);
         associations.push(report.associations);
+        on_step(associations.len());
     }
     if let Some(history) = estimator.association_history() {
         let mut rest = history.into_iter();

@@ -1,0 +1,54 @@
+"""The noise defaults of the MR.CLAM loader, measured against Vicon and the landmark survey.
+
+Motion: over each step of the loader's grid (0.1 s) the true body-frame velocities (from the
+interpolated Vicon poses) minus the step's averaged commanded ones; sensor: each sighting's
+range and bearing minus those predicted from the interpolated Vicon pose and the surveyed
+landmark. Prints the standard deviation and the robust (1.4826 MAD) one per robot.
+
+    python experiments/calibrate_datasets.py [DATASET_DIR]
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from ramf.datasets import load_mrclam
+
+
+def spread(x: np.ndarray) -> tuple[float, float]:
+    return float(np.std(x)), float(1.4826 * np.median(np.abs(x - np.median(x))))
+
+
+def main(directory: str) -> None:
+    print("robot | σ_v m/s (std, MAD) | σ_ω deg/s | σ_r m | σ_b deg")
+    for robot in range(1, 6):
+        rec = load_mrclam(directory, robot)
+        s = rec.scenario
+        poses, controls = s.true_poses, s.controls
+        dt = controls[:, 2]
+        d = np.diff(poses[:, :2], axis=0)
+        heading = poses[:-1, 2]
+        forward = d[:, 0] * np.cos(heading) + d[:, 1] * np.sin(heading)
+        turn = np.mod(np.diff(poses[:, 2]) + math.pi, 2 * math.pi) - math.pi
+        full = dt > 0.05  # the regular steps (short ones end at a sighting)
+        ev = spread((forward / dt - controls[:, 0])[full])
+        ew = spread(np.degrees(turn / dt - controls[:, 1])[full])
+        obs = s.observations
+        k = obs[:, 0].astype(int)
+        lm = s.landmarks[obs[:, 3].astype(int)]
+        p = poses[k]
+        delta = lm - p[:, :2]
+        er = spread(obs[:, 1] - np.hypot(delta[:, 0], delta[:, 1]))
+        b = np.arctan2(delta[:, 1], delta[:, 0]) - p[:, 2]
+        eb = spread(np.degrees(np.mod(obs[:, 2] - b + math.pi, 2 * math.pi) - math.pi))
+        cells = [f"{a:.3g}, {m:.3g}" for a, m in (ev, ew, er, eb)]
+        print(f"{robot} | " + " | ".join(cells))
+
+
+if __name__ == "__main__":
+    default = Path(__file__).parents[1].parent / "shared" / "datasets" / "mrclam-dataset7"
+    main(sys.argv[1] if len(sys.argv) > 1 else str(default))
