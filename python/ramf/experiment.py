@@ -10,6 +10,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from . import __version__, _core, run
 from .datasets import Recording
 from .errors import InputError
@@ -117,9 +119,11 @@ def _run_one(
 
         if (scenario.observations[:, 3] >= 0).any():
             return smooth(scenario)
-        # No true ids: the reference takes EKF-SLAM's associations and starts from its path.
+        # No true ids: the reference takes EKF-SLAM's associations to the landmarks of its
+        # final map (not the tentative ones it dropped) and starts from its path.
         ekf = run(scenario, "ekf", seed=seed)
-        return smooth(scenario, associations=ekf.associations, initial_poses=ekf.poses)
+        labels = np.where(np.isin(ekf.associations, ekf.landmark_ids), ekf.associations, -1)
+        return smooth(scenario, associations=labels, initial_poses=ekf.poses)
     bar = None
     if progress and scenario.steps >= 10_000:
         from tqdm import tqdm

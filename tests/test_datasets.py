@@ -1,0 +1,303 @@
+"""Dataset loaders (slices in tests/data; whole datasets from $RAMF_DATA) and the GTSAM
+smoothing reference."""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import stats
+
+import ramf
+from ramf import datasets as D
+from ramf.cli import main
+from ramf.errors import ScenarioError
+from ramf.smoothing import smooth
+
+DATA = Path(__file__).parent / "data"
+FULL = Path(os.environ.get("RAMF_DATA", "/nonexistent"))
+SLAM = ("ekf", "ukf", "fastslam1", "fastslam2", "ramf", "ramf-paper")
+
+
+def needs(name: str) -> pytest.MarkDecorator:
+    return pytest.mark.skipif(
+        not (FULL / name).is_dir(), reason=f"$RAMF_DATA/{name} not present (set RAMF_DATA)"
+    )
+
+
+# --- the stream helpers -----------------------------------------------------------------
+
+
+def test_steps_end_at_every_event_and_at_most_max_step_apart():
+    knots = D.step_times(0.0, 1.0, np.array([0.3, 0.3004, 0.55, 1.2]), 0.25)
+    assert knots[0] == 0.0 and knots[-1] == 1.0
+    assert {0.3, 0.3004, 0.55} <= set(knots.tolist())
+    assert np.all(np.diff(knots) <= 0.25 + 1e-12) and np.all(np.diff(knots) > 0)
+    assert 0.25 in knots and 0.5 in knots  # grid points more than 1 ms from an event stay
+
+
+def test_held_average_integrates_the_zero_order_hold():
+    t = np.array([0.0, 1.0, 3.0])
+    v = np.array([[2.0], [4.0], [10.0]])
+    # over [0.5, 2]: 0.5 s of 2 and 1 s of 4 → 5 / 1.5; over [2, 3.5]: 1 s of 4, 0.5 s of 10
+    avg = D.held_average(t, v, np.array([0.5, 2.0, 3.5]))
+    np.testing.assert_allclose(avg[:, 0], [5 / 1.5, 9 / 1.5])
+
+
+def test_interpolated_heading_crosses_pi_the_short_way():
+    poses = np.array([[0, 0, math.pi - 0.1], [1, 0, -math.pi + 0.1]])
+    out = D.interpolate_poses(np.array([0.0, 1.0]), poses, np.array([0.5]))
+    assert abs(abs(out[0, 2]) - math.pi) < 1e-9 and out[0, 0] == 0.5
+
+
+# --- loaders on the committed slices -----------------------------------------------------
+
+
+def test_mrclam_slice():
+    rec = D.load_mrclam(DATA / "mrclam", 1)
+    s = rec.scenario
+    assert len(s.landmarks) == 15 and s.motion.kind == "unicycle"
+    raw = D.read_table(DATA / "mrclam" / "Robot1_Measurement.dat", 4)
+    barcodes = dict(D.read_table(DATA / "mrclam" / "Barcodes.dat", 2, time_column=None)[:, ::-1])
+    robot_sightings = sum(1 <= barcodes[b] <= 5 for b in raw[:, 1])
+    assert rec.dropped["measurements_of_robots"] == robot_sightings > 0
+    kept = len(raw) - sum(rec.dropped.values())
+    assert len(s.observations) == kept
+    # every sighting is taken at the end of its step, and steps are at most 0.1 s
+    obs = s.observations
+    times = (
+        rec.times[obs[:, 0].astype(int)]
+        + D.read_table(DATA / "mrclam" / "Robot1_Odometry.dat", 3)[0, 0]
+    )
+    assert np.all(np.isin(np.round(times, 6), np.round(raw[:, 0], 6)))
+    assert np.all(s.controls[:, 2] <= 0.1 + 1e-9)
+    # the truth is Vicon at the step times: the first true pose is the start pose
+    np.testing.assert_allclose(s.true_poses[0], s.initial_pose)
+    assert len(s.true_poses) == s.steps + 1
+
+
+def test_mrclam_robot_numbers_and_names():
+    with pytest.raises(ScenarioError, match="robot must be 1-5"):
+        D.load_mrclam(DATA / "mrclam", 6)
+    with pytest.raises(ScenarioError, match="Robot2_Odometry.dat"):
+        D.recording_by_name(f"mrclam:{DATA / 'mrclam'}:robot2")
+    assert D.recording_by_name(f"mrclam:{DATA / 'mrclam'}:1").scenario.steps > 0
+
+
+def test_victoria_slice():
+    rec = D.load_victoria(DATA / "victoria")
+    s = rec.scenario
+    assert s.motion.kind == "ackermann" and rec.reference is not None
+    raw = D.read_table(DATA / "victoria" / "measurements.dat", 4)
+    assert len(s.observations) + sum(rec.dropped.values()) == len(raw)
+    assert np.all(s.observations[:, 3] == -1)  # no ids in these data
+    r = s.observations[:, 1]
+    assert r.min() >= D.VICTORIA_RANGE[0] and r.max() <= D.VICTORIA_RANGE[1]
+    assert np.all(np.abs(s.observations[:, 2]) <= math.pi / 2)  # 0-180° turned to ±90°
+
+
+def test_freiburg_slice():
+    rec = D.load_freiburg(DATA / "freiburg")
+    s = rec.scenario
+    assert s.steps == 40 and len(s.landmarks) == 9 and s.motion.kind == "odometry"
+    text = (DATA / "freiburg" / "sensor_data.dat").read_text().splitlines()
+    assert len(s.observations) == sum(line.startswith("SENSOR") for line in text)
+
+
+# --- bad files: an error naming the file and the line -------------------------------------
+
+
+def broken_copy(tmp_path: Path, name: str) -> Path:
+    folder = tmp_path / name
+    shutil.copytree(DATA / name, folder)
+    return folder
+
+
+def replace_line(path: Path, number: int, text: str) -> None:
+    lines = path.read_text().splitlines()
+    lines[number - 1] = text
+    path.write_text("\n".join(lines) + "\n")
+
+
+def first_data_line(path: Path) -> int:
+    lines = path.read_text().splitlines()
+    return next(i for i, line in enumerate(lines, 1) if line.strip() and line[0] != "#")
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        ("missing", "file not found"),
+        ("1.0 2.0", "expected 3 columns, found 2"),
+        ("1248446190.0 0.1 abc", "not a number: 'abc'"),
+        ("1248446190.0 nan 0.1", "NaN or infinite"),
+        ("backwards", "time goes backwards"),
+    ],
+)
+def test_a_bad_mrclam_file_names_file_and_line(tmp_path, edit, message):
+    folder = broken_copy(tmp_path, "mrclam")
+    path = folder / "Robot1_Odometry.dat"
+    line = first_data_line(path) + 5
+    if edit == "missing":
+        path.unlink()
+    elif edit == "backwards":
+        replace_line(path, line, "1248446100.0 0.1 0.1")
+    else:
+        replace_line(path, line, edit)
+    with pytest.raises(ScenarioError, match=message) as e:
+        D.load_mrclam(folder, 1)
+    assert "Robot1_Odometry.dat" in str(e.value)
+    if edit != "missing":
+        assert f"line {line}" in str(e.value)
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("SENSOR 1 2.0", "SENSOR takes 3 values, found 2"),
+        ("SENSOR 12 2.0 0.1", "landmark id 12 is not in world.dat"),
+        ("ODOMETRY 0.1 x 0.1", "not a number: 'x'"),
+        ("MOVE 1 2 3", "expected ODOMETRY or SENSOR"),
+        ("SENSOR 1 inf 0.1", "NaN or infinite"),
+    ],
+)
+def test_a_bad_freiburg_line_names_file_and_line(tmp_path, text, message):
+    folder = broken_copy(tmp_path, "freiburg")
+    replace_line(folder / "sensor_data.dat", 7, text)
+    with pytest.raises(ScenarioError, match=message) as e:
+        D.load_freiburg(folder)
+    assert "sensor_data.dat, line 7" in str(e.value)
+
+
+def test_a_non_positive_range_is_dropped_and_counted(tmp_path):
+    folder = broken_copy(tmp_path, "freiburg")
+    replace_line(folder / "sensor_data.dat", 2, "SENSOR 1 -0.5 0.3")
+    rec = D.load_freiburg(folder)
+    assert rec.dropped == {"readings_with_range_not_positive": 1}
+
+
+def test_the_cli_reports_a_bad_dataset_in_one_line(tmp_path, capsys):
+    assert main(["run", f"freiburg:{tmp_path}", "--no-plot", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "world.dat: file not found" in err and "Traceback" not in err
+    assert main(["run", f"victoria:{DATA / 'victoria'}", "--known-correspondences"]) == 2
+    assert "has no landmark ids" in capsys.readouterr().err
+
+
+def test_the_cli_runs_a_dataset_and_writes_dropped_counts(tmp_path):
+    import json
+
+    out = tmp_path / "out"
+    code = main(["run", f"freiburg:{DATA / 'freiburg'}", "--filters", "dr,ekf,gtsam",
+                 "--known-correspondences", "--out", str(out)])  # fmt: skip
+    assert code == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["dropped"] == {"readings_with_range_not_positive": 0}
+    assert set(summary["filters"]) == {"dr", "ekf", "gtsam"}
+    assert (out / "figure.png").stat().st_size > 10_000
+
+
+def test_the_reference_needs_gtsam(monkeypatch, capsys):
+    import ramf.smoothing
+
+    monkeypatch.setattr(ramf.smoothing, "available", lambda: False)
+    assert main(["run", "paper-sim1", "--filters", "dr,gtsam", "--no-plot"]) == 2
+    assert "pip install 'ramf[gtsam]'" in capsys.readouterr().err
+
+
+# --- the smoothing reference ----------------------------------------------------------------
+
+
+@pytest.mark.parametrize("sim", [1, 2])
+def test_smoothing_is_consistent_on_the_simulation(sim):
+    # The paper's world is simulated by the very models the smoother uses, so at the optimum
+    # 2 × GTSAM's error is χ²-distributed with (measurements − unknowns) degrees of freedom.
+    s = ramf.paper_scenario(sim, seed=2)
+    r = smooth(s, marginals=False)
+    m = len(s.observations)
+    dof = 2 * m - 2 * len(r.landmark_ids)  # the 3T odometry rows meet 3T pose unknowns
+    chi2 = 2 * r.diagnostics["final_error"]
+    assert stats.chi2.ppf(0.001, dof) < chi2 < stats.chi2.ppf(0.999, dof) * 1.1, (chi2, dof)
+    # the 10% margin covers the motion regularizer (smoothing.REGULARIZER)
+    e = ramf.evaluate(r, s)
+    assert (
+        e["map_rmse_aligned_m"]
+        < ramf.evaluate(ramf.run(s, "ekf", known_correspondences=True), s)["map_rmse_aligned_m"]
+        * 1.5
+    )
+
+
+def test_smoothing_pose_covariances_cover_the_errors():
+    # Monte-Carlo over seeds on Sim I: the mean NEES of the smoothed final poses lies in
+    # the 99.9% band of the mean of N χ²(3) draws.
+    nees = []
+    for seed in range(20):
+        s = ramf.paper_scenario(1, seed=seed)
+        r = smooth(s)
+        e = r.poses[-1] - s.true_poses[-1]
+        e[2] = math.remainder(e[2], 2 * math.pi)
+        nees.append(float(e @ np.linalg.solve(r.pose_covs[-1], e)))
+    n = len(nees)
+    low, high = stats.chi2.ppf([0.0005, 0.9995], 3 * n) / n
+    assert low < np.mean(nees) < high, np.mean(nees)
+
+
+# --- whole datasets ---------------------------------------------------------------------------
+
+
+@needs("mrclam-dataset7")
+def test_mrclam_dataset7_robot1_known_ids():
+    # Every SLAM filter beats dead reckoning, and its aligned ATE is within 5× GTSAM's
+    # smoothed optimum: a filter's estimate at k uses only data up to k, so even a linear
+    # Kalman filter's RMSE exceeds the smoother's (by up to √2 where both halves of the
+    # data inform a pose equally); 5 leaves room for the linearization and the particle
+    # approximations (measured ratios, docs/datasets.md: 1.4-3.8).
+    s = D.load_mrclam(FULL / "mrclam-dataset7", 1).scenario
+    dr = ramf.evaluate(ramf.run(s, "dr"), s)
+    optimum = ramf.evaluate(smooth(s, marginals=False), s)["ate_rmse_aligned_m"]
+    for name in SLAM:
+        e = ramf.evaluate(ramf.run(s, name, known_correspondences=True, seed=1), s)
+        assert e["ate_rmse_m"] < dr["ate_rmse_m"], name
+        assert e["ate_rmse_aligned_m"] < dr["ate_rmse_aligned_m"], name
+        assert e["ate_rmse_aligned_m"] < 5 * optimum, (name, e["ate_rmse_aligned_m"], optimum)
+
+
+@needs("freiburg-course")
+def test_freiburg_known_ids_map_within_the_sensor_bound():
+    # Each landmark is seen ≈ 130 times; a single reading at the farthest range already
+    # locates it within sqrt(σ_r² + r_max² σ_b²). The aligned map RMSE must beat that.
+    s = D.load_freiburg(FULL / "freiburg-course").scenario
+    sigma_r, sigma_b = D.FREIBURG_SENSOR
+    r_max = s.observations[:, 1].max()
+    bound = math.sqrt(sigma_r**2 + (r_max * sigma_b) ** 2)
+    for name in (*SLAM, "gtsam"):
+        r = smooth(s) if name == "gtsam" else ramf.run(s, name, known_correspondences=True)
+        e = ramf.evaluate(r, s)
+        assert e["landmarks_matched"] == 9, name
+        assert e["map_rmse_aligned_m"] < bound, (name, e["map_rmse_aligned_m"], bound)
+
+
+@needs("victoria-park")
+def test_victoria_dead_reckoning_matches_gtsams_odometry_graph():
+    # GTSAM's Victoria Park graph chains the same odometry through its own vehicle model;
+    # over the 4 km drive the two dead-reckoned end poses must agree to 0.1% of the path.
+    rec = D.load_victoria(FULL / "victoria-park")
+    ours = ramf.run(rec.scenario, "dr").poses
+    x = np.zeros(3)
+    length = 0.0
+    graph = FULL / "victoria-park" / "gtsam_graph" / "victoria_park.txt"
+    for line in graph.read_text().splitlines():
+        if line.startswith("ODOMETRY"):
+            dx, dy, dth = map(float, line.split()[3:6])
+            c, s = math.cos(x[2]), math.sin(x[2])
+            x = np.array([x[0] + c * dx - s * dy, x[1] + s * dx + c * dy, x[2] + dth])
+            length += math.hypot(dx, dy)
+    assert np.linalg.norm(ours[-1, :2] - x[:2]) < 1e-3 * length
+    assert abs(math.remainder(ours[-1, 2] - x[2], 2 * math.pi)) < math.radians(1)
+    ate = ramf.evaluate(ramf.run(rec.scenario, "dr"), rec.scenario, times=rec.times,
+                        reference=rec.reference)["ate_rmse_aligned_m"]  # fmt: skip
+    assert ate is not None and ate > 0
