@@ -376,3 +376,32 @@ def scenario_by_name(name: str, seed: int = 0) -> _core.Scenario:
         return world.simulate(seed)
     except InputError as e:
         raise ScenarioError(str(e), source=name) from None
+
+
+def grid_world(
+    landmarks: int,
+    *,
+    spacing: float = 20.0,
+    step_length: float = 5.0,
+    sim: int = 1,
+    laps: int = 1,
+) -> _core.World:
+    """A large world for scale studies: ``landmarks`` on a square grid of ``spacing`` m
+    and a lawnmower path over it (rows 2 × spacing apart, so the paper's 25 m sensor sees
+    every landmark), with the paper's sensor and Sim ``sim``'s motion noise (0, 1 or 2).
+    """
+    if landmarks < 1:
+        raise InputError(f"landmarks: must be >= 1, got {landmarks}")
+    side = math.ceil(math.sqrt(landmarks))
+    ij = np.array([(i, j) for j in range(side) for i in range(side)][:landmarks], float)
+    points = ij * spacing
+    rows = max(1, math.ceil(side / 2))
+    x_low, x_high = -spacing / 2, (side - 0.5) * spacing
+    waypoints = []
+    for r in range(rows):
+        y = (2 * r + 0.5) * spacing
+        xs = (x_low, x_high) if r % 2 == 0 else (x_high, x_low)
+        waypoints += [(xs[0], y), (xs[1], y)]
+    paper = _core.paper_world(sim)
+    path = _core.Path.waypoints(np.array(waypoints), step_length, math.radians(30), laps=laps)
+    return _core.World(f"grid-{landmarks}", points, path, paper.motion, paper.sensor)

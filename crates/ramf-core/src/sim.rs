@@ -15,6 +15,7 @@ use crate::error::{positive, Error, Result};
 use crate::geometry::{wrap_angle, Pose2};
 use crate::models::{Control, MotionModel, Observation, PaperStep, RangeBearing};
 use crate::random::{generator, Stream};
+use crate::spatial::Grid;
 use nalgebra::Vector2;
 use rand::Rng;
 use rand_distr::StandardNormal;
@@ -342,6 +343,13 @@ impl World {
         let mut true_poses = Vec::with_capacity(commands.len() + 1);
         let mut controls = Vec::with_capacity(commands.len());
         let mut scans = Vec::with_capacity(commands.len());
+        // Candidates from a grid index (sorted ids, so the sensor noise is drawn in the same
+        // order as over the whole list): scans cost O(landmarks in reach), not O(K).
+        let mut index = Grid::new(self.sensor.max_range.max(1.0));
+        for (id, f) in self.landmarks.iter().enumerate() {
+            index.insert(id, f);
+        }
+        let reach = self.sensor.max_range + self.sensor.offset.position().norm();
         let mut x = start;
         true_poses.push(x);
         for u in &commands {
@@ -349,13 +357,12 @@ impl World {
             true_poses.push(x);
             let noise = sigmas.map(|s| s * motion_rng.sample::<f64, _>(StandardNormal));
             controls.push(u + noise);
-            let scan = self
-                .landmarks
-                .iter()
-                .enumerate()
-                .filter_map(|(id, f)| {
+            let scan = index
+                .near(&x.position(), reach)
+                .into_iter()
+                .filter_map(|id| {
                     self.sensor
-                        .observe(&x, f, &mut sensor_rng)
+                        .observe(&x, &self.landmarks[id], &mut sensor_rng)
                         .map(|z| Observation {
                             range: z[0],
                             bearing: z[1],
