@@ -4,7 +4,7 @@
 
 use nalgebra::{DMatrix, DVector, Matrix2, Vector2, Vector3};
 use proptest::prelude::*;
-use ramf_core::filters::fusion::{fuse, PairMeasurement};
+use ramf_core::filters::fusion::{fuse, rigidity, PairMeasurement};
 use ramf_core::filters::kalman::{ekf_update, unscented_update};
 use ramf_core::filters::ugpf::normalize;
 use ramf_core::geometry::Pose2;
@@ -28,8 +28,39 @@ fn pd(p: &DMatrix<f64>) -> bool {
     (p - p.transpose()).amax() <= 1e-9 * p.amax().max(1.0) && p.clone().cholesky().is_some()
 }
 
+/// The numerical rank of the rigidity matrix (rows (F_a - F_b)ᵀ/d at a, the negative at
+/// b): the independent oracle of the pebble game.
+fn numerical_rigidity_rank(points: &[Vector2<f64>], pairs: &[PairMeasurement]) -> usize {
+    let mut r = DMatrix::zeros(pairs.len().max(1), 2 * points.len());
+    for (row, p) in pairs.iter().enumerate() {
+        let u = (points[p.a] - points[p.b]).normalize();
+        r[(row, 2 * p.a)] = u[0];
+        r[(row, 2 * p.a + 1)] = u[1];
+        r[(row, 2 * p.b)] = -u[0];
+        r[(row, 2 * p.b + 1)] = -u[1];
+    }
+    r.svd(false, false).rank(1e-9)
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+
+    #[test]
+    fn the_pebble_game_finds_the_rank_of_the_rigidity_matrix(
+        coords in prop::collection::vec(-10.0f64..10.0, 24),
+        edges in prop::collection::vec((0usize..12, 0usize..12), 0..40),
+        k in 2usize..12,
+    ) {
+        // Random (generic) positions: the generic rank is the numerical rank.
+        let points: Vec<Vector2<f64>> = (0..k).map(|i| Vector2::new(coords[2 * i], coords[2 * i + 1])).collect();
+        let pairs: Vec<PairMeasurement> = edges
+            .iter()
+            .map(|&(a, b)| (a % k, b % k))
+            .filter(|(a, b)| a != b)
+            .map(|(a, b)| PairMeasurement { a, b, distance: 1.0, var: 1.0 })
+            .collect();
+        prop_assert_eq!(rigidity(k, &pairs).rank, numerical_rigidity_rank(&points, &pairs));
+    }
 
     #[test]
     fn kalman_updates_keep_covariances_pd_and_shrinking(

@@ -266,7 +266,7 @@ fn fusion_straightens_a_distorted_map() {
         .collect();
     let covs = vec![Matrix2::identity(); truth.len()];
     let pairs = all_pairs(&truth, 1e-6);
-    assert!(rigidity(&truth, &pairs).rigid());
+    assert!(rigidity(truth.len(), &pairs).rigid());
     let params = UnscentedParameters {
         alpha: 1e-3,
         beta: 2.0,
@@ -418,7 +418,7 @@ fn rigidity_of_simple_graphs() {
             var: 1.0,
         })
         .collect();
-    let r = rigidity(&square, &cycle);
+    let r = rigidity(square.len(), &cycle);
     assert_eq!((r.rank, r.needed, r.rigid()), (4, 5, false));
     let mut braced = cycle.clone();
     braced.push(PairMeasurement {
@@ -427,5 +427,5 @@ fn rigidity_of_simple_graphs() {
         distance: 2f64.sqrt(),
         var: 1.0,
     });
-    assert!(rigidity(&square, &braced).rigid());
+    assert!(rigidity(square.len(), &braced).rigid());
 }

@@ -70,29 +70,92 @@ fn check(means: &[Vector2<f64>], covs: &[Matrix2<f64>], pairs: &[PairMeasurement
     Ok(())
 }
 
-/// The rigidity of the pair graph at the given landmark positions (numerical rank).
-pub fn rigidity(means: &[Vector2<f64>], pairs: &[PairMeasurement]) -> Rigidity {
-    let k = means.len();
-    let needed = (2 * k).saturating_sub(3);
-    if pairs.is_empty() {
-        return Rigidity { rank: 0, needed };
-    }
-    let mut r = DMatrix::zeros(pairs.len(), 2 * k);
-    for (row, p) in pairs.iter().enumerate() {
-        let e = means[p.a] - means[p.b];
-        let u = e / e.norm().max(f64::MIN_POSITIVE);
-        r[(row, 2 * p.a)] = u[0];
-        r[(row, 2 * p.a + 1)] = u[1];
-        r[(row, 2 * p.b)] = -u[0];
-        r[(row, 2 * p.b + 1)] = -u[1];
-    }
-    // rank R = rank RᵀR (2K × 2K, cheaper than an SVD of the M × 2K R); eigenvalues σ².
-    let gram = r.transpose() * &r;
-    let eig = nalgebra::SymmetricEigen::new(gram).eigenvalues;
-    let largest = eig.iter().fold(1.0f64, |a, &b| a.max(b));
+/// The rigidity of the pair graph over `landmarks` landmarks: the rank of its generic
+/// rigidity matrix, by the (2, 3) pebble game (Jacobs & Hendrickson 1997) in O(K·M).
+///
+/// Estimated landmark positions are generic (noisy), so the generic rank is the rank of
+/// the rigidity matrix at the estimates; the pebble game finds it without the O(K³)
+/// eigendecomposition of the 2K-square Gram matrix.
+pub fn rigidity(landmarks: usize, pairs: &[PairMeasurement]) -> Rigidity {
+    let mut game = PebbleGame::new(landmarks);
+    let rank = pairs.iter().filter(|p| game.insert(p.a, p.b)).count();
     Rigidity {
-        rank: eig.iter().filter(|&&l| l > 1e-12 * largest).count(),
-        needed,
+        rank,
+        needed: (2 * landmarks).saturating_sub(3),
+    }
+}
+
+/// The 2D pebble game: two pebbles a vertex; an edge is independent when four pebbles
+/// can be gathered on its ends, and then takes one, directed out of the end it took it
+/// from. Pebbles move against the directed edges (reversing them).
+struct PebbleGame {
+    pebbles: Vec<u8>,
+    out: Vec<Vec<usize>>,
+}
+
+impl PebbleGame {
+    fn new(vertices: usize) -> Self {
+        Self {
+            pebbles: vec![2; vertices],
+            out: vec![Vec::new(); vertices],
+        }
+    }
+
+    /// Adds the edge (u, v) if independent of those before; returns whether it was.
+    fn insert(&mut self, u: usize, v: usize) -> bool {
+        if u == v {
+            return false;
+        }
+        while self.pebbles[u] + self.pebbles[v] < 4 {
+            if !self.fetch(u, v) && !self.fetch(v, u) {
+                return false;
+            }
+        }
+        let from = if self.pebbles[u] > 0 { u } else { v };
+        let to = if from == u { v } else { u };
+        self.pebbles[from] -= 1;
+        self.out[from].push(to);
+        true
+    }
+
+    /// Moves a free pebble reachable from `root` (not `root`'s or `other`'s own) to
+    /// `root`, reversing the path it came along. Depth-first, iterative.
+    fn fetch(&mut self, root: usize, other: usize) -> bool {
+        let n = self.pebbles.len();
+        let mut parent = vec![usize::MAX; n];
+        parent[root] = root;
+        parent[other] = other;
+        let mut stack = vec![root];
+        let mut found = None;
+        'search: while let Some(x) = stack.pop() {
+            for &y in &self.out[x] {
+                if parent[y] != usize::MAX {
+                    continue;
+                }
+                parent[y] = x;
+                if self.pebbles[y] > 0 {
+                    found = Some(y);
+                    break 'search;
+                }
+                stack.push(y);
+            }
+        }
+        let Some(mut y) = found else {
+            return false;
+        };
+        self.pebbles[y] -= 1;
+        self.pebbles[root] += 1;
+        while y != root {
+            let x = parent[y];
+            let at = self.out[x]
+                .iter()
+                .position(|&t| t == y)
+                .expect("edge on the path");
+            self.out[x].swap_remove(at);
+            self.out[y].push(x);
+            y = x;
+        }
+        true
     }
 }
 

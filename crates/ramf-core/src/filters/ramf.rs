@@ -304,9 +304,8 @@ impl Ramf {
             &pairs,
             self.ramf.fusion_gate_sigmas,
         )?;
-        // Only the feedback needs to know (an eigendecomposition of 2K × 2K).
-        let rigid =
-            self.ramf.feedback == Feedback::Replace && fusion::rigidity(&means, &pairs).rigid();
+        let rigid = self.ramf.feedback == Feedback::Replace
+            && fusion::rigidity(means.len(), &pairs).rigid();
         let map = ids
             .iter()
             .zip(fused.means.into_iter().zip(fused.covs))
@@ -318,7 +317,7 @@ impl Ramf {
     /// The rigidity of the whole confirmed map's pair graph.
     pub fn rigidity(&self) -> Rigidity {
         let (means, _, pairs) = self.problem(&self.confirmed());
-        fusion::rigidity(&means, &pairs)
+        fusion::rigidity(means.len(), &pairs)
     }
 
     /// Candidate landmarks for each observation, by the search radius of RAMF.md §5.
