@@ -3,7 +3,7 @@
 //! against its dense reference and against geometry.
 
 use nalgebra::{DMatrix, DVector, Matrix2, Vector2, Vector3};
-use ramf_core::filters::fusion::{fuse, fuse_dense, rigidity, PairMeasurement};
+use ramf_core::filters::fusion::{fuse, fuse_dense, fuse_with, rigidity, PairMeasurement, Solver};
 use ramf_core::filters::kalman::unscented_update;
 use ramf_core::filters::rmf::{scan_distance, RelativeMap};
 use ramf_core::filters::ugpf::{Prediction, Sighting, Ugpf, UgpfOptions};
@@ -368,19 +368,21 @@ fn sparse_fusion_equals_dense_fusion() {
             (&pairs, Some(3.0)),
             (&with_outlier, Some(3.0)),
         ] {
-            let sparse = fuse(&params, &means, &covs, pairs, gate).unwrap();
             let (dense, full) = fuse_dense(&params, &means, &covs, pairs, gate).unwrap();
-            assert_eq!(sparse.pairs_used, dense.pairs_used);
-            for l in 0..k {
-                let (dm, dc) = (
-                    (sparse.means[l] - dense.means[l]).amax(),
-                    (sparse.covs[l] - dense.covs[l]).amax(),
-                );
-                assert!(
-                    dm < tol && dc < tol,
-                    "α {} {gate:?} landmark {l}: mean {dm:e}, cov {dc:e}",
-                    params.alpha
-                );
+            for solver in [Solver::Envelope, Solver::Woodbury] {
+                let sparse = fuse_with(solver, &params, &means, &covs, pairs, gate).unwrap();
+                assert_eq!(sparse.pairs_used, dense.pairs_used);
+                for l in 0..k {
+                    let (dm, dc) = (
+                        (sparse.means[l] - dense.means[l]).amax(),
+                        (sparse.covs[l] - dense.covs[l]).amax(),
+                    );
+                    assert!(
+                        dm < tol && dc < tol,
+                        "{solver:?} α {} {gate:?} landmark {l}: mean {dm:e}, cov {dc:e}",
+                        params.alpha
+                    );
+                }
             }
             // The dense result is a symmetric PD joint covariance.
             assert!((&full - full.transpose()).amax() < 1e-12);
@@ -428,4 +430,47 @@ fn rigidity_of_simple_graphs() {
         var: 1.0,
     });
     assert!(rigidity(square.len(), &braced).rigid());
+}
+
+#[test]
+fn sparse_fusion_equals_dense_fusion_on_a_map_with_local_pairs() {
+    // A 8 × 5 grid at 20 m with the pairs a 25 m sensor sees together (neighbours and
+    // diagonals): the envelope of P_zz is then a strip, not the whole matrix.
+    let mut rng = generator(5, Stream::Estimator);
+    let means: Vec<Vector2<f64>> = (0..40)
+        .map(|i| {
+            let jitter = Vector2::new(rng.random::<f64>(), rng.random::<f64>());
+            Vector2::new(20.0 * (i % 8) as f64, 20.0 * (i / 8) as f64) + jitter
+        })
+        .collect();
+    let covs: Vec<Matrix2<f64>> = (0..40)
+        .map(|i| Matrix2::new(0.3, 0.05, 0.05, 0.2) * (1.0 + 0.1 * (i % 5) as f64))
+        .collect();
+    let pairs: Vec<PairMeasurement> = all_pairs(&means, 0.04)
+        .into_iter()
+        .filter(|p| p.distance < 30.0)
+        .map(|p| PairMeasurement {
+            distance: p.distance + 0.2 * rng.sample::<f64, _>(StandardNormal),
+            ..p
+        })
+        .collect();
+    let params = UnscentedParameters {
+        alpha: 1.0,
+        beta: 2.0,
+        kappa: 0.0,
+    };
+    let (dense, _) = fuse_dense(&params, &means, &covs, &pairs, None).unwrap();
+    for solver in [Solver::Envelope, Solver::Woodbury] {
+        let sparse = fuse_with(solver, &params, &means, &covs, &pairs, None).unwrap();
+        for l in 0..40 {
+            assert!(
+                (sparse.means[l] - dense.means[l]).amax() < 1e-9,
+                "{solver:?} mean {l}"
+            );
+            assert!(
+                (sparse.covs[l] - dense.covs[l]).amax() < 1e-9,
+                "{solver:?} cov {l}"
+            );
+        }
+    }
 }

@@ -8,13 +8,18 @@
 //! Pa⁺ = Pa - K P_zz Kᵀ (eq. 20 prints a plus; the covariance must shrink).
 //!
 //! [`fuse`] exploits the block-diagonal Pa: each sigma point moves one landmark, so its
-//! deviation δᵢ = Z_i - Z₀ is sparse, and P_zz = diag(Pr) + Σ Wᵢ δᵢδᵢᵀ + (β - α²) m mᵀ
-//! with m = ẑ - Z₀ is diagonal plus low rank: P_zz⁻¹ comes from the Woodbury identity with
-//! a (4K + 1)-square core. [`fuse_dense`] is the literal dense form, kept as the reference.
+//! deviation δᵢ = Z_i - Z₀ is sparse, and P_zz = A + u uᵀ with A = diag(Pr) + Σ Wᵢ δᵢδᵢᵀ
+//! sparse (nonzero where two pairs share a landmark) and u = √(β - α²) m, m = ẑ - Z₀.
+//! A is factored in envelope storage ([`crate::envelope`]) with the pairs ordered along the
+//! map; Sherman-Morrison adds u uᵀ; the marginal covariances need P_zz⁻¹ only between pairs
+//! of one landmark, which the selected inverse gives inside the envelope. Cost O(M b²) for
+//! M pairs and envelope width b (the pairs in a sensor-wide strip), memory O(M b).
+//! [`fuse_dense`] is the literal dense form, kept as the reference.
 //!
 //! The paper's "threshold of K" is read as per-pair innovation gating: a pair whose
 //! |d - ẑ| exceeds `gate_sigmas` √(P_zz)_pp is left out (an association error upstream).
 
+use crate::envelope::Envelope;
 use crate::error::{Error, Result};
 use crate::unscented::UnscentedParameters;
 use nalgebra::{DMatrix, DVector, Matrix2, Vector2};
@@ -296,9 +301,49 @@ pub fn fuse_dense(
     Ok((fused, pa_new))
 }
 
-/// Sparse fusion: the same update as [`fuse_dense`], in O(M + K·(4K)²) for M pairs
-/// instead of O(M³), returning the fused means and marginal covariances.
+/// The kept pairs sorted by their midpoints along the longer axis of the map's extent.
+fn spatial_order(means: &[Vector2<f64>], pairs: &[PairMeasurement], kept: &[usize]) -> Vec<usize> {
+    let (mut low, mut high) = (
+        Vector2::repeat(f64::INFINITY),
+        Vector2::repeat(f64::NEG_INFINITY),
+    );
+    for m in means {
+        low = low.inf(m);
+        high = high.sup(m);
+    }
+    let axis = usize::from(high[1] - low[1] > high[0] - low[0]);
+    let key = |p: usize| means[pairs[p].a][axis] + means[pairs[p].b][axis];
+    let mut order = kept.to_vec();
+    order.sort_by(|&p, &q| key(p).total_cmp(&key(q)).then(p.cmp(&q)));
+    order
+}
+
+/// Sparse fusion: the same update as [`fuse_dense`], in O(M b²) (module docs) instead of
+/// O(M³), returning the fused means and marginal covariances.
 pub fn fuse(
+    params: &UnscentedParameters,
+    means: &[Vector2<f64>],
+    covs: &[Matrix2<f64>],
+    pairs: &[PairMeasurement],
+    gate_sigmas: Option<f64>,
+) -> Result<Fused> {
+    fuse_with(Solver::Auto, params, means, covs, pairs, gate_sigmas)
+}
+
+/// How [`fuse_with`] solves with P_zz; every choice gives the same result.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Solver {
+    /// Whichever needs fewer operations for this map (counted before solving).
+    Auto,
+    /// A's envelope Cholesky factor and selected inverse: O(M b²).
+    Envelope,
+    /// Woodbury with a dense (4K + 1)-square core: O(K³).
+    Woodbury,
+}
+
+/// [`fuse`] with a chosen [`Solver`].
+pub fn fuse_with(
+    solver: Solver,
     params: &UnscentedParameters,
     means: &[Vector2<f64>],
     covs: &[Matrix2<f64>],
@@ -392,12 +437,193 @@ pub fn fuse(
         });
     }
 
+    let d = Deviations {
+        k,
+        w,
+        low_rank,
+        touching: &touching,
+        shifts: &shifts,
+        deltas: &deltas,
+        m: &m,
+        nu: &nu_all,
+        keep: &keep,
+    };
+    let kept: Vec<usize> = (0..pairs.len()).filter(|&p| keep[p]).collect();
+    let order = spatial_order(means, pairs, &kept);
+    let first = envelope_profile(&d, &order, pairs.len());
+    let envelope_flops: f64 = first
+        .iter()
+        .enumerate()
+        .map(|(r, &f)| 2.0 * ((r - f + 1) as f64).powi(2))
+        .sum();
+    let cols = (4 * k + 1) as f64;
+    let woodbury_flops = cols.powi(3) / 3.0 + 2.0 * k as f64 * cols.powi(2);
+    let envelope = match solver {
+        Solver::Envelope => true,
+        Solver::Woodbury => false,
+        Solver::Auto => envelope_flops < woodbury_flops,
+    };
+    let (fused_means, fused_covs) = if envelope {
+        envelope_update(&d, means, covs, pairs, &order, first)?
+    } else {
+        woodbury_update(&d, means, covs, pairs)?
+    };
+    Ok(Fused {
+        means: fused_means,
+        covs: fused_covs,
+        pairs_used: used,
+        pairs_gated: pairs.len() - used,
+    })
+}
+
+/// Fused means and marginal covariances, one per landmark.
+type Marginals = (Vec<Vector2<f64>>, Vec<Matrix2<f64>>);
+
+/// What the sigma points of [`fuse_with`] give both solvers: per-landmark deviations δ,
+/// their weighted mean m, the innovations and the gate's verdict.
+struct Deviations<'a> {
+    k: usize,
+    w: f64,
+    low_rank: f64,
+    touching: &'a [Vec<usize>],
+    shifts: &'a [Vector2<f64>],
+    deltas: &'a [Vec<(usize, f64)>],
+    m: &'a [f64],
+    nu: &'a [f64],
+    keep: &'a [bool],
+}
+
+/// Row r of A's envelope starts at the first pair sharing a landmark with pair order[r].
+fn envelope_profile(d: &Deviations, order: &[usize], pairs: usize) -> Vec<usize> {
+    let mut position = vec![usize::MAX; pairs];
+    for (i, &p) in order.iter().enumerate() {
+        position[p] = i;
+    }
+    let mut first: Vec<usize> = (0..order.len()).collect();
+    for t in d.touching {
+        let at: Vec<usize> = t
+            .iter()
+            .map(|&p| position[p])
+            .filter(|&i| i != usize::MAX)
+            .collect();
+        let low = at.iter().copied().min().unwrap_or(0);
+        for &i in &at {
+            first[i] = first[i].min(low);
+        }
+    }
+    first
+}
+
+/// The fused means and marginal covariances through A's envelope factorization.
+fn envelope_update(
+    d: &Deviations,
+    means: &[Vector2<f64>],
+    covs: &[Matrix2<f64>],
+    pairs: &[PairMeasurement],
+    order: &[usize],
+    first: Vec<usize>,
+) -> Result<Marginals> {
+    let Deviations {
+        k,
+        w,
+        low_rank,
+        touching,
+        shifts,
+        deltas,
+        m,
+        nu: nu_all,
+        keep,
+    } = *d;
+    let mut position = vec![usize::MAX; pairs.len()];
+    for (i, &p) in order.iter().enumerate() {
+        position[p] = i;
+    }
+    let mut a = Envelope::zeros(first);
+    for &p in order {
+        a.add(position[p], position[p], pairs[p].var);
+    }
+    for delta in deltas {
+        for &(p, vp) in delta.iter().filter(|(p, _)| keep[*p]) {
+            for &(q, vq) in delta
+                .iter()
+                .filter(|(q, _)| keep[*q] && position[*q] <= position[p])
+            {
+                a.add(position[p], position[q], w * vp * vq);
+            }
+        }
+    }
+    let chol = a.cholesky("fusion P_zz")?;
+    let u: Vec<f64> = order.iter().map(|&p| low_rank.sqrt() * m[p]).collect();
+    let y = chol.solve(&u);
+    let kappa = 1.0 / (1.0 + u.iter().zip(&y).map(|(a, b)| a * b).sum::<f64>());
+    // P_zz⁻¹ ν by Sherman-Morrison; P_zz⁻¹ inside the envelope by the selected inverse.
+    let nu: Vec<f64> = order.iter().map(|&p| nu_all[p]).collect();
+    let a_nu = chol.solve(&nu);
+    let y_nu: f64 = y.iter().zip(&nu).map(|(a, b)| a * b).sum();
+    let x: Vec<f64> = a_nu
+        .iter()
+        .zip(&y)
+        .map(|(a, b)| a - kappa * b * y_nu)
+        .collect();
+    let z = chol.selected_inverse();
+    let mut fused_means = Vec::with_capacity(k);
+    let mut fused_covs = Vec::with_capacity(k);
+    for l in 0..k {
+        // Rows of P_Fz for landmark l, over its kept pairs: Σ_c W s_{l,c} (δ₊ - δ₋)ᵀ.
+        let mine: Vec<usize> = touching[l].iter().copied().filter(|&p| keep[p]).collect();
+        let mut g = vec![Vector2::zeros(); mine.len()];
+        for c in 0..2 {
+            let (plus, minus) = (4 * l + 2 * c, 4 * l + 2 * c + 1);
+            let s = shifts[plus];
+            for (&(p, vp), &(_, vm)) in deltas[plus].iter().zip(&deltas[minus]) {
+                if let Some(j) = mine.iter().position(|&q| q == p) {
+                    g[j] += w * s * (vp - vm);
+                }
+            }
+        }
+        let mut shift = Vector2::zeros();
+        let mut reduction = Matrix2::zeros();
+        for (gi, &p) in g.iter().zip(&mine) {
+            let i = position[p];
+            shift += gi * x[i];
+            for (gj, &q) in g.iter().zip(&mine) {
+                let j = position[q];
+                let inverse = z.get(i, j) - kappa * y[i] * y[j];
+                reduction += gi * gj.transpose() * inverse;
+            }
+        }
+        fused_means.push(means[l] + shift);
+        let c = covs[l] - reduction;
+        fused_covs.push(0.5 * (c + c.transpose()));
+    }
+    Ok((fused_means, fused_covs))
+}
+
+/// The fused means and marginal covariances through the Woodbury identity: P_zz = D + V Vᵀ
+/// with a dense (4K + 1)-square core (cheaper than the envelope for small dense maps).
+fn woodbury_update(
+    d: &Deviations,
+    means: &[Vector2<f64>],
+    covs: &[Matrix2<f64>],
+    pairs: &[PairMeasurement],
+) -> Result<Marginals> {
+    let Deviations {
+        k,
+        w,
+        low_rank,
+        touching,
+        shifts,
+        deltas,
+        m,
+        nu: nu_all,
+        keep,
+    } = *d;
     // P_zz = D + V Vᵀ, V's columns √W δᵢ (i < 4K) and √(β - α²) m (column 4K), over kept pairs.
     let cols = 4 * k + 1;
     let (sw, sl) = (w.sqrt(), low_rank.sqrt());
     let mut v_of_pair: Vec<Vec<(usize, f64)>> = vec![Vec::new(); pairs.len()];
-    for (i, d) in deltas.iter().enumerate() {
-        for &(p, val) in d {
+    for (i, delta) in deltas.iter().enumerate() {
+        for &(p, val) in delta {
             if keep[p] {
                 v_of_pair[p].push((i, sw * val));
             }
@@ -473,10 +699,5 @@ pub fn fuse(
         let c = covs[l] - reduction;
         fused_covs.push(0.5 * (c + c.transpose()));
     }
-    Ok(Fused {
-        means: fused_means,
-        covs: fused_covs,
-        pairs_used: used,
-        pairs_gated: pairs.len() - used,
-    })
+    Ok((fused_means, fused_covs))
 }
