@@ -34,6 +34,9 @@ pub enum Error {
     /// A scenario that cannot be simulated or run.
     #[error("scenario: {0}")]
     InvalidScenario(String),
+    /// A problem too large for the chosen estimator (its cost would explode).
+    #[error("{0}")]
+    TooLarge(String),
 }
 
 /// Result with the core's error type.

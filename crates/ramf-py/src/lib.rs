@@ -716,6 +716,7 @@ fn options(
         },
         bearing_quantization,
         ramf: None,
+        ..EstimatorOptions::default()
     };
     options.validate().py()?;
     if let Some(d) = ramf_options {

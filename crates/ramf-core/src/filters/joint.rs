@@ -7,7 +7,7 @@
 
 use super::{Estimate, Estimator, EstimatorOptions, LandmarkEstimate, Setup, UpdateReport};
 use crate::association::{self, Candidate, Decision};
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::geometry::Pose2;
 use crate::map::Track;
 use crate::models::{Control, Observation};
@@ -317,6 +317,14 @@ impl<L: Linearization> Estimator for JointSlam<L> {
                 let (f, p_ff, p_fx) =
                     self.linearization
                         .initialize(&self.state, &self.setup, &z, &self.noise)?;
+                let limit = self.options.joint_max_landmarks;
+                if self.state.slots.len() >= limit {
+                    return Err(Error::TooLarge(format!(
+                        "EKF/UKF-SLAM: the map reached {limit} landmarks; a step costs O(K²) \
+                         (≈ 1 s past 5,000) and the joint covariance (3 + 2K)² numbers: use \
+                         fastslam1, fastslam2 or ramf for maps this large"
+                    )));
+                }
                 let id = self.next_id;
                 self.next_id += 1;
                 self.state.augment(id, &f, &p_ff, &p_fx);

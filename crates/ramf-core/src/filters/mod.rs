@@ -103,6 +103,10 @@ pub struct EstimatorOptions {
     /// RAMF's own settings; None takes the profile's ([`RamfOptions::repaired`] for
     /// `ramf`, [`RamfOptions::paper`] for `ramf-paper`).
     pub ramf: Option<RamfOptions>,
+    /// EKF/UKF-SLAM refuse a landmark beyond this many: their step costs O(K²) (30 ms at
+    /// K = 1,000 with four sightings a scan, docs/performance.md), so past 5,000 a step
+    /// takes about a second and the joint covariance 800 MB.
+    pub joint_max_landmarks: usize,
 }
 
 impl Default for EstimatorOptions {
@@ -120,6 +124,7 @@ impl Default for EstimatorOptions {
             },
             bearing_quantization: true,
             ramf: None,
+            joint_max_landmarks: 5_000,
         }
     }
 }
