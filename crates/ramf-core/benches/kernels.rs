@@ -1,0 +1,80 @@
+//! Criterion benchmarks of the core kernels (not tests):
+//!
+//!     cargo bench -p ramf-core --bench kernels
+//!
+//! - the unscented transform of a 5-state Gaussian through the range-bearing model (the
+//!   size of RAMF's and UKF-SLAM's per-observation transforms);
+//! - maximum-likelihood association of a 10-observation scan against 5 candidates each;
+//! - a lap (72 steps: predict + update) of every estimator on the paper's Sim II world,
+//!   200 particles, maximum-likelihood association (÷ 72 for a step).
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use nalgebra::{DMatrix, DVector, Vector2};
+use ramf_core::association::{maximum_likelihood, AssociationOptions, Candidate};
+use ramf_core::filters::{build, EstimatorOptions, Setup, ESTIMATORS};
+use ramf_core::sim::{paper_world, PaperSim};
+use ramf_core::unscented::{unscented_transform, Angles, SigmaPoints, UnscentedParameters};
+use std::hint::black_box;
+
+fn unscented(c: &mut Criterion) {
+    let params = UnscentedParameters::new(1.0, 2.0, 0.0).unwrap();
+    let mean = DVector::from_vec(vec![1.0, 2.0, 0.3, 15.0, 7.0]);
+    let cov = DMatrix::from_diagonal(&DVector::from_vec(vec![0.5, 0.5, 0.02, 0.3, 0.3]));
+    let input = Angles(&[2]);
+    let output = Angles(&[1]);
+    c.bench_function("unscented transform, 5 states → range-bearing", |b| {
+        b.iter(|| {
+            let sigma = SigmaPoints::new_semidefinite(&params, &mean, &cov).unwrap();
+            let t = unscented_transform(
+                &sigma,
+                |x| {
+                    let (dx, dy) = (x[3] - x[0], x[4] - x[1]);
+                    DVector::from_vec(vec![dx.hypot(dy), dy.atan2(dx) - x[2]])
+                },
+                &input,
+                &output,
+            );
+            black_box(t)
+        })
+    });
+}
+
+fn association(c: &mut Criterion) {
+    let options = AssociationOptions::default();
+    let s = nalgebra::Matrix2::new(0.09, 0.01, 0.01, 0.02);
+    let candidates: Vec<Vec<Candidate>> = (0..10)
+        .map(|m| {
+            (0..5)
+                .filter_map(|j| {
+                    let nu = Vector2::new(0.1 * (m as f64 - j as f64), 0.02 * j as f64);
+                    Candidate::new(m + j, &nu, &s)
+                })
+                .collect()
+        })
+        .collect();
+    c.bench_function("maximum likelihood, 10 observations × 5 candidates", |b| {
+        b.iter(|| black_box(maximum_likelihood(&options, black_box(&candidates))))
+    });
+}
+
+fn steps(c: &mut Criterion) {
+    let scenario = paper_world(PaperSim::Two).simulate(1).unwrap();
+    let options = EstimatorOptions::default();
+    let mut group = c.benchmark_group("a lap of Sim II (72 steps), 200 particles");
+    group.sample_size(20);
+    for &name in ESTIMATORS {
+        group.bench_function(name, |b| {
+            b.iter(|| {
+                let mut e = build(name, &Setup::of(&scenario), &options).unwrap();
+                for (u, scan) in scenario.controls.iter().zip(&scenario.scans).take(72) {
+                    e.predict(u).unwrap();
+                    black_box(e.update(scan).unwrap());
+                }
+            })
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, unscented, association, steps);
+criterion_main!(benches);
