@@ -6,16 +6,18 @@
 Worlds from ``ramf.scenarios.grid_world(K)``: K landmarks 20 m apart and a lawnmower
 path that sees them all (so the map holds ≈ K landmarks by the end), Sim I noise, known
 correspondences. The per-step figure is the median step time over the last quarter of the
-run, when the map is full. Each estimator-size case runs in its own process, so its peak
-resident memory is reported too. ``--big`` adds FastSLAM with N = 10,000 particles on
-K = 10,000 landmarks (≈ 10 minutes). ``--plot`` draws µs per step against K and against
-N (log-log). One core (RAYON_NUM_THREADS=1 unless set).
+run, when the map is full (small worlds are driven for several laps, MIN_STEPS). Each
+estimator-size case runs in its own process, so its peak resident memory is reported too.
+``--big`` adds FastSLAM with N = 10,000 particles on K = 10,000 landmarks (≈ 17 minutes).
+``--plot`` draws µs per step against K and against N (log-log). One core
+(RAYON_NUM_THREADS=1 unless set).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import resource
 import subprocess
@@ -23,6 +25,10 @@ import sys
 import time
 
 os.environ.setdefault("RAYON_NUM_THREADS", "1")
+
+MIN_STEPS = 2_000
+"""Worlds whose lap is shorter are driven for several laps (the map is full after the
+first), so that the last quarter of the run holds at least 500 steps."""
 
 
 def one(estimator: str, landmarks: int, particles: int, options: dict) -> dict:
@@ -33,6 +39,8 @@ def one(estimator: str, landmarks: int, particles: int, options: dict) -> dict:
     from ramf.scenarios import grid_world
 
     scenario = grid_world(landmarks).simulate(1)
+    if scenario.steps < MIN_STEPS:  # small worlds: repeat the lap so the timing has samples
+        scenario = grid_world(landmarks, laps=math.ceil(MIN_STEPS / scenario.steps)).simulate(1)
     started = time.perf_counter()
     result = ramf.run(
         scenario,
