@@ -246,6 +246,25 @@ fn psd_root(what: &'static str, cov: &DMatrix<f64>) -> Result<(DMatrix<f64>, boo
     Ok((root, clipped))
 }
 
+/// P⁺ B for a positive semidefinite P: by Cholesky where P is well enough conditioned
+/// (every pivot above 1e-12 of the largest diagonal entry), else by the pseudo-inverse.
+/// Cholesky first also sidesteps nalgebra's symmetric eigensolver, which on some
+/// matrices pairs eigenvalues with the wrong eigenvectors (dimforge/nalgebra#1109; seen
+/// here breaking UKF-SLAM's regression).
+pub fn psd_solve(what: &'static str, p: &DMatrix<f64>, b: &DMatrix<f64>) -> Result<DMatrix<f64>> {
+    let scale = p.diagonal().amax();
+    if let Some(c) = p.clone().cholesky() {
+        if c.l_dirty()
+            .diagonal()
+            .iter()
+            .all(|&d| d * d > PSD_TOLERANCE * scale)
+        {
+            return Ok(c.solve(b));
+        }
+    }
+    Ok(psd_pseudo_inverse(what, p)? * b)
+}
+
 /// The Moore-Penrose pseudo-inverse P⁺ of a positive semidefinite matrix (eigenvalues
 /// below 1e-12 of the largest count as zero).
 pub fn psd_pseudo_inverse(what: &'static str, cov: &DMatrix<f64>) -> Result<DMatrix<f64>> {
@@ -268,7 +287,15 @@ fn symmetric_eigen(
     if cov.iter().any(|v| !v.is_finite()) {
         return Err(Error::NonFinite { what });
     }
-    let eig = nalgebra::SymmetricEigen::new(0.5 * (cov + cov.transpose()));
+    let sym = 0.5 * (cov + cov.transpose());
+    let eig = nalgebra::SymmetricEigen::new(sym.clone());
+    // nalgebra#1109: the solver may pair eigenvalues with the wrong eigenvectors; refuse a
+    // decomposition that does not reproduce the matrix rather than use it.
+    let back =
+        &eig.eigenvectors * DMatrix::from_diagonal(&eig.eigenvalues) * eig.eigenvectors.transpose();
+    if (&back - &sym).amax() > 1e-8 * sym.amax().max(f64::MIN_POSITIVE) {
+        return Err(Error::NotPositiveDefinite { what });
+    }
     let largest = eig.eigenvalues.iter().fold(0.0f64, |a, &b| a.max(b.abs()));
     // Long joint-filter runs accumulate round-off in P (P - Cᵀ C, hundreds of states, many
     // updates); its blocks may then carry small negative eigenvalues. Down to -1e-3 of the

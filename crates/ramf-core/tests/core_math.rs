@@ -4,7 +4,8 @@ use nalgebra::{DMatrix, DVector, Matrix2, Matrix3, Vector2, Vector3};
 use ramf_core::gaussian::Gaussian;
 use ramf_core::geometry::{circular_mean, wrap_angle, Pose2};
 use ramf_core::unscented::{
-    unscented_transform, Angles, SigmaPoints, UnscentedParameters, EUCLIDEAN,
+    psd_pseudo_inverse, psd_solve, unscented_transform, Angles, SigmaPoints, UnscentedParameters,
+    EUCLIDEAN,
 };
 use ramf_core::Error;
 use rand::SeedableRng;
@@ -316,5 +317,28 @@ fn raise_to_dominates_the_floor_and_keeps_what_already_does() {
     after.sort_by(f64::total_cmp);
     for (a, b) in after.iter().zip(&before) {
         assert!((a - b).abs() < 1e-12, "{after:?} vs {before:?}");
+    }
+}
+
+#[test]
+fn psd_solve_inverts_the_block_that_broke_ukf_slam() {
+    // The pose-and-landmark block of UKF-SLAM's covariance at step 64 of the noise-ladder
+    // run (σ_θ = 1.5°, seed 4) where the pseudo-inverse through nalgebra's symmetric
+    // eigensolver came out wrong (dimforge/nalgebra#1109) and the update made the joint
+    // covariance indefinite. P⁺ B must satisfy P (P⁺ B) = B; the eigen path must either
+    // reproduce P or refuse.
+    #[rustfmt::skip]
+    let p = DMatrix::from_row_slice(5, 5, &[
+        5.207482812248898, -1.734851421632844, 0.049695905395075596, 5.002362021203505, -1.8930544533599465,
+        -1.734851421632844, 4.316481803380737, -0.05696781724267958, -1.504951277979291, 4.497616199032829,
+        0.049695905395075596, -0.05696781724267958, 0.0017409075426946005, 0.044010416494106364, -0.06279115691343842,
+        5.002362021203505, -1.504951277979291, 0.044010416494106364, 4.841218290051572, -1.6550096142418724,
+        -1.8930544533599465, 4.497616199032829, -0.06279115691343842, -1.6550096142418724, 4.716184035499836,
+    ]);
+    let b = DMatrix::identity(5, 5);
+    let x = psd_solve("test", &p, &b).unwrap();
+    assert!((&p * &x - &b).amax() < 1e-9);
+    if let Ok(pinv) = psd_pseudo_inverse("test", &p) {
+        assert!((&p * pinv - &b).amax() < 1e-6);
     }
 }

@@ -11,9 +11,7 @@
 
 use crate::error::{Error, Result};
 use crate::geometry::wrap_angle;
-use crate::unscented::{
-    psd_pseudo_inverse, unscented_transform, Angles, SigmaPoints, UnscentedParameters,
-};
+use crate::unscented::{psd_solve, unscented_transform, Angles, SigmaPoints, UnscentedParameters};
 use nalgebra::{DMatrix, DVector};
 
 /// The rows and columns `cols` of P.
@@ -141,6 +139,6 @@ pub fn unscented_update(
 /// P_{:,y} = P_{:,a} P_aa⁺ P_ay: the covariance of every state with y, given that of the
 /// states a = x[cols] with y.
 pub fn regress(cov: &DMatrix<f64>, cols: &[usize], p_ay: &DMatrix<f64>) -> Result<DMatrix<f64>> {
-    let pinv = psd_pseudo_inverse("regression block", &block(cov, cols, cols))?;
-    Ok(columns(cov, cols) * (pinv * p_ay))
+    let coefficients = psd_solve("regression block", &block(cov, cols, cols), p_ay)?;
+    Ok(columns(cov, cols) * coefficients)
 }

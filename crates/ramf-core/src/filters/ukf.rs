@@ -19,8 +19,7 @@ use crate::error::Result;
 use crate::geometry::Pose2;
 use crate::models::Control;
 use crate::unscented::{
-    psd_pseudo_inverse, stack, unscented_transform, Angles, SigmaPoints, UnscentedParameters,
-    EUCLIDEAN,
+    psd_solve, stack, unscented_transform, Angles, SigmaPoints, UnscentedParameters, EUCLIDEAN,
 };
 use nalgebra::{DMatrix, DVector, Matrix2, Matrix3, Vector2, Vector3};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -98,7 +97,7 @@ impl Linearization for Unscented {
         let map: Vec<usize> = (3..n).collect();
         let p_xm = block(&state.cov, &POSE, &map);
         let pose_cov = DMatrix::from_column_slice(3, 3, state.pose_cov().as_slice());
-        let gain = p_xxnew.transpose() * psd_pseudo_inverse("pose covariance", &pose_cov)?;
+        let gain = psd_solve("pose covariance", &pose_cov, &p_xxnew)?.transpose();
         let p_newm = gain * p_xm;
         let p_xx = Matrix3::from_iterator(t.cov.iter().copied());
         state.set_pose(&Pose2::new(t.mean[0], t.mean[1], t.mean[2]), &p_xx, &p_newm);
