@@ -397,6 +397,13 @@ def run_batch(specs: Sequence[RunSpec]) -> list[dict[str, Any]]:
     return rows
 
 
+def run_batch_on_worker(specs: Sequence[RunSpec]) -> list[dict[str, Any]]:
+    """:func:`run_batch` in a Dask worker process: one rayon thread, since the cluster
+    already runs one single-threaded worker per core (set before the pool first starts)."""
+    os.environ.setdefault("RAYON_NUM_THREADS", "1")
+    return run_batch(specs)
+
+
 def batches(specs: Sequence[RunSpec], size: int) -> list[list[RunSpec]]:
     """Consecutive chunks of ``size`` runs (the specs are ordered by simulated scenario)."""
     return [list(specs[i : i + size]) for i in range(0, len(specs), size)]
@@ -591,7 +598,7 @@ def _execute(
                 client = stack.enter_context(Client(scheduler, timeout=10))
             except OSError as e:
                 raise InputError(f"--scheduler: cannot reach {scheduler} ({e})") from None
-        futures = {client.submit(run_batch, b, pure=False): len(b) for b in work}
+        futures = {client.submit(run_batch_on_worker, b, pure=False): len(b) for b in work}
         for future in as_completed(futures):
             try:
                 yield future.result()
