@@ -450,7 +450,12 @@ pub fn fuse_with(
     };
     let kept: Vec<usize> = (0..pairs.len()).filter(|&p| keep[p]).collect();
     let order = spatial_order(means, pairs, &kept);
-    let first = envelope_profile(&d, &order, pairs.len());
+    // position[p]: pair p's row in A (usize::MAX for a gated pair).
+    let mut position = vec![usize::MAX; pairs.len()];
+    for (i, &p) in order.iter().enumerate() {
+        position[p] = i;
+    }
+    let first = envelope_profile(&d, &position, order.len());
     let envelope_flops: f64 = first
         .iter()
         .enumerate()
@@ -464,7 +469,7 @@ pub fn fuse_with(
         Solver::Auto => envelope_flops < woodbury_flops,
     };
     let (fused_means, fused_covs) = if envelope {
-        envelope_update(&d, means, covs, pairs, &order, first)?
+        envelope_update(&d, means, covs, pairs, &order, &position, first)?
     } else {
         woodbury_update(&d, means, covs, pairs)?
     };
@@ -493,13 +498,31 @@ struct Deviations<'a> {
     keep: &'a [bool],
 }
 
-/// Row r of A's envelope starts at the first pair sharing a landmark with pair order[r].
-fn envelope_profile(d: &Deviations, order: &[usize], pairs: usize) -> Vec<usize> {
-    let mut position = vec![usize::MAX; pairs];
-    for (i, &p) in order.iter().enumerate() {
-        position[p] = i;
+impl Deviations<'_> {
+    /// Landmark l's rows of P_Fz on its kept pairs, (pair, column): Σ_c W s_{l,c}
+    /// (δ_{l,c,+} - δ_{l,c,-}); the m term cancels over the ± points.
+    fn fz_rows(&self, l: usize) -> Vec<(usize, Vector2<f64>)> {
+        let mut rows: Vec<(usize, Vector2<f64>)> = self.touching[l]
+            .iter()
+            .filter(|&&p| self.keep[p])
+            .map(|&p| (p, Vector2::zeros()))
+            .collect();
+        for c in 0..2 {
+            let (plus, minus) = (4 * l + 2 * c, 4 * l + 2 * c + 1);
+            let s = self.shifts[plus];
+            for (&(p, vp), &(_, vm)) in self.deltas[plus].iter().zip(&self.deltas[minus]) {
+                if let Some(row) = rows.iter_mut().find(|(q, _)| *q == p) {
+                    row.1 += self.w * s * (vp - vm);
+                }
+            }
+        }
+        rows
     }
-    let mut first: Vec<usize> = (0..order.len()).collect();
+}
+
+/// Row r of A's envelope starts at the first row of a pair sharing a landmark with row r's.
+fn envelope_profile(d: &Deviations, position: &[usize], rows: usize) -> Vec<usize> {
+    let mut first: Vec<usize> = (0..rows).collect();
     for t in d.touching {
         let at: Vec<usize> = t
             .iter()
@@ -521,23 +544,19 @@ fn envelope_update(
     covs: &[Matrix2<f64>],
     pairs: &[PairMeasurement],
     order: &[usize],
+    position: &[usize],
     first: Vec<usize>,
 ) -> Result<Marginals> {
     let Deviations {
         k,
         w,
         low_rank,
-        touching,
-        shifts,
         deltas,
         m,
         nu: nu_all,
         keep,
+        ..
     } = *d;
-    let mut position = vec![usize::MAX; pairs.len()];
-    for (i, &p) in order.iter().enumerate() {
-        position[p] = i;
-    }
     let mut a = Envelope::zeros(first);
     for &p in order {
         a.add(position[p], position[p], pairs[p].var);
@@ -569,24 +588,13 @@ fn envelope_update(
     let mut fused_means = Vec::with_capacity(k);
     let mut fused_covs = Vec::with_capacity(k);
     for l in 0..k {
-        // Rows of P_Fz for landmark l, over its kept pairs: Σ_c W s_{l,c} (δ₊ - δ₋)ᵀ.
-        let mine: Vec<usize> = touching[l].iter().copied().filter(|&p| keep[p]).collect();
-        let mut g = vec![Vector2::zeros(); mine.len()];
-        for c in 0..2 {
-            let (plus, minus) = (4 * l + 2 * c, 4 * l + 2 * c + 1);
-            let s = shifts[plus];
-            for (&(p, vp), &(_, vm)) in deltas[plus].iter().zip(&deltas[minus]) {
-                if let Some(j) = mine.iter().position(|&q| q == p) {
-                    g[j] += w * s * (vp - vm);
-                }
-            }
-        }
+        let g = d.fz_rows(l);
         let mut shift = Vector2::zeros();
         let mut reduction = Matrix2::zeros();
-        for (gi, &p) in g.iter().zip(&mine) {
+        for &(p, gi) in &g {
             let i = position[p];
             shift += gi * x[i];
-            for (gj, &q) in g.iter().zip(&mine) {
+            for &(q, gj) in &g {
                 let j = position[q];
                 let inverse = z.get(i, j) - kappa * y[i] * y[j];
                 reduction += gi * gj.transpose() * inverse;
@@ -611,12 +619,11 @@ fn woodbury_update(
         k,
         w,
         low_rank,
-        touching,
-        shifts,
         deltas,
         m,
         nu: nu_all,
         keep,
+        ..
     } = *d;
     // P_zz = D + V Vᵀ, V's columns √W δᵢ (i < 4K) and √(β - α²) m (column 4K), over kept pairs.
     let cols = 4 * k + 1;
@@ -671,22 +678,15 @@ fn woodbury_update(
         .map(|p| if keep[p] { nu_all[p] } else { 0.0 })
         .collect();
     let y = solve(&nu);
-    // Rows of P_Fz for landmark l: Σ_c W s_{l,c} (δ_{l,c,+} - δ_{l,c,-})ᵀ, over its pairs.
     let mut fused_means = Vec::with_capacity(k);
     let mut fused_covs = Vec::with_capacity(k);
     for l in 0..k {
         let mut b = [vec![0.0; pairs.len()], vec![0.0; pairs.len()]];
-        for c in 0..2 {
-            let (plus, minus) = (4 * l + 2 * c, 4 * l + 2 * c + 1);
-            let s = shifts[plus];
-            for (&(p, vp), &(_, vm)) in deltas[plus].iter().zip(&deltas[minus]) {
-                if keep[p] {
-                    b[0][p] += w * s[0] * (vp - vm);
-                    b[1][p] += w * s[1] * (vp - vm);
-                }
-            }
+        for (p, g) in d.fz_rows(l) {
+            b[0][p] = g[0];
+            b[1][p] = g[1];
         }
-        let dot = |a: &[f64], c: &[f64]| touching[l].iter().map(|&p| a[p] * c[p]).sum::<f64>();
+        let dot = |a: &[f64], c: &[f64]| d.touching[l].iter().map(|&p| a[p] * c[p]).sum::<f64>();
         fused_means.push(means[l] + Vector2::new(dot(&b[0], &y), dot(&b[1], &y)));
         let (y0, y1) = (solve(&b[0]), solve(&b[1]));
         // B P_zz⁻¹ Bᵀ: B's rows are zero off the landmark's pairs.
