@@ -57,13 +57,7 @@ def read_table(path: Path, columns: int, *, time_column: int | None = 0) -> Arra
         where = f"{path}, line {number}"
         if len(fields) != columns:
             raise ScenarioError(f"expected {columns} columns, found {len(fields)}", source=where)
-        try:
-            values = [float(f) for f in fields]
-        except ValueError:
-            bad = next(f for f in fields if not _is_float(f))
-            raise ScenarioError(f"not a number: {bad!r}", source=where) from None
-        if not all(math.isfinite(v) for v in values):
-            raise ScenarioError("a field is NaN or infinite", source=where)
+        values = _numbers(fields, where)
         if time_column is not None:
             t = values[time_column]
             if t < last_time:
@@ -86,12 +80,18 @@ def _lines(path: Path) -> list[str]:
         raise ScenarioError("not a text file", source=str(path)) from None
 
 
-def _is_float(text: str) -> bool:
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True
+def _numbers(fields: list[str], where: str) -> list[float]:
+    """The fields as finite numbers, or a ScenarioError naming the first that is not."""
+    values = []
+    for text in fields:
+        try:
+            value = float(text)
+        except ValueError:
+            raise ScenarioError(f"not a number: {text!r}", source=where) from None
+        if not math.isfinite(value):
+            raise ScenarioError("a field is NaN or infinite", source=where)
+        values.append(value)
+    return values
 
 
 # --- asynchronous streams → steps --------------------------------------------------------
@@ -313,13 +313,7 @@ def load_freiburg(directory: str | Path, *, variant: str | None = None) -> Recor
             raise ScenarioError(f"expected ODOMETRY or SENSOR, found {kind!r}", source=where)
         if len(values) != 3:
             raise ScenarioError(f"{kind} takes 3 values, found {len(values)}", source=where)
-        try:
-            numbers = [float(v) for v in values]
-        except ValueError:
-            bad = next(v for v in values if not _is_float(v))
-            raise ScenarioError(f"not a number: {bad!r}", source=where) from None
-        if not all(math.isfinite(v) for v in numbers):
-            raise ScenarioError("a field is NaN or infinite", source=where)
+        numbers = _numbers(values, where)
         if kind == "ODOMETRY":
             controls.append(numbers)
             continue

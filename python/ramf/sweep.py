@@ -30,6 +30,7 @@ interrupted sweep keeps every finished row and ``--resume`` runs only the missin
 
 from __future__ import annotations
 
+import inspect
 import itertools
 import json
 import math
@@ -105,6 +106,8 @@ PARAMETERS: dict[str, Parameter] = {
 """Every parameter a sweep may vary."""
 
 RUN_PARAMETERS = ("particles", "known_correspondences", "gate_probability", "resample_threshold")
+RUN_DEFAULTS = {n: inspect.signature(run).parameters[n].default for n in RUN_PARAMETERS}
+"""What ramf.run uses for a parameter the sweep leaves alone (stored in its row)."""
 MOTION_PARAMETERS = ("sigma_distance", "sigma_turn_deg")
 SENSOR_PARAMETERS = ("sigma_range", "sigma_bearing_deg", "field_of_view_deg")
 WORLD_PARAMETERS = MOTION_PARAMETERS + SENSOR_PARAMETERS
@@ -354,10 +357,7 @@ def run_one(
         "scenario": spec.scenario,
         "estimator": spec.estimator,
         "seed": spec.seed,
-        "particles": p.get("particles", 200),
-        "known_correspondences": p.get("known_correspondences", False),
-        "gate_probability": p.get("gate_probability", 0.99),
-        "resample_threshold": p.get("resample_threshold", 0.5),
+        **{n: p.get(n, RUN_DEFAULTS[n]) for n in RUN_PARAMETERS},
         **_effective_noise(world),
         **dict.fromkeys(METRICS),
         "error": None,
