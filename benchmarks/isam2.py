@@ -13,7 +13,6 @@ reach (ATE, aligned ATE, aligned map RMSE, means over seeds). One core.
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import statistics
 import time
@@ -23,7 +22,12 @@ os.environ.setdefault("RAYON_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 import ramf  # noqa: E402
-from ramf.smoothing import SmoothingResult, _regularized, _rotation  # noqa: E402
+from ramf.smoothing import (  # noqa: E402
+    SmoothingResult,
+    measurement_noise,
+    odometry_factor,
+    start_prior,
+)
 
 RELINEARIZE_THRESHOLD = 0.01
 """Relinearize every step where a variable moved by more than this (GTSAM's default 0.1,
@@ -36,9 +40,7 @@ def isam2(scenario: ramf.Scenario) -> tuple[SmoothingResult, float]:
 
     X, L = gtsam.symbol_shorthand.X, gtsam.symbol_shorthand.L
     motion, sensor = scenario.motion, scenario.sensor
-    noise = np.diag(np.square(motion.control_sigmas))
-    sigma_b = math.sqrt(sensor.sigma_bearing**2 + sensor.beam_resolution**2 / 12)
-    measurement = gtsam.noiseModel.Diagonal.Sigmas(np.array([sigma_b, sensor.sigma_range]))
+    measurement = measurement_noise(sensor)
     params = gtsam.ISAM2Params()
     params.setRelinearizeThreshold(RELINEARIZE_THRESHOLD)
     params.relinearizeSkip = 1
@@ -48,9 +50,7 @@ def isam2(scenario: ramf.Scenario) -> tuple[SmoothingResult, float]:
         by_step.setdefault(int(row[0]), []).append(row)
     x0 = np.asarray(scenario.initial_pose, float)
     graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
-    graph.add(
-        gtsam.PriorFactorPose2(X(0), gtsam.Pose2(*x0), gtsam.noiseModel.Isotropic.Sigma(3, 1e-6))
-    )
+    graph.add(start_prior(x0))
     values.insert(X(0), gtsam.Pose2(*x0))
     solver.update(graph, values)
     estimate = x0
@@ -58,15 +58,7 @@ def isam2(scenario: ramf.Scenario) -> tuple[SmoothingResult, float]:
     started = time.perf_counter()
     for k, u in enumerate(scenario.controls, start=1):
         graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
-        _, j_u = motion.jacobians([0.0, 0.0, 0.0], u)
-        delta = motion.apply([0.0, 0.0, 0.0], u)
-        to_end = _rotation(-delta[2])
-        cov = _regularized(to_end @ (j_u @ noise @ j_u.T) @ to_end.T)
-        graph.add(
-            gtsam.BetweenFactorPose2(
-                X(k - 1), X(k), gtsam.Pose2(*delta), gtsam.noiseModel.Gaussian.Covariance(cov)
-            )
-        )
+        graph.add(odometry_factor(motion, u, k))
         estimate = motion.apply(list(estimate), u)
         values.insert(X(k), gtsam.Pose2(*estimate))
         for _, r, b, j in by_step.get(k, []):

@@ -104,23 +104,12 @@ def smooth(
     graph = gtsam.NonlinearFactorGraph()
     initial = gtsam.Values()
     x0 = np.asarray(scenario.initial_pose, float)
-    graph.add(
-        gtsam.PriorFactorPose2(X(0), gtsam.Pose2(*x0), gtsam.noiseModel.Isotropic.Sigma(3, 1e-6))
-    )
+    graph.add(start_prior(x0))
     controls = scenario.controls
-    noise = np.diag(np.square(motion.control_sigmas))
     dead_reckoning = [list(x0)]
     initial.insert(X(0), gtsam.Pose2(*x0))
     for k, u in enumerate(controls, start=1):
-        _, j_u = motion.jacobians([0.0, 0.0, 0.0], u)
-        delta = motion.apply([0.0, 0.0, 0.0], u)
-        to_end = _rotation(-delta[2])  # GTSAM's error is a perturbation of the end pose
-        cov = _regularized(to_end @ (j_u @ noise @ j_u.T) @ to_end.T)
-        graph.add(
-            gtsam.BetweenFactorPose2(
-                X(k - 1), X(k), gtsam.Pose2(*delta), gtsam.noiseModel.Gaussian.Covariance(cov)
-            )
-        )
+        graph.add(odometry_factor(motion, u, k))
         dead_reckoning.append(motion.apply(dead_reckoning[-1], u))
     if initial_poses is None and associations is None:
         initial_poses = run(scenario, "ekf", known_correspondences=True).poses
@@ -130,8 +119,7 @@ def smooth(
     for k in range(1, len(controls) + 1):
         initial.insert(X(k), gtsam.Pose2(*start[k]))
 
-    sigma_bearing = math.sqrt(sensor.sigma_bearing**2 + sensor.beam_resolution**2 / 12)
-    measurement = gtsam.noiseModel.Diagonal.Sigmas(np.array([sigma_bearing, sensor.sigma_range]))
+    measurement = measurement_noise(sensor)
     seen: set[int] = set()
     for (step, r, b, _), j in zip(observations, labels, strict=True):
         if j < 0:
@@ -173,6 +161,37 @@ def smooth(
             "initial_error": float(graph.error(initial)),
         },
     )
+
+
+def start_prior(x0: np.ndarray) -> Any:
+    """The prior holding x₀ at the known start pose (σ 1e-6)."""
+    import gtsam
+
+    X = gtsam.symbol_shorthand.X
+    return gtsam.PriorFactorPose2(X(0), gtsam.Pose2(*x0), gtsam.noiseModel.Isotropic.Sigma(3, 1e-6))
+
+
+def odometry_factor(motion: _core.MotionModel, u: np.ndarray, k: int) -> Any:
+    """The factor between x_{k-1} and x_k of control u (module docs)."""
+    import gtsam
+
+    X = gtsam.symbol_shorthand.X
+    noise = np.diag(np.square(motion.control_sigmas))
+    _, j_u = motion.jacobians([0.0, 0.0, 0.0], u)
+    delta = motion.apply([0.0, 0.0, 0.0], u)
+    to_end = _rotation(-delta[2])  # GTSAM's error is a perturbation of the end pose
+    cov = _regularized(to_end @ (j_u @ noise @ j_u.T) @ to_end.T)
+    return gtsam.BetweenFactorPose2(
+        X(k - 1), X(k), gtsam.Pose2(*delta), gtsam.noiseModel.Gaussian.Covariance(cov)
+    )
+
+
+def measurement_noise(sensor: _core.RangeBearingSensor) -> Any:
+    """The (bearing, range) noise of a BearingRangeFactor2D, quantization included."""
+    import gtsam
+
+    sigma_bearing = math.sqrt(sensor.sigma_bearing**2 + sensor.beam_resolution**2 / 12)
+    return gtsam.noiseModel.Diagonal.Sigmas(np.array([sigma_bearing, sensor.sigma_range]))
 
 
 def _regularized(cov: np.ndarray) -> np.ndarray:
