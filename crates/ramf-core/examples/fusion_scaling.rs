@@ -4,11 +4,11 @@
 //!
 //! Square grids of K landmarks 20 m apart, each with σ = 0.5 m, and a measured distance for
 //! every pair closer than 50 m (the pairs a 25 m sensor sees together). Prints the median
-//! wall time of the sparse fusion and, where it is affordable, of the dense reference, and
-//! the sparse fusion's envelope (stored entries of P_zz's factor).
+//! wall time of the sparse fusion and, where it is affordable, of the dense reference
+//! (eqs. 10-21 as written), and the process's peak resident memory so far.
 
 use nalgebra::{Matrix2, Vector2};
-use ramf_core::filters::fusion::{fuse_dense, fuse_with, PairMeasurement, Solver};
+use ramf_core::filters::fusion::{fuse, fuse_dense, PairMeasurement};
 use ramf_core::unscented::UnscentedParameters;
 use std::time::Instant;
 
@@ -57,51 +57,54 @@ fn main() {
         beta: 2.0,
         kappa: 0.0,
     };
-    // The largest grid side (argument; default 45, K = 2025): the envelope solver's cost
-    // grows like K² on a square grid, so K = 10,000 (side 100) takes minutes and ~15 GB.
+    // The largest grid side (argument; default 100, K = 10,000).
     let max_side: usize = std::env::args()
         .nth(1)
         .map(|a| a.parse().expect("the largest grid side, an integer"))
-        .unwrap_or(45);
+        .unwrap_or(100);
     println!(
-        "{:>8} {:>8} {:>12} {:>12} {:>12}",
-        "K", "pairs", "envelope ms", "woodbury ms", "dense ms"
+        "{:>8} {:>8} {:>12} {:>12} {:>14}",
+        "K", "pairs", "sparse ms", "dense ms", "peak RSS MB"
     );
-    for side in [9, 15, 20, 32, 45, 71, 100]
+    for side in [9, 15, 20, 32, 45, 71, 100, 141]
         .into_iter()
         .filter(|&s| s <= max_side)
     {
         let (means, covs, pairs) = problem(side);
         let repeats = match side {
             0..=20 => 7,
-            21..=45 => 3,
+            21..=71 => 3,
             _ => 1,
         };
-        let time = |solver: Solver| {
-            let t = median_seconds(repeats, || {
-                fuse_with(solver, &params, &means, &covs, &pairs, None).unwrap();
-            });
-            format!("{:12.1}", t * 1e3)
-        };
-        let skipped = || format!("{:>12}", "-");
-        let envelope = time(Solver::Envelope);
-        let woodbury = if side <= 20 {
-            time(Solver::Woodbury)
-        } else {
-            skipped()
-        };
+        let sparse = median_seconds(repeats, || {
+            fuse(&params, &means, &covs, &pairs, None).unwrap();
+        });
         let dense = if side <= 15 {
             let t = median_seconds(repeats, || {
                 fuse_dense(&params, &means, &covs, &pairs, None).unwrap();
             });
             format!("{:12.1}", t * 1e3)
         } else {
-            skipped()
+            format!("{:>12}", "-")
         };
         println!(
-            "{:>8} {:>8} {envelope} {woodbury} {dense}",
+            "{:>8} {:>8} {:12.1} {dense} {:14.0}",
             side * side,
-            pairs.len()
+            pairs.len(),
+            sparse * 1e3,
+            peak_rss_mb()
         );
     }
+}
+
+/// The process's peak resident set (VmHWM), MB; NaN where /proc is not there.
+fn peak_rss_mb() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmHWM:"))
+                .and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok())
+        })
+        .map_or(f64::NAN, |kb| kb / 1024.0)
 }

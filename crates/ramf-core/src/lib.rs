@@ -7,7 +7,6 @@
 //! observations (range, bearing); every covariance named as such (σ where a σ is meant).
 
 pub mod association;
-pub mod envelope;
 pub mod error;
 pub mod filters;
 pub mod gaussian;
@@ -16,6 +15,7 @@ pub mod map;
 pub mod models;
 pub mod random;
 pub mod sim;
+pub mod sparse;
 pub mod spatial;
 pub mod unscented;
 

@@ -3,7 +3,7 @@
 //! against its dense reference and against geometry.
 
 use nalgebra::{DMatrix, DVector, Matrix2, Vector2, Vector3};
-use ramf_core::filters::fusion::{fuse, fuse_dense, fuse_with, rigidity, PairMeasurement, Solver};
+use ramf_core::filters::fusion::{fuse, fuse_dense, rigidity, PairMeasurement};
 use ramf_core::filters::kalman::unscented_update;
 use ramf_core::filters::rmf::{scan_distance, RelativeMap};
 use ramf_core::filters::ugpf::{Prediction, Sighting, Ugpf, UgpfOptions};
@@ -369,20 +369,18 @@ fn sparse_fusion_equals_dense_fusion() {
             (&with_outlier, Some(3.0)),
         ] {
             let (dense, full) = fuse_dense(&params, &means, &covs, pairs, gate).unwrap();
-            for solver in [Solver::Envelope, Solver::Woodbury] {
-                let sparse = fuse_with(solver, &params, &means, &covs, pairs, gate).unwrap();
-                assert_eq!(sparse.pairs_used, dense.pairs_used);
-                for l in 0..k {
-                    let (dm, dc) = (
-                        (sparse.means[l] - dense.means[l]).amax(),
-                        (sparse.covs[l] - dense.covs[l]).amax(),
-                    );
-                    assert!(
-                        dm < tol && dc < tol,
-                        "{solver:?} α {} {gate:?} landmark {l}: mean {dm:e}, cov {dc:e}",
-                        params.alpha
-                    );
-                }
+            let sparse = fuse(&params, &means, &covs, pairs, gate).unwrap();
+            assert_eq!(sparse.pairs_used, dense.pairs_used);
+            for l in 0..k {
+                let (dm, dc) = (
+                    (sparse.means[l] - dense.means[l]).amax(),
+                    (sparse.covs[l] - dense.covs[l]).amax(),
+                );
+                assert!(
+                    dm < tol && dc < tol,
+                    "α {} {gate:?} landmark {l}: mean {dm:e}, cov {dc:e}",
+                    params.alpha
+                );
             }
             // The dense result is a symmetric PD joint covariance.
             assert!((&full - full.transpose()).amax() < 1e-12);
@@ -435,7 +433,7 @@ fn rigidity_of_simple_graphs() {
 #[test]
 fn sparse_fusion_equals_dense_fusion_on_a_map_with_local_pairs() {
     // A 8 × 5 grid at 20 m with the pairs a 25 m sensor sees together (neighbours and
-    // diagonals): the envelope of P_zz is then a strip, not the whole matrix.
+    // diagonals): the Woodbury core is then sparse, not the whole matrix.
     let mut rng = generator(5, Stream::Estimator);
     let means: Vec<Vector2<f64>> = (0..40)
         .map(|i| {
@@ -460,17 +458,9 @@ fn sparse_fusion_equals_dense_fusion_on_a_map_with_local_pairs() {
         kappa: 0.0,
     };
     let (dense, _) = fuse_dense(&params, &means, &covs, &pairs, None).unwrap();
-    for solver in [Solver::Envelope, Solver::Woodbury] {
-        let sparse = fuse_with(solver, &params, &means, &covs, &pairs, None).unwrap();
-        for l in 0..40 {
-            assert!(
-                (sparse.means[l] - dense.means[l]).amax() < 1e-9,
-                "{solver:?} mean {l}"
-            );
-            assert!(
-                (sparse.covs[l] - dense.covs[l]).amax() < 1e-9,
-                "{solver:?} cov {l}"
-            );
-        }
+    let sparse = fuse(&params, &means, &covs, &pairs, None).unwrap();
+    for l in 0..40 {
+        assert!((sparse.means[l] - dense.means[l]).amax() < 1e-9, "mean {l}");
+        assert!((sparse.covs[l] - dense.covs[l]).amax() < 1e-9, "cov {l}");
     }
 }

@@ -10,19 +10,21 @@
 //! [`fuse`] exploits the block-diagonal Pa: each sigma point moves one landmark, so its
 //! deviation δᵢ = Z_i - Z₀ is sparse, and P_zz = A + u uᵀ with A = diag(Pr) + Σ Wᵢ δᵢδᵢᵀ
 //! sparse (nonzero where two pairs share a landmark) and u = √(β - α²) m, m = ẑ - Z₀.
-//! A is factored in envelope storage ([`crate::envelope`]) with the pairs ordered along the
-//! map; Sherman-Morrison adds u uᵀ; the marginal covariances need P_zz⁻¹ only between pairs
-//! of one landmark, which the selected inverse gives inside the envelope. Cost O(M b²) for
-//! M pairs and envelope width b (the pairs in a sensor-wide strip), memory O(M b).
+//! Woodbury's identity moves the solve to landmark space: with V = √W [δᵢ], A = R + V Vᵀ and
+//! the core C = I + Vᵀ R⁻¹ V is sparse over the landmarks that share a pair (a planar-like
+//! graph), factored by a supernodal sparse Cholesky under a fill-reducing ordering
+//! ([`crate::sparse`]); Sherman-Morrison adds u uᵀ, and each landmark's marginal needs
+//! only C⁻¹'s 4 × 4 diagonal block, which the selected inverse gives. Cost O(K^1.5),
+//! memory that of C's factor.
 //! [`fuse_dense`] is the literal dense form, kept as the reference.
 //!
 //! The paper's "threshold of K" is read as per-pair innovation gating: a pair whose
 //! |d - ẑ| exceeds `gate_sigmas` √(P_zz)_pp is left out (an association error upstream).
 
-use crate::envelope::Envelope;
 use crate::error::{Error, Result};
+use crate::sparse::SparseCholesky;
 use crate::unscented::UnscentedParameters;
-use nalgebra::{DMatrix, DVector, Matrix2, Vector2};
+use nalgebra::{DMatrix, DVector, Matrix2, Matrix2x4, Matrix4, Vector2, Vector4};
 
 /// One measured pair: indices into the fused landmarks, distance and its variance.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -301,49 +303,9 @@ pub fn fuse_dense(
     Ok((fused, pa_new))
 }
 
-/// The kept pairs sorted by their midpoints along the longer axis of the map's extent.
-fn spatial_order(means: &[Vector2<f64>], pairs: &[PairMeasurement], kept: &[usize]) -> Vec<usize> {
-    let (mut low, mut high) = (
-        Vector2::repeat(f64::INFINITY),
-        Vector2::repeat(f64::NEG_INFINITY),
-    );
-    for m in means {
-        low = low.inf(m);
-        high = high.sup(m);
-    }
-    let axis = usize::from(high[1] - low[1] > high[0] - low[0]);
-    let key = |p: usize| means[pairs[p].a][axis] + means[pairs[p].b][axis];
-    let mut order = kept.to_vec();
-    order.sort_by(|&p, &q| key(p).total_cmp(&key(q)).then(p.cmp(&q)));
-    order
-}
-
-/// Sparse fusion: the same update as [`fuse_dense`], in O(M b²) (module docs) instead of
-/// O(M³), returning the fused means and marginal covariances.
+/// Sparse fusion: the same update as [`fuse_dense`] (module docs), returning the fused
+/// means and marginal covariances.
 pub fn fuse(
-    params: &UnscentedParameters,
-    means: &[Vector2<f64>],
-    covs: &[Matrix2<f64>],
-    pairs: &[PairMeasurement],
-    gate_sigmas: Option<f64>,
-) -> Result<Fused> {
-    fuse_with(Solver::Auto, params, means, covs, pairs, gate_sigmas)
-}
-
-/// How [`fuse_with`] solves with P_zz; every choice gives the same result.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Solver {
-    /// Whichever needs fewer operations for this map (counted before solving).
-    Auto,
-    /// A's envelope Cholesky factor and selected inverse: O(M b²).
-    Envelope,
-    /// Woodbury with a dense (4K + 1)-square core: O(K³).
-    Woodbury,
-}
-
-/// [`fuse`] with a chosen [`Solver`].
-pub fn fuse_with(
-    solver: Solver,
     params: &UnscentedParameters,
     means: &[Vector2<f64>],
     covs: &[Matrix2<f64>],
@@ -368,11 +330,8 @@ pub fn fuse_with(
         touching[pr.a].push(p);
         touching[pr.b].push(p);
     }
-    let z0: Vec<f64> = pairs
-        .iter()
-        .map(|p| (means[p.a] - means[p.b]).norm())
-        .collect();
-    // Sigma point 4l + 2c + {0: +, 1: -} moves landmark l by ±column c of √(spread P_l).
+    // Sigma point 4l + 2c + {0: +, 1: -} moves landmark l by s = ±column c of √(spread P_l);
+    // its deviation δ = Z - Z₀ is nonzero on the pairs touching l only.
     let mut shifts: Vec<Vector2<f64>> = Vec::with_capacity(4 * k);
     let mut deltas: Vec<Vec<(usize, f64)>> = Vec::with_capacity(4 * k);
     for l in 0..k {
@@ -408,11 +367,10 @@ pub fn fuse_with(
             m[p] += w * v;
         }
     }
-    let nu_all: Vec<f64> = pairs
+    let nu: Vec<f64> = pairs
         .iter()
-        .zip(&z0)
         .zip(&m)
-        .map(|((p, z), mp)| p.distance - (z + mp))
+        .map(|(p, mp)| p.distance - ((means[p.a] - means[p.b]).norm() + mp))
         .collect();
     let mut var = DVector::from_iterator(
         pairs.len(),
@@ -426,56 +384,22 @@ pub fn fuse_with(
             var[p] += w * v * v;
         }
     }
-    let keep = gate(pairs, &DVector::from_vec(nu_all.clone()), &var, gate_sigmas);
+    let keep = gate(pairs, &DVector::from_vec(nu.clone()), &var, gate_sigmas);
     let used = keep.iter().filter(|&&x| x).count();
-    if used == 0 {
-        return Ok(Fused {
-            means: means.to_vec(),
-            covs: covs.to_vec(),
-            pairs_used: 0,
-            pairs_gated: pairs.len(),
-        });
-    }
-
-    let d = Deviations {
-        k,
-        w,
-        low_rank,
-        touching: &touching,
-        shifts: &shifts,
-        deltas: &deltas,
-        m: &m,
-        nu: &nu_all,
-        keep: &keep,
-    };
-    let kept: Vec<usize> = (0..pairs.len()).filter(|&p| keep[p]).collect();
-    let order = spatial_order(means, pairs, &kept);
-    // position[p]: pair p's row in A (usize::MAX for a gated pair).
-    let mut position = vec![usize::MAX; pairs.len()];
-    for (i, &p) in order.iter().enumerate() {
-        position[p] = i;
-    }
-    let first = envelope_profile(&d, &position, order.len());
-    let envelope_flops: f64 = first
-        .iter()
-        .enumerate()
-        .map(|(r, &f)| 2.0 * ((r - f + 1) as f64).powi(2))
-        .sum();
-    let cols = (4 * k + 1) as f64;
-    let woodbury_flops = cols.powi(3) / 3.0 + 2.0 * k as f64 * cols.powi(2);
-    let envelope = match solver {
-        Solver::Envelope => true,
-        Solver::Woodbury => false,
-        Solver::Auto => envelope_flops < woodbury_flops,
-    };
-    let (fused_means, fused_covs) = if envelope {
-        envelope_update(&d, means, covs, pairs, &order, &position, first)?
+    let (means, covs) = if used == 0 {
+        (means.to_vec(), covs.to_vec())
     } else {
-        woodbury_update(&d, means, covs, pairs)?
+        let sigma_points = SigmaPoints {
+            w,
+            shifts: &shifts,
+            deltas: &deltas,
+        };
+        let u: Vec<f64> = m.iter().map(|mp| low_rank.sqrt() * mp).collect();
+        woodbury_update(&sigma_points, means, covs, pairs, &keep, &u, &nu)?
     };
     Ok(Fused {
-        means: fused_means,
-        covs: fused_covs,
+        means,
+        covs,
         pairs_used: used,
         pairs_gated: pairs.len() - used,
     })
@@ -484,220 +408,103 @@ pub fn fuse_with(
 /// Fused means and marginal covariances, one per landmark.
 type Marginals = (Vec<Vector2<f64>>, Vec<Matrix2<f64>>);
 
-/// What the sigma points of [`fuse_with`] give both solvers: per-landmark deviations δ,
-/// their weighted mean m, the innovations and the gate's verdict.
-struct Deviations<'a> {
-    k: usize,
+/// The sigma points of [`fuse`], as shifts s and sparse deviations δ, weight W each.
+struct SigmaPoints<'a> {
     w: f64,
-    low_rank: f64,
-    touching: &'a [Vec<usize>],
     shifts: &'a [Vector2<f64>],
     deltas: &'a [Vec<(usize, f64)>],
-    m: &'a [f64],
-    nu: &'a [f64],
-    keep: &'a [bool],
 }
 
-impl Deviations<'_> {
-    /// Landmark l's rows of P_Fz on its kept pairs, (pair, column): Σ_c W s_{l,c}
-    /// (δ_{l,c,+} - δ_{l,c,-}); the m term cancels over the ± points.
-    fn fz_rows(&self, l: usize) -> Vec<(usize, Vector2<f64>)> {
-        let mut rows: Vec<(usize, Vector2<f64>)> = self.touching[l]
-            .iter()
-            .filter(|&&p| self.keep[p])
-            .map(|&p| (p, Vector2::zeros()))
-            .collect();
-        for c in 0..2 {
-            let (plus, minus) = (4 * l + 2 * c, 4 * l + 2 * c + 1);
-            let s = self.shifts[plus];
-            for (&(p, vp), &(_, vm)) in self.deltas[plus].iter().zip(&self.deltas[minus]) {
-                if let Some(row) = rows.iter_mut().find(|(q, _)| *q == p) {
-                    row.1 += self.w * s * (vp - vm);
-                }
-            }
-        }
-        rows
-    }
-}
-
-/// Row r of A's envelope starts at the first row of a pair sharing a landmark with row r's.
-fn envelope_profile(d: &Deviations, position: &[usize], rows: usize) -> Vec<usize> {
-    let mut first: Vec<usize> = (0..rows).collect();
-    for t in d.touching {
-        let at: Vec<usize> = t
-            .iter()
-            .map(|&p| position[p])
-            .filter(|&i| i != usize::MAX)
-            .collect();
-        let low = at.iter().copied().min().unwrap_or(0);
-        for &i in &at {
-            first[i] = first[i].min(low);
-        }
-    }
-    first
-}
-
-/// The fused means and marginal covariances through A's envelope factorization.
-fn envelope_update(
-    d: &Deviations,
-    means: &[Vector2<f64>],
-    covs: &[Matrix2<f64>],
-    pairs: &[PairMeasurement],
-    order: &[usize],
-    position: &[usize],
-    first: Vec<usize>,
-) -> Result<Marginals> {
-    let Deviations {
-        k,
-        w,
-        low_rank,
-        deltas,
-        m,
-        nu: nu_all,
-        keep,
-        ..
-    } = *d;
-    let mut a = Envelope::zeros(first);
-    for &p in order {
-        a.add(position[p], position[p], pairs[p].var);
-    }
-    for delta in deltas {
-        for &(p, vp) in delta.iter().filter(|(p, _)| keep[*p]) {
-            for &(q, vq) in delta
-                .iter()
-                .filter(|(q, _)| keep[*q] && position[*q] <= position[p])
-            {
-                a.add(position[p], position[q], w * vp * vq);
-            }
-        }
-    }
-    let chol = a.cholesky("fusion P_zz")?;
-    let u: Vec<f64> = order.iter().map(|&p| low_rank.sqrt() * m[p]).collect();
-    let y = chol.solve(&u);
-    let kappa = 1.0 / (1.0 + u.iter().zip(&y).map(|(a, b)| a * b).sum::<f64>());
-    // P_zz⁻¹ ν by Sherman-Morrison; P_zz⁻¹ inside the envelope by the selected inverse.
-    let nu: Vec<f64> = order.iter().map(|&p| nu_all[p]).collect();
-    let a_nu = chol.solve(&nu);
-    let y_nu: f64 = y.iter().zip(&nu).map(|(a, b)| a * b).sum();
-    let x: Vec<f64> = a_nu
-        .iter()
-        .zip(&y)
-        .map(|(a, b)| a - kappa * b * y_nu)
-        .collect();
-    let z = chol.selected_inverse();
-    let mut fused_means = Vec::with_capacity(k);
-    let mut fused_covs = Vec::with_capacity(k);
-    for l in 0..k {
-        let g = d.fz_rows(l);
-        let mut shift = Vector2::zeros();
-        let mut reduction = Matrix2::zeros();
-        for &(p, gi) in &g {
-            let i = position[p];
-            shift += gi * x[i];
-            for &(q, gj) in &g {
-                let j = position[q];
-                let inverse = z.get(i, j) - kappa * y[i] * y[j];
-                reduction += gi * gj.transpose() * inverse;
-            }
-        }
-        fused_means.push(means[l] + shift);
-        let c = covs[l] - reduction;
-        fused_covs.push(0.5 * (c + c.transpose()));
-    }
-    Ok((fused_means, fused_covs))
-}
-
-/// The fused means and marginal covariances through the Woodbury identity: P_zz = D + V Vᵀ
-/// with a dense (4K + 1)-square core (cheaper than the envelope for small dense maps).
+/// The fused means and marginal covariances by Woodbury's identity in landmark space.
+///
+/// With V's columns vᵢ = √W δᵢ over the kept pairs and R = diag(Pr), P_zz = A + u uᵀ with
+/// A = R + V Vᵀ, and landmark l's rows of P_Fz are G_l = S_l V_lᵀ (S_l's columns √W sᵢ of
+/// l's four points; the m term cancels over ± points). With the core C = I + Vᵀ R⁻¹ V,
+/// sparse over landmarks that share a pair,
+///
+///   Vᵀ A⁻¹ V = I - C⁻¹,   Vᵀ A⁻¹ x = C⁻¹ Vᵀ R⁻¹ x,   uᵀ A⁻¹ x = uᵀ R⁻¹ x - (Vᵀ R⁻¹ u)ᵀ C⁻¹ Vᵀ R⁻¹ x,
+///
+/// so Sherman-Morrison for u gives, with t = Vᵀ A⁻¹ u and κ = 1 / (1 + uᵀ A⁻¹ u),
+///
+///   F_l⁺ = F_l + S_l (Vᵀ A⁻¹ ν - κ (uᵀ A⁻¹ ν) t)_l,
+///   P_l⁺ = P_l - S_l (I - C⁻¹_ll - κ t_l t_lᵀ) S_lᵀ:
+///
+/// one sparse Cholesky of C, two solves and C⁻¹'s 4 × 4 diagonal blocks from the selected
+/// inverse ([`crate::sparse`]).
 fn woodbury_update(
-    d: &Deviations,
+    points: &SigmaPoints,
     means: &[Vector2<f64>],
     covs: &[Matrix2<f64>],
     pairs: &[PairMeasurement],
+    keep: &[bool],
+    u: &[f64],
+    nu: &[f64],
 ) -> Result<Marginals> {
-    let Deviations {
-        k,
-        w,
-        low_rank,
-        deltas,
-        m,
-        nu: nu_all,
-        keep,
-        ..
-    } = *d;
-    // P_zz = D + V Vᵀ, V's columns √W δᵢ (i < 4K) and √(β - α²) m (column 4K), over kept pairs.
-    let cols = 4 * k + 1;
-    let (sw, sl) = (w.sqrt(), low_rank.sqrt());
-    let mut v_of_pair: Vec<Vec<(usize, f64)>> = vec![Vec::new(); pairs.len()];
-    for (i, delta) in deltas.iter().enumerate() {
-        for &(p, val) in delta {
-            if keep[p] {
-                v_of_pair[p].push((i, sw * val));
+    let k = means.len();
+    let sw = points.w.sqrt();
+    // The core over the landmarks with a kept pair; core column 4i + j is point j of
+    // landmark active[i].
+    let mut index = vec![usize::MAX; k];
+    let mut active = Vec::new();
+    for p in pairs
+        .iter()
+        .zip(keep)
+        .filter(|(_, &kept)| kept)
+        .map(|(p, _)| p)
+    {
+        for l in [p.a, p.b] {
+            if index[l] == usize::MAX {
+                index[l] = active.len();
+                active.push(l);
             }
         }
     }
-    for (p, vp) in v_of_pair.iter_mut().enumerate() {
-        if keep[p] {
-            vp.push((4 * k, sl * m[p]));
+    // v[p]: pair p's nonzero entries of V, (core column, value).
+    let mut v: Vec<Vec<(usize, f64)>> = vec![Vec::new(); pairs.len()];
+    for (point, delta) in points.deltas.iter().enumerate() {
+        let column = 4 * index[point / 4] + point % 4;
+        for &(p, value) in delta.iter().filter(|(p, _)| keep[*p]) {
+            v[p].push((column, sw * value));
         }
     }
-    let d_inv: Vec<f64> = pairs.iter().map(|p| 1.0 / p.var).collect();
-    let mut core = DMatrix::<f64>::identity(cols, cols);
-    for (p, vp) in v_of_pair.iter().enumerate() {
+    let dim = 4 * active.len();
+    let mut entries: Vec<(usize, usize, f64)> = (0..dim).map(|i| (i, i, 1.0)).collect();
+    let (mut g_u, mut g_nu) = (vec![0.0; dim], vec![0.0; dim]);
+    let (mut u_u, mut u_nu) = (0.0, 0.0);
+    for (p, vp) in v.iter().enumerate().filter(|&(p, _)| keep[p]) {
+        let r_inv = 1.0 / pairs[p].var;
         for &(i, vi) in vp {
-            for &(j, vj) in vp {
-                core[(i, j)] += vi * vj * d_inv[p];
+            for &(j, vj) in vp.iter().filter(|(j, _)| i <= *j) {
+                entries.push((i, j, vi * vj * r_inv));
             }
+            g_u[i] += vi * r_inv * u[p];
+            g_nu[i] += vi * r_inv * nu[p];
         }
+        u_u += u[p] * r_inv * u[p];
+        u_nu += u[p] * r_inv * nu[p];
     }
-    let core = core.cholesky().ok_or(Error::NotPositiveDefinite {
-        what: "fusion Woodbury core",
-    })?;
-    // P_zz⁻¹ x = D⁻¹x - D⁻¹ V C⁻¹ Vᵀ D⁻¹ x, for x given on the kept pairs.
-    let solve = |x: &[f64]| -> Vec<f64> {
-        let mut t = DVector::zeros(cols);
-        for (p, vp) in v_of_pair.iter().enumerate() {
-            if keep[p] && x[p] != 0.0 {
-                for &(i, vi) in vp {
-                    t[i] += vi * x[p] * d_inv[p];
-                }
-            }
-        }
-        let u = core.solve(&t);
-        (0..pairs.len())
-            .map(|p| {
-                if !keep[p] {
-                    return 0.0;
-                }
-                let vu: f64 = v_of_pair[p].iter().map(|&(i, vi)| vi * u[i]).sum();
-                d_inv[p] * (x[p] - vu)
-            })
-            .collect()
-    };
-    let nu: Vec<f64> = (0..pairs.len())
-        .map(|p| if keep[p] { nu_all[p] } else { 0.0 })
-        .collect();
-    let y = solve(&nu);
-    let mut fused_means = Vec::with_capacity(k);
-    let mut fused_covs = Vec::with_capacity(k);
-    for l in 0..k {
-        let mut b = [vec![0.0; pairs.len()], vec![0.0; pairs.len()]];
-        for (p, g) in d.fz_rows(l) {
-            b[0][p] = g[0];
-            b[1][p] = g[1];
-        }
-        let dot = |a: &[f64], c: &[f64]| d.touching[l].iter().map(|&p| a[p] * c[p]).sum::<f64>();
-        fused_means.push(means[l] + Vector2::new(dot(&b[0], &y), dot(&b[1], &y)));
-        let (y0, y1) = (solve(&b[0]), solve(&b[1]));
-        // B P_zz⁻¹ Bᵀ: B's rows are zero off the landmark's pairs.
-        let reduction = Matrix2::new(
-            dot(&b[0], &y0),
-            dot(&b[0], &y1),
-            dot(&b[1], &y0),
-            dot(&b[1], &y1),
-        );
-        let c = covs[l] - reduction;
-        fused_covs.push(0.5 * (c + c.transpose()));
+    let core = SparseCholesky::new(dim, entries, "fusion Woodbury core")?;
+    let (mut t_u, mut t_nu) = (g_u.clone(), g_nu.clone());
+    core.solve(&mut t_u);
+    core.solve(&mut t_nu);
+    let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+    let kappa = 1.0 / (1.0 + u_u - dot(&g_u, &t_u));
+    let u_a_nu = u_nu - dot(&g_u, &t_nu);
+    let z = core.selected_inverse();
+    let mut fused_means = means.to_vec();
+    let mut fused_covs = covs.to_vec();
+    for (i, &l) in active.iter().enumerate() {
+        let s = Matrix2x4::from_fn(|r, c| sw * points.shifts[4 * l + c][r]);
+        let t = Vector4::from_fn(|j, _| t_u[4 * i + j]);
+        let x = Vector4::from_fn(|j, _| t_nu[4 * i + j] - kappa * u_a_nu * t[j]);
+        let c_inv = Matrix4::from_fn(|r, c| {
+            z.get(4 * i + r, 4 * i + c)
+                .expect("a diagonal block lies on the factor's pattern")
+        });
+        fused_means[l] += s * x;
+        let middle = Matrix4::identity() - c_inv - kappa * t * t.transpose();
+        let c = covs[l] - s * middle * s.transpose();
+        fused_covs[l] = 0.5 * (c + c.transpose());
     }
     Ok((fused_means, fused_covs))
 }
