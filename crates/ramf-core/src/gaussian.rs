@@ -40,7 +40,8 @@ where
 {
     mean: OVector<f64, D>,
     cov: OMatrix<f64, D, D>,
-    cholesky: Cholesky<f64, D>,
+    /// The Cholesky factor L of the covariance (zero above the diagonal), kept once.
+    lower: OMatrix<f64, D, D>,
     /// -½ (n ln 2π + ln det P), computed once.
     log_normalizer: f64,
 }
@@ -64,13 +65,13 @@ where
                 what: "Gaussian mean",
             });
         }
-        let cholesky = check_covariance("Gaussian covariance", &cov)?;
-        let log_det = 2.0 * cholesky.l().diagonal().map(f64::ln).sum();
+        let lower = check_covariance("Gaussian covariance", &cov)?.unpack();
+        let log_det = 2.0 * lower.diagonal().map(f64::ln).sum();
         let log_normalizer = -0.5 * (mean.len() as f64 * TAU.ln() + log_det);
         Ok(Self {
             mean,
             cov,
-            cholesky,
+            lower,
             log_normalizer,
         })
     }
@@ -92,7 +93,7 @@ where
 
     /// Squared Mahalanobis distance dᵀ P⁻¹ d of a residual d = x ⊖ μ.
     pub fn mahalanobis_squared(&self, residual: &OVector<f64, D>) -> f64 {
-        let solved = self.cholesky.l().solve_lower_triangular(residual);
+        let solved = self.lower.solve_lower_triangular(residual);
         solved.map_or(f64::INFINITY, |v| v.norm_squared())
     }
 
@@ -110,7 +111,7 @@ where
     pub fn sample<R: Rng + ?Sized>(&self, rng: &mut R) -> OVector<f64, D> {
         let (rows, cols) = self.mean.shape_generic();
         let z = OVector::<f64, D>::from_fn_generic(rows, cols, |_, _| rng.sample(StandardNormal));
-        &self.mean + self.cholesky.l() * z
+        &self.mean + &self.lower * z
     }
 }
 

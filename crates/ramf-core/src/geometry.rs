@@ -9,9 +9,17 @@ use std::f64::consts::{PI, TAU};
 
 /// Wraps an angle to the half-open interval (-π, π].
 pub fn wrap_angle(angle: f64) -> f64 {
-    // Most angles are already wrapped: skip the division then.
+    // Most angles are already wrapped, and most others a turn away (a difference of two
+    // wrapped angles): skip the division then. Within a turn, angle ∓ 2π is exact
+    // (Sterbenz), the same value rem_euclid gives.
     if angle > -PI && angle <= PI {
         return angle;
+    }
+    if angle > PI && angle <= TAU {
+        return angle - TAU;
+    }
+    if angle > -TAU && angle <= -PI {
+        return angle + TAU;
     }
     let a = angle.rem_euclid(TAU);
     if a > PI {

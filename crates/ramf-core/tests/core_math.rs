@@ -29,6 +29,31 @@ fn wrap_angle_lands_in_half_open_interval() {
 }
 
 #[test]
+fn wrap_angle_equals_the_remainder_definition_bit_for_bit() {
+    // The fast paths (a turn either side) must give exactly what rem_euclid gives.
+    let reference = |a: f64| {
+        if a > -PI && a <= PI {
+            return a;
+        }
+        let r = a.rem_euclid(2.0 * PI);
+        if r > PI {
+            r - 2.0 * PI
+        } else {
+            r
+        }
+    };
+    let edges = [PI, -PI, 2.0 * PI, -2.0 * PI, 3.0 * PI, -3.0 * PI];
+    let mut angles: Vec<f64> = edges
+        .iter()
+        .flat_map(|&e| [e.next_down(), e, e.next_up()])
+        .collect();
+    angles.extend((-30_000..30_000).map(|i| i as f64 * 3.1e-4 + 1e-7));
+    for a in angles {
+        assert_eq!(wrap_angle(a).to_bits(), reference(a).to_bits(), "{a:e}");
+    }
+}
+
+#[test]
 fn circular_mean_averages_on_the_circle() {
     let m = circular_mean([179f64.to_radians(), -179f64.to_radians()], &[0.5, 0.5]);
     assert!((m.abs() - PI).abs() < 1e-12);

@@ -175,7 +175,7 @@ impl Ugpf {
     /// Step 1: prediction with the measured control.
     pub fn predict(&mut self, motion: &MotionModel, control: &Control) -> Result<()> {
         self.step += 1;
-        let (_, ess) = normalize(&self.log_weights);
+        let (mut w, ess) = normalize(&self.log_weights);
         let collapsed = self
             .options
             .redraw_below
@@ -183,6 +183,7 @@ impl Ugpf {
         if self.options.prediction == Prediction::Redraw || collapsed {
             self.redraws += (collapsed && self.options.prediction == Prediction::Retained) as usize;
             self.redraw_from_belief(0)?;
+            w = normalize(&self.log_weights).0;
         }
         let sigmas = motion.control_sigmas();
         let mut rng = particle_generator(self.seed, self.step, 1, 0);
@@ -190,7 +191,6 @@ impl Ugpf {
             let noise = sigmas.map(|s| s * rng.sample::<f64, _>(StandardNormal));
             *p = motion.apply(p, &(control + noise));
         }
-        let (w, _) = normalize(&self.log_weights);
         let (mean, cov) = weighted_moments(&self.particles, &w);
         self.mean = mean;
         self.cov = self.floored(cov);
