@@ -9,7 +9,7 @@
 //!   200 particles, maximum-likelihood association (÷ 72 for a step).
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use nalgebra::{DMatrix, DVector, Vector2};
+use nalgebra::{DMatrix, DVector, Matrix5, Vector2, Vector5};
 use ramf_core::association::{maximum_likelihood, AssociationOptions, Candidate};
 use ramf_core::filters::{build, EstimatorOptions, Setup, ESTIMATORS};
 use ramf_core::sim::{paper_world, PaperSim};
@@ -18,25 +18,50 @@ use std::hint::black_box;
 
 fn unscented(c: &mut Criterion) {
     let params = UnscentedParameters::new(1.0, 2.0, 0.0).unwrap();
-    let mean = DVector::from_vec(vec![1.0, 2.0, 0.3, 15.0, 7.0]);
-    let cov = DMatrix::from_diagonal(&DVector::from_vec(vec![0.5, 0.5, 0.02, 0.3, 0.3]));
     let input = Angles(&[2]);
     let output = Angles(&[1]);
-    c.bench_function("unscented transform, 5 states → range-bearing", |b| {
-        b.iter(|| {
-            let sigma = SigmaPoints::new_semidefinite(&params, &mean, &cov).unwrap();
-            let t = unscented_transform(
-                &sigma,
-                |x| {
-                    let (dx, dy) = (x[3] - x[0], x[4] - x[1]);
-                    DVector::from_vec(vec![dx.hypot(dy), dy.atan2(dx) - x[2]])
-                },
-                &input,
-                &output,
-            );
-            black_box(t)
-        })
-    });
+    let h = |x: &[f64]| {
+        let (dx, dy) = (x[3] - x[0], x[4] - x[1]);
+        [dx.hypot(dy), dy.atan2(dx) - x[2]]
+    };
+    // The same transform in fixed-size storage (as the UGPF and the absolute map use it)
+    // and in dynamic storage (as the joint filters do).
+    let mean = Vector5::new(1.0, 2.0, 0.3, 15.0, 7.0);
+    let cov = Matrix5::from_diagonal(&Vector5::new(0.5, 0.5, 0.02, 0.3, 0.3));
+    c.bench_function(
+        "unscented transform, 5 states → range-bearing, fixed size",
+        |b| {
+            b.iter(|| {
+                let sigma = SigmaPoints::new_semidefinite(&params, &mean, &cov).unwrap();
+                let t = unscented_transform(
+                    &sigma,
+                    |x| Vector2::from(h(x.as_slice())),
+                    &input,
+                    &output,
+                );
+                black_box(t)
+            })
+        },
+    );
+    let (mean, cov) = (
+        DVector::from_column_slice(mean.as_slice()),
+        DMatrix::from_column_slice(5, 5, cov.as_slice()),
+    );
+    c.bench_function(
+        "unscented transform, 5 states → range-bearing, dynamic",
+        |b| {
+            b.iter(|| {
+                let sigma = SigmaPoints::new_semidefinite(&params, &mean, &cov).unwrap();
+                let t = unscented_transform(
+                    &sigma,
+                    |x| DVector::from_row_slice(&h(x.as_slice())),
+                    &input,
+                    &output,
+                );
+                black_box(t)
+            })
+        },
+    );
 }
 
 fn association(c: &mut Criterion) {

@@ -10,7 +10,8 @@
 use crate::error::{positive, Error, Result};
 use crate::gaussian::check_covariance;
 use crate::geometry::wrap_angle;
-use nalgebra::{DMatrix, DVector};
+use nalgebra::allocator::Allocator;
+use nalgebra::{DMatrix, DefaultAllocator, Dim, OMatrix, OVector, U1};
 
 /// The scaling parameters (α, β, κ) of the scaled unscented transform.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -54,12 +55,17 @@ impl UnscentedParameters {
     }
 }
 
-/// How points of a vector space are averaged and differenced.
+/// How points of a vector space are averaged and differenced, for vectors of any
+/// dimension type (fixed-size ones keep the per-observation filters off the heap).
 pub trait Space {
     /// The weighted mean of `points` (weights sum to one, may be negative).
-    fn mean(&self, points: &[DVector<f64>], weights: &[f64]) -> DVector<f64>;
+    fn mean<D: Dim>(&self, points: &[OVector<f64, D>], weights: &[f64]) -> OVector<f64, D>
+    where
+        DefaultAllocator: Allocator<D>;
     /// The difference a ⊖ b.
-    fn residual(&self, a: &DVector<f64>, b: &DVector<f64>) -> DVector<f64>;
+    fn residual<D: Dim>(&self, a: &OVector<f64, D>, b: &OVector<f64, D>) -> OVector<f64, D>
+    where
+        DefaultAllocator: Allocator<D>;
 }
 
 /// ℝⁿ in which the listed components are angles: their mean is taken on the circle and
@@ -68,9 +74,12 @@ pub trait Space {
 pub struct Angles<'a>(pub &'a [usize]);
 
 impl Space for Angles<'_> {
-    fn mean(&self, points: &[DVector<f64>], weights: &[f64]) -> DVector<f64> {
+    fn mean<D: Dim>(&self, points: &[OVector<f64, D>], weights: &[f64]) -> OVector<f64, D>
+    where
+        DefaultAllocator: Allocator<D>,
+    {
         let reference = &points[0];
-        let mut mean = DVector::zeros(reference.len());
+        let mut mean = OVector::<f64, D>::zeros_generic(reference.shape_generic().0, U1);
         for (p, w) in points.iter().zip(weights) {
             // Σ w (p ⊖ reference), accumulated in place: no vector per point.
             for (i, (m, (a, b))) in mean
@@ -93,7 +102,10 @@ impl Space for Angles<'_> {
         mean
     }
 
-    fn residual(&self, a: &DVector<f64>, b: &DVector<f64>) -> DVector<f64> {
+    fn residual<D: Dim>(&self, a: &OVector<f64, D>, b: &OVector<f64, D>) -> OVector<f64, D>
+    where
+        DefaultAllocator: Allocator<D>,
+    {
         let mut d = a - b;
         for &k in self.0 {
             d[k] = wrap_angle(d[k]);
@@ -106,11 +118,14 @@ impl Space for Angles<'_> {
 pub const EUCLIDEAN: Angles<'static> = Angles(&[]);
 
 /// n + λ for N(mean, cov), after checking that the sizes agree and n + λ > 0.
-fn checked_spread(
+fn checked_spread<D: Dim>(
     params: &UnscentedParameters,
-    mean: &DVector<f64>,
-    cov: &DMatrix<f64>,
-) -> Result<f64> {
+    mean: &OVector<f64, D>,
+    cov: &OMatrix<f64, D, D>,
+) -> Result<f64>
+where
+    DefaultAllocator: Allocator<D> + Allocator<D, D>,
+{
     let n = mean.len();
     if cov.nrows() != n || cov.ncols() != n {
         return Err(Error::DimensionMismatch {
@@ -131,11 +146,14 @@ fn checked_spread(
 }
 
 /// The stacked Gaussian of independent parts: means end to end, covariances block-diagonal
-/// (a state augmented with its noise, for one).
-pub fn stack(parts: &[(&[f64], &[f64])]) -> (DVector<f64>, DMatrix<f64>) {
-    let n: usize = parts.iter().map(|(m, _)| m.len()).sum();
-    let mut mean = DVector::zeros(n);
-    let mut cov = DMatrix::zeros(n, n);
+/// (a state augmented with its noise, for one). `D` is the stacked dimension's type.
+pub fn stack<D: Dim>(parts: &[(&[f64], &[f64])]) -> (OVector<f64, D>, OMatrix<f64, D, D>)
+where
+    DefaultAllocator: Allocator<D> + Allocator<D, D>,
+{
+    let d = D::from_usize(parts.iter().map(|(m, _)| m.len()).sum());
+    let mut mean = OVector::<f64, D>::zeros_generic(d, U1);
+    let mut cov = OMatrix::<f64, D, D>::zeros_generic(d, d);
     let mut at = 0;
     for (m, c) in parts {
         let k = m.len();
@@ -148,9 +166,12 @@ pub fn stack(parts: &[(&[f64], &[f64])]) -> (DVector<f64>, DMatrix<f64>) {
 
 /// The 2n + 1 sigma points of N(x̄, P) with their mean and covariance weights.
 #[derive(Debug, Clone)]
-pub struct SigmaPoints {
+pub struct SigmaPoints<D: Dim>
+where
+    DefaultAllocator: Allocator<D>,
+{
     /// X₀ = x̄, then x̄ + columns of √((n+λ)P), then x̄ - columns.
-    pub points: Vec<DVector<f64>>,
+    pub points: Vec<OVector<f64, D>>,
     pub weights_mean: Vec<f64>,
     pub weights_cov: Vec<f64>,
     /// Whether the covariance had negative eigenvalues beyond round-off that were clipped
@@ -158,12 +179,15 @@ pub struct SigmaPoints {
     pub repaired: bool,
 }
 
-impl SigmaPoints {
+impl<D: Dim> SigmaPoints<D>
+where
+    DefaultAllocator: Allocator<D> + Allocator<D, D>,
+{
     /// Sigma points of N(mean, cov); `cov` must be symmetric positive definite.
     pub fn new(
         params: &UnscentedParameters,
-        mean: &DVector<f64>,
-        cov: &DMatrix<f64>,
+        mean: &OVector<f64, D>,
+        cov: &OMatrix<f64, D, D>,
     ) -> Result<Self> {
         let spread = checked_spread(params, mean, cov)?;
         let root = check_covariance("sigma point covariance", &(cov * spread))?.unpack();
@@ -177,8 +201,8 @@ impl SigmaPoints {
     /// transform's moments.
     pub fn new_semidefinite(
         params: &UnscentedParameters,
-        mean: &DVector<f64>,
-        cov: &DMatrix<f64>,
+        mean: &OVector<f64, D>,
+        cov: &OMatrix<f64, D, D>,
     ) -> Result<Self> {
         let spread = checked_spread(params, mean, cov)?;
         // Cholesky where it succeeds (the usual case, and cheaper); the eigen-root otherwise.
@@ -186,9 +210,12 @@ impl SigmaPoints {
         let root = match cov.clone().cholesky() {
             Some(c) => c.unpack(),
             None => {
-                let (root, clipped) = psd_root("sigma point covariance", cov)?;
+                // The rare path: the eigendecomposition in dynamic storage.
+                let (r, c) = cov.shape_generic();
+                let dynamic = DMatrix::from_iterator(r.value(), c.value(), cov.iter().copied());
+                let (root, clipped) = psd_root("sigma point covariance", &dynamic)?;
                 repaired = clipped;
-                root
+                OMatrix::<f64, D, D>::from_iterator_generic(r, c, root.iter().copied())
             }
         } * spread.sqrt();
         Ok(Self {
@@ -197,7 +224,11 @@ impl SigmaPoints {
         })
     }
 
-    fn from_root(params: &UnscentedParameters, mean: &DVector<f64>, root: &DMatrix<f64>) -> Self {
+    fn from_root(
+        params: &UnscentedParameters,
+        mean: &OVector<f64, D>,
+        root: &OMatrix<f64, D, D>,
+    ) -> Self {
         let n = mean.len();
         let lambda = params.lambda(n);
         let spread = n as f64 + lambda;
@@ -219,7 +250,7 @@ impl SigmaPoints {
     }
 
     /// The mean x̄ the points were built around.
-    pub fn center(&self) -> &DVector<f64> {
+    pub fn center(&self) -> &OVector<f64, D> {
         &self.points[0]
     }
 }
@@ -312,27 +343,34 @@ fn symmetric_eigen(
 
 /// The moments of y = f(x) estimated by the unscented transform.
 #[derive(Debug, Clone)]
-pub struct Transformed {
+pub struct Transformed<Dx: Dim, Dy: Dim>
+where
+    DefaultAllocator: Allocator<Dy> + Allocator<Dy, Dy> + Allocator<Dx, Dy>,
+{
     /// ȳ
-    pub mean: DVector<f64>,
+    pub mean: OVector<f64, Dy>,
     /// P_yy
-    pub cov: DMatrix<f64>,
+    pub cov: OMatrix<f64, Dy, Dy>,
     /// P_xy (input residuals × output residuals)
-    pub cross_cov: DMatrix<f64>,
+    pub cross_cov: OMatrix<f64, Dx, Dy>,
 }
 
 /// Propagates sigma points through `f`: x-residuals in `input`, y-mean and residuals in `output`.
-pub fn unscented_transform(
-    sigma: &SigmaPoints,
-    f: impl Fn(&DVector<f64>) -> DVector<f64>,
-    input: &dyn Space,
-    output: &dyn Space,
-) -> Transformed {
-    let ys: Vec<DVector<f64>> = sigma.points.iter().map(f).collect();
+pub fn unscented_transform<Dx: Dim, Dy: Dim>(
+    sigma: &SigmaPoints<Dx>,
+    f: impl Fn(&OVector<f64, Dx>) -> OVector<f64, Dy>,
+    input: &impl Space,
+    output: &impl Space,
+) -> Transformed<Dx, Dy>
+where
+    DefaultAllocator:
+        Allocator<Dx> + Allocator<Dx, Dx> + Allocator<Dy> + Allocator<Dy, Dy> + Allocator<Dx, Dy>,
+{
+    let ys: Vec<OVector<f64, Dy>> = sigma.points.iter().map(f).collect();
     let mean = output.mean(&ys, &sigma.weights_mean);
-    let (nx, ny) = (sigma.center().len(), mean.len());
-    let mut cov = DMatrix::zeros(ny, ny);
-    let mut cross_cov = DMatrix::zeros(nx, ny);
+    let (nx, ny) = (sigma.center().shape_generic().0, mean.shape_generic().0);
+    let mut cov = OMatrix::<f64, Dy, Dy>::zeros_generic(ny, ny);
+    let mut cross_cov = OMatrix::<f64, Dx, Dy>::zeros_generic(nx, ny);
     for ((x, y), w) in sigma.points.iter().zip(&ys).zip(&sigma.weights_cov) {
         let dy = output.residual(y, &mean);
         let dx = input.residual(x, sigma.center());

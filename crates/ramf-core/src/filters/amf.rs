@@ -21,7 +21,7 @@ use crate::spatial::Grid;
 use crate::unscented::{
     stack, unscented_transform, Angles, SigmaPoints, UnscentedParameters, EUCLIDEAN,
 };
-use nalgebra::{DVector, Matrix2, Matrix3, Vector2};
+use nalgebra::{Matrix2, Matrix3, Vector2, Vector5, U5};
 use std::collections::BTreeMap;
 
 /// How a landmark is updated from a pose belief.
@@ -90,22 +90,20 @@ impl AbsoluteMap {
         r: &Matrix2<f64>,
         step: u64,
     ) -> Result<usize> {
-        let (a, p_a) = stack(&[
+        let (a, p_a) = stack::<U5>(&[
             (x.to_vector().as_slice(), p_x.as_slice()),
             (&[0.0, 0.0], r.as_slice()),
         ]);
         let sigma = SigmaPoints::new_semidefinite(params, &a, &p_a)?;
         self.covariance_repairs += sigma.repaired as usize;
-        let g = |a: &DVector<f64>| {
-            let f = sensor.inverse(
+        let g = |a: &Vector5<f64>| {
+            sensor.inverse(
                 &Pose2::new(a[0], a[1], a[2]),
                 &(z + Vector2::new(a[3], a[4])),
-            );
-            DVector::from_column_slice(f.as_slice())
+            )
         };
         let t = unscented_transform(&sigma, g, &Angles(&[2]), &EUCLIDEAN);
-        let cov = Matrix2::from_iterator(t.cov.iter().copied());
-        let mean = Vector2::new(t.mean[0], t.mean[1]);
+        let (mean, cov) = (t.mean, t.cov);
         let id = self.next_id;
         self.next_id += 1;
         self.max_trace = self.max_trace.max(cov.trace());
@@ -142,24 +140,23 @@ impl AbsoluteMap {
             .landmarks
             .get_mut(&id)
             .ok_or(Error::InvalidScenario(format!("no landmark {id}")))?;
-        let (a, p_a) = stack(&[
+        let (a, p_a) = stack::<U5>(&[
             (lm.mean.as_slice(), lm.cov.as_slice()),
             (x.to_vector().as_slice(), p_x.as_slice()),
         ]);
         let sigma = SigmaPoints::new_semidefinite(params, &a, &p_a)?;
         self.covariance_repairs += sigma.repaired as usize;
-        let h = |a: &DVector<f64>| {
-            let z = sensor.predict(&Pose2::new(a[2], a[3], a[4]), &Vector2::new(a[0], a[1]));
-            DVector::from_column_slice(z.as_slice())
+        let h = |a: &Vector5<f64>| {
+            sensor.predict(&Pose2::new(a[2], a[3], a[4]), &Vector2::new(a[0], a[1]))
         };
         let t = unscented_transform(&sigma, h, &Angles(&[4]), &Angles(&[1]));
-        let s = Matrix2::from_iterator(t.cov.iter().copied()) + r;
+        let s = t.cov + r;
         let p_fz = t.cross_cov.fixed_view::<2, 2>(0, 0).into_owned();
         let s_inv = s.try_inverse().ok_or(Error::NotPositiveDefinite {
             what: "AMF innovation covariance",
         })?;
         let k = p_fz * s_inv;
-        let nu = RangeBearing::residual(z, &Vector2::new(t.mean[0], t.mean[1]));
+        let nu = RangeBearing::residual(z, &t.mean);
         lm.mean += k * nu;
         let c = lm.cov - k * s * k.transpose();
         lm.cov = 0.5 * (c + c.transpose());

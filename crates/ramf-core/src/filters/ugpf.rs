@@ -21,7 +21,7 @@ use crate::geometry::{wrap_angle, Pose2};
 use crate::models::{Control, MotionModel, RangeBearing};
 use crate::random::particle_generator;
 use crate::unscented::{unscented_transform, Angles, SigmaPoints, UnscentedParameters};
-use nalgebra::{DMatrix, DVector, Matrix2, Matrix3, Vector2, Vector3};
+use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 use rand::Rng;
 use rand_distr::StandardNormal;
 
@@ -268,23 +268,18 @@ impl Ugpf {
         s: &Sighting,
         r: &Matrix2<f64>,
     ) -> Result<(Pose2, Matrix3<f64>)> {
-        let mean = DVector::from_column_slice(mu.to_vector().as_slice());
-        let cov = DMatrix::from_column_slice(3, 3, sigma.as_slice());
-        let points = SigmaPoints::new(&self.options.unscented, &mean, &cov)?;
-        let h = |x: &DVector<f64>| {
-            let z = sensor.predict(&Pose2::new(x[0], x[1], x[2]), &s.landmark);
-            DVector::from_column_slice(z.as_slice())
-        };
+        let points = SigmaPoints::new(&self.options.unscented, &mu.to_vector(), sigma)?;
+        let h = |x: &Vector3<f64>| sensor.predict(&Pose2::new(x[0], x[1], x[2]), &s.landmark);
         let t = unscented_transform(&points, h, &Angles(&[2]), &Angles(&[1]));
-        let s_zz = Matrix2::from_iterator(t.cov.iter().copied()) + r;
-        let p_xz = nalgebra::Matrix3x2::from_iterator(t.cross_cov.iter().copied());
+        let s_zz = t.cov + r;
+        let p_xz = t.cross_cov;
         let s_inv = s_zz
             .try_inverse()
             .ok_or(crate::Error::NotPositiveDefinite {
                 what: "UGPF innovation covariance",
             })?;
         let k = p_xz * s_inv;
-        let nu = RangeBearing::residual(&s.z, &Vector2::new(t.mean[0], t.mean[1]));
+        let nu = RangeBearing::residual(&s.z, &t.mean);
         let dx = k * nu;
         let next = Pose2::new(mu.x + dx[0], mu.y + dx[1], wrap_angle(mu.theta + dx[2]));
         let c = sigma - k * s_zz * k.transpose();
