@@ -9,58 +9,60 @@
 //!   200 particles, maximum-likelihood association (÷ 72 for a step).
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use nalgebra::{DMatrix, DVector, Matrix5, Vector2, Vector5};
+use nalgebra::allocator::Allocator;
+use nalgebra::{
+    DMatrix, DVector, DefaultAllocator, Dim, Matrix5, OMatrix, OVector, Vector2, Vector5,
+};
 use ramf_core::association::{maximum_likelihood, AssociationOptions, Candidate};
 use ramf_core::filters::{build, EstimatorOptions, Setup, ESTIMATORS};
 use ramf_core::sim::{paper_world, PaperSim};
 use ramf_core::unscented::{unscented_transform, Angles, SigmaPoints, UnscentedParameters};
 use std::hint::black_box;
 
-fn unscented(c: &mut Criterion) {
+/// Benchmarks N(mean, cov) of 5 states (two positions and a heading) through
+/// range-bearing, in whichever storage `D` and `Dy` give.
+fn bench_transform<D: Dim, Dy: Dim>(
+    c: &mut Criterion,
+    name: &str,
+    mean: &OVector<f64, D>,
+    cov: &OMatrix<f64, D, D>,
+    output: impl Fn([f64; 2]) -> OVector<f64, Dy>,
+) where
+    DefaultAllocator:
+        Allocator<D> + Allocator<D, D> + Allocator<Dy> + Allocator<Dy, Dy> + Allocator<D, Dy>,
+{
     let params = UnscentedParameters::new(1.0, 2.0, 0.0).unwrap();
-    let input = Angles(&[2]);
-    let output = Angles(&[1]);
-    let h = |x: &[f64]| {
+    let h = |x: &OVector<f64, D>| {
         let (dx, dy) = (x[3] - x[0], x[4] - x[1]);
-        [dx.hypot(dy), dy.atan2(dx) - x[2]]
+        output([dx.hypot(dy), dy.atan2(dx) - x[2]])
     };
-    // The same transform in fixed-size storage (as the UGPF and the absolute map use it)
-    // and in dynamic storage (as the joint filters do).
+    c.bench_function(name, |b| {
+        b.iter(|| {
+            let sigma = SigmaPoints::new_semidefinite(&params, mean, cov).unwrap();
+            black_box(unscented_transform(&sigma, h, &Angles(&[2]), &Angles(&[1])))
+        })
+    });
+}
+
+fn unscented(c: &mut Criterion) {
+    // Fixed-size storage as the UGPF and the absolute map use it, dynamic as the joint
+    // filters do.
     let mean = Vector5::new(1.0, 2.0, 0.3, 15.0, 7.0);
     let cov = Matrix5::from_diagonal(&Vector5::new(0.5, 0.5, 0.02, 0.3, 0.3));
-    c.bench_function(
-        "unscented transform, 5 states → range-bearing, fixed size",
-        |b| {
-            b.iter(|| {
-                let sigma = SigmaPoints::new_semidefinite(&params, &mean, &cov).unwrap();
-                let t = unscented_transform(
-                    &sigma,
-                    |x| Vector2::from(h(x.as_slice())),
-                    &input,
-                    &output,
-                );
-                black_box(t)
-            })
-        },
+    let name = "unscented transform, 5 states → range-bearing";
+    bench_transform(
+        c,
+        &format!("{name}, fixed size"),
+        &mean,
+        &cov,
+        Vector2::from,
     );
-    let (mean, cov) = (
-        DVector::from_column_slice(mean.as_slice()),
-        DMatrix::from_column_slice(5, 5, cov.as_slice()),
-    );
-    c.bench_function(
-        "unscented transform, 5 states → range-bearing, dynamic",
-        |b| {
-            b.iter(|| {
-                let sigma = SigmaPoints::new_semidefinite(&params, &mean, &cov).unwrap();
-                let t = unscented_transform(
-                    &sigma,
-                    |x| DVector::from_row_slice(&h(x.as_slice())),
-                    &input,
-                    &output,
-                );
-                black_box(t)
-            })
-        },
+    bench_transform(
+        c,
+        &format!("{name}, dynamic"),
+        &DVector::from_column_slice(mean.as_slice()),
+        &DMatrix::from_column_slice(5, 5, cov.as_slice()),
+        |z| DVector::from_row_slice(&z),
     );
 }
 
