@@ -68,12 +68,16 @@ def test_ramf_runs_with_association_and_reports_diagnostics():
     d = r.diagnostics
     assert d["rigidity_needed"] == 2 * m["landmarks_estimated"] - 3
     assert d["fusions"] > 0 and d["relative_pairs"] > 0
+    # Scans are kept whole only for the scan fusion model.
+    kept = ramf.run(s, "ramf", seed=1, ramf_options={"fusion_model": "scans"}).diagnostics
+    assert d["relative_scans"] == 0 < kept["relative_scans"]
 
 
 @pytest.mark.parametrize(
     ("options", "message"),
     [
         ({"fusion": "sometimes"}, "'sometimes' is not one of"),
+        ({"fusion_model": "pairs"}, "'pairs' is not one of"),
         ({"colour": 1}, "unknown key 'colour'"),
         ({"fusion_every": 0}, "fusion_every"),
         ({"redraw_below": 1.5}, "redraw_below"),

@@ -10,7 +10,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use ramf_core::association::AssociationOptions;
 use ramf_core::filters::amf::MapUpdate;
-use ramf_core::filters::ramf::{Feedback, FusionSchedule, RamfOptions, ScanSplit};
+use ramf_core::filters::ramf::{Feedback, FusionModel, FusionSchedule, RamfOptions, ScanSplit};
 use ramf_core::filters::ugpf::Prediction;
 use ramf_core::filters::{self, Estimator, EstimatorOptions, RunResult, Setup};
 use ramf_core::map::TrackPolicy;
@@ -782,6 +782,7 @@ fn ramf_options_from(d: &Bound<'_, PyDict>, mut o: RamfOptions) -> PyResult<Ramf
                     ],
                 )?
             }
+            "fusion_model" => o.fusion_model = choice(&key, &v, &[("distances", FusionModel::Distances), ("scans", FusionModel::Scans)])?,
             "fusion_every" => o.fusion_every = v.extract()?,
             "loop_gap" => o.loop_gap = v.extract()?,
             "feedback" => o.feedback = choice(&key, &v, &[("retain", Feedback::Retain), ("replace", Feedback::Replace)])?,
@@ -789,7 +790,7 @@ fn ramf_options_from(d: &Bound<'_, PyDict>, mut o: RamfOptions) -> PyResult<Ramf
             "fusion_gate_sigmas" => o.fusion_gate_sigmas = v.extract()?,
             _ => {
                 return Err(input_error(format!(
-                    "ramf_options: unknown key '{key}' (known: prediction, redraw_below, covariance_floor, unscented, map_update, pose_floor, scan_split, fusion, fusion_every, loop_gap, feedback, fusion_unscented, fusion_gate_sigmas)"
+                    "ramf_options: unknown key '{key}' (known: prediction, redraw_below, covariance_floor, unscented, map_update, pose_floor, scan_split, fusion, fusion_model, fusion_every, loop_gap, feedback, fusion_unscented, fusion_gate_sigmas)"
                 )))
             }
         }

@@ -13,6 +13,7 @@ pub mod joint;
 pub mod kalman;
 pub mod ramf;
 pub mod rmf;
+pub mod scan_fusion;
 pub mod ugpf;
 pub mod ukf;
 

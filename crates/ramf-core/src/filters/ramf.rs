@@ -15,6 +15,7 @@
 use super::amf::{AbsoluteMap, MapUpdate};
 use super::fusion::{self, PairMeasurement, Rigidity};
 use super::rmf::RelativeMap;
+use super::scan_fusion::{self, ScanPoint};
 use super::ugpf::{Prediction, Sighting, Ugpf, UgpfOptions};
 use super::{Estimate, Estimator, EstimatorOptions, LandmarkEstimate, Setup, UpdateReport};
 use crate::association::{self, Candidate, Decision};
@@ -61,6 +62,17 @@ pub enum Feedback {
     Replace,
 }
 
+/// What the whole-map fusions fuse with the absolute map.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FusionModel {
+    /// The relative map's per-pair distances by the UKF of eqs. 10-21 (the paper).
+    Distances,
+    /// Every scan kept whole, its pose marginalized, by Gauss-Newton in information form
+    /// ([`super::scan_fusion`], RAMF.md §9's lever); the partial fusions of the landmarks
+    /// in view keep to the distances.
+    Scans,
+}
+
 /// RAMF's settings beyond [`EstimatorOptions`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RamfOptions {
@@ -77,6 +89,7 @@ pub struct RamfOptions {
     pub pose_floor: bool,
     pub scan_split: ScanSplit,
     pub fusion: FusionSchedule,
+    pub fusion_model: FusionModel,
     /// Steps between partial (or periodic) fusions.
     pub fusion_every: u64,
     /// A landmark unseen for this many steps and seen again closes a loop.
@@ -103,6 +116,7 @@ impl RamfOptions {
             pose_floor: false,
             scan_split: ScanSplit::Shared,
             fusion: FusionSchedule::Loop,
+            fusion_model: FusionModel::Distances,
             fusion_every: 5,
             loop_gap: 20,
             feedback: Feedback::Retain,
@@ -230,7 +244,7 @@ impl Ramf {
             name,
             noise: setup.sensor.noise_covariance(options.bearing_quantization),
             amf: AbsoluteMap::new(setup.sensor.max_range.max(1.0)),
-            rmf: RelativeMap::default(),
+            rmf: RelativeMap::new(ramf.fusion_model == FusionModel::Scans),
             landmark_of_truth: HashMap::new(),
             ugpf,
             setup,
@@ -289,23 +303,48 @@ impl Ramf {
         (means, covs, pairs)
     }
 
-    /// Fuses the landmarks `ids` (sorted): the fused map, the pairs gated out, and — under
-    /// `Feedback::Replace` — whether the pair graph was rigid (only then do distances fix
-    /// the shape; false otherwise).
-    fn fuse(&self, ids: &[usize]) -> Result<Option<(LandmarkMap, usize, bool)>> {
+    /// Fuses the landmarks `ids` (sorted; `whole`: the whole map): the fused map, the
+    /// pairs (or scan readings) gated out, and — under `Feedback::Replace` — whether the
+    /// pair graph was rigid (only then do distances fix the shape; false otherwise).
+    /// The scan model needs the rigidity too (the scans are the pair graph's cliques): a
+    /// flexible graph leaves shape the scans do not fix, and the distances fuse it then.
+    fn fuse(&self, ids: &[usize], whole: bool) -> Result<Option<(LandmarkMap, usize, bool)>> {
         let (means, covs, pairs) = self.problem(ids);
         if pairs.is_empty() {
             return Ok(None);
         }
-        let fused = fusion::fuse(
-            &self.ramf.fusion_unscented,
-            &means,
-            &covs,
-            &pairs,
-            self.ramf.fusion_gate_sigmas,
-        )?;
-        let rigid = self.ramf.feedback == Feedback::Replace
-            && fusion::rigidity(means.len(), &pairs).rigid();
+        let graph_rigid = fusion::rigidity(means.len(), &pairs).rigid();
+        let fused = if whole && self.ramf.fusion_model == FusionModel::Scans && graph_rigid {
+            let index: HashMap<usize, usize> =
+                ids.iter().enumerate().map(|(k, id)| (*id, k)).collect();
+            let scans: Vec<Vec<ScanPoint>> = self
+                .rmf
+                .scans
+                .iter()
+                .map(|scan| {
+                    scan.iter()
+                        .filter_map(|p| {
+                            index
+                                .get(&p.landmark)
+                                .map(|&k| ScanPoint { landmark: k, ..*p })
+                        })
+                        .collect::<Vec<_>>()
+                })
+                .filter(|scan| scan.len() >= 2)
+                .collect();
+            // The gate in σ: a reading's Mahalanobis distance (2 dof).
+            let gate = self.ramf.fusion_gate_sigmas.map(|g| g * g);
+            scan_fusion::shape_fusion(&means, &covs, &scans, gate)?
+        } else {
+            fusion::fuse(
+                &self.ramf.fusion_unscented,
+                &means,
+                &covs,
+                &pairs,
+                self.ramf.fusion_gate_sigmas,
+            )?
+        };
+        let rigid = self.ramf.feedback == Feedback::Replace && graph_rigid;
         let map = ids
             .iter()
             .zip(fused.means.into_iter().zip(fused.covs))
@@ -362,16 +401,16 @@ impl Ramf {
 
     fn association_map(&mut self) -> Result<LandmarkMap> {
         let due = self.step % self.ramf.fusion_every == 0;
-        let ids: Option<Vec<usize>> = match self.ramf.fusion {
-            FusionSchedule::Loop if self.loop_closed => Some(self.confirmed()),
-            FusionSchedule::Loop if due => Some(self.in_view()),
-            FusionSchedule::Periodic if due => Some(self.confirmed()),
+        let ids: Option<(Vec<usize>, bool)> = match self.ramf.fusion {
+            FusionSchedule::Loop if self.loop_closed => Some((self.confirmed(), true)),
+            FusionSchedule::Loop if due => Some((self.in_view(), false)),
+            FusionSchedule::Periodic if due => Some((self.confirmed(), true)),
             _ => None,
         };
         self.loop_closed = false;
         let mut overlay = BTreeMap::new();
-        if let Some(ids) = ids.filter(|ids| ids.len() >= 2) {
-            if let Some((fused, gated, rigid)) = self.fuse(&ids)? {
+        if let Some((ids, whole)) = ids.filter(|(ids, _)| ids.len() >= 2) {
+            if let Some((fused, gated, rigid)) = self.fuse(&ids, whole)? {
                 self.fusions += 1;
                 self.pairs_gated += gated;
                 // A flexible pair graph leaves some shape unconstrained: keep the map then.
@@ -578,7 +617,7 @@ impl Estimator for Ramf {
             None
         } else {
             // A fusion that fails numerically leaves the absolute map as the output.
-            self.fuse(&ids).ok().flatten().map(|(m, _, _)| m)
+            self.fuse(&ids, true).ok().flatten().map(|(m, _, _)| m)
         };
         let overlay = fused.unwrap_or_default();
         Estimate {
@@ -601,6 +640,7 @@ impl Estimator for Ramf {
             ("loop_closures", self.loop_closures as f64),
             ("fusion_pairs_gated", self.pairs_gated as f64),
             ("relative_pairs", self.rmf.pairs.len() as f64),
+            ("relative_scans", self.rmf.scans.len() as f64),
             ("rigidity_rank", rigidity.rank as f64),
             ("rigidity_needed", rigidity.needed as f64),
             (

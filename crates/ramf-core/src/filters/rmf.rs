@@ -6,6 +6,7 @@
 //! A new pair starts at (d, σ²); else K = P / (P + σ²), d_ij ← d_ij + K (d - d_ij),
 //! P ← (1 - K) P. Pairs are stored sparsely, keyed (i < j).
 
+use super::scan_fusion::ScanPoint;
 use nalgebra::{Matrix2, Vector2};
 use std::collections::BTreeMap;
 
@@ -42,15 +43,51 @@ pub fn scan_distance(z_m: &Vector2<f64>, z_n: &Vector2<f64>, r: &Matrix2<f64>) -
     )
 }
 
-/// The relative map: every measured pair's distance.
+/// A reading as a point in the sensor frame, p = r (cos b, sin b), and its covariance
+/// G R Gᵀ with G = ∂p/∂(r, b).
+pub fn scan_point(z: &Vector2<f64>, r: &Matrix2<f64>) -> (Vector2<f64>, Matrix2<f64>) {
+    let (sn, cs) = z[1].sin_cos();
+    let g = Matrix2::new(cs, -z[0] * sn, sn, z[0] * cs);
+    (z[0] * Vector2::new(cs, sn), g * r * g.transpose())
+}
+
+/// The relative map: every measured pair's distance and, when asked to keep them, every
+/// scan of two or more landmarks whole (for [`super::scan_fusion`]).
 #[derive(Debug, Clone, Default)]
 pub struct RelativeMap {
     pub pairs: BTreeMap<(usize, usize), Distance>,
+    /// The kept scans; `ScanPoint::landmark` is the landmark's id.
+    pub scans: Vec<Vec<ScanPoint>>,
+    keep_scans: bool,
 }
 
 impl RelativeMap {
+    /// An empty relative map; `keep_scans` keeps every scan whole as well (memory grows
+    /// with the readings).
+    pub fn new(keep_scans: bool) -> Self {
+        Self {
+            keep_scans,
+            ..Self::default()
+        }
+    }
+
     /// Updates every pair of the scan's sightings (landmark id, z).
     pub fn observe(&mut self, sightings: &[(usize, Vector2<f64>)], r: &Matrix2<f64>) {
+        if self.keep_scans && sightings.len() >= 2 {
+            self.scans.push(
+                sightings
+                    .iter()
+                    .map(|(id, z)| {
+                        let (point, cov) = scan_point(z, r);
+                        ScanPoint {
+                            landmark: *id,
+                            point,
+                            cov,
+                        }
+                    })
+                    .collect(),
+            );
+        }
         for (a, (i, z_i)) in sightings.iter().enumerate() {
             for (j, z_j) in &sightings[a + 1..] {
                 if i == j {
@@ -84,8 +121,12 @@ impl RelativeMap {
             .collect()
     }
 
-    /// Forgets a landmark's pairs.
+    /// Forgets a landmark's pairs and readings.
     pub fn remove(&mut self, id: usize) {
         self.pairs.retain(|(i, j), _| *i != id && *j != id);
+        for scan in &mut self.scans {
+            scan.retain(|p| p.landmark != id);
+        }
+        self.scans.retain(|scan| scan.len() >= 2);
     }
 }
