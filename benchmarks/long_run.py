@@ -1,6 +1,6 @@
 """A long RAMF run: resident memory must stay flat once the map is built.
 
-    python benchmarks/long_run.py [--steps 1000000] [--estimator ramf]
+    python benchmarks/long_run.py [--steps 1000000] [--estimator ramf] [--fusion-model distances]
 
 The paper's Sim I world, maximum-likelihood association. The filter is driven through the
 step interface (a batch run would keep every step's result), the same 144 simulated steps
@@ -29,8 +29,15 @@ def main() -> None:
     p.add_argument(
         "--fusion",
         default="loop",
-        help="RAMF's fusion schedule (its whole-map fusions cost O(K³) each: fine for the "
-        "paper's 81 landmarks, not yet for thousands)",
+        help="RAMF's fusion schedule",
+    )
+    p.add_argument(
+        "--fusion-model",
+        default="distances",
+        choices=["distances", "scans"],
+        help="RAMF's fusion model: distances (default here: the relative map's memory is "
+        "O(pairs), flat once the map is built) or scans (ramf's default: every scan is "
+        "kept, so memory and whole-map fusion time grow with the run)",
     )
     args = p.parse_args()
     # The paper's world and noise (Sim I), its 2-lap scenario repeated: a long run whose
@@ -41,7 +48,8 @@ def main() -> None:
     scans = [
         chunk.observations[chunk.observations[:, 0] == k + 1][:, 1:3] for k in range(chunk.steps)
     ]
-    options = {"ramf_options": {"fusion": args.fusion}} if args.estimator.startswith("ramf") else {}
+    ramf_options = {"fusion": args.fusion, "fusion_model": args.fusion_model}
+    options = {"ramf_options": ramf_options} if args.estimator.startswith("ramf") else {}
     f = ramf.Filter(
         args.estimator, chunk.motion, chunk.sensor, chunk.initial_pose, seed=1, **options
     )

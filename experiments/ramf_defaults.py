@@ -25,7 +25,7 @@ VARIANTS: dict[str, tuple[str, dict[str, object] | None]] = {
     "prediction = redraw": ("ramf", {"prediction": "redraw"}),
     "scan_split = alternate": ("ramf", {"scan_split": "alternate"}),
     "fusion = never": ("ramf", {"fusion": "never"}),
-    "fusion_model = scans": ("ramf", {"fusion_model": "scans"}),
+    "fusion_model = distances": ("ramf", {"fusion_model": "distances"}),
     "ramf-paper": ("ramf-paper", None),
     "ramf-paper, fusion_model = scans": ("ramf-paper", {"fusion_model": "scans"}),
 }

@@ -68,9 +68,9 @@ def test_ramf_runs_with_association_and_reports_diagnostics():
     d = r.diagnostics
     assert d["rigidity_needed"] == 2 * m["landmarks_estimated"] - 3
     assert d["fusions"] > 0 and d["relative_pairs"] > 0
-    # Scans are kept whole only for the scan fusion model.
-    kept = ramf.run(s, "ramf", seed=1, ramf_options={"fusion_model": "scans"}).diagnostics
-    assert d["relative_scans"] == 0 < kept["relative_scans"]
+    # Scans are kept whole only for the scan fusion model (ramf's default).
+    pairs_only = ramf.run(s, "ramf", seed=1, ramf_options={"fusion_model": "distances"})
+    assert pairs_only.diagnostics["relative_scans"] == 0 < d["relative_scans"]
 
 
 @pytest.mark.parametrize(
@@ -78,6 +78,7 @@ def test_ramf_runs_with_association_and_reports_diagnostics():
     [
         ({"fusion": "sometimes"}, "'sometimes' is not one of"),
         ({"fusion_model": "pairs"}, "'pairs' is not one of"),
+        ({"scans_per_landmark": 0}, "scans_per_landmark"),
         ({"colour": 1}, "unknown key 'colour'"),
         ({"fusion_every": 0}, "fusion_every"),
         ({"redraw_below": 1.5}, "redraw_below"),

@@ -90,7 +90,8 @@ def run(
             "floor"), ``scan_split`` ("shared" | "alternate"), ``fusion`` ("loop" |
             "periodic" | "end" | "never"), ``fusion_model`` ("distances": the pairs'
             distances by eqs. 10-21 | "scans": whole-map fusions keep each scan whole,
-            its pose marginalized, by Gauss-Newton), ``fusion_every``, ``loop_gap``, ``feedback``
+            its pose marginalized, by Gauss-Newton), ``scans_per_landmark`` (the newest
+            scans kept per landmark for "scans", 50), ``fusion_every``, ``loop_gap``, ``feedback``
             ("retain" | "replace"), ``fusion_unscented``, ``fusion_gate_sigmas`` (or None).
             docs/ramf.md gives each default and the measurements behind it.
         progress: called with the number of steps done, every 1,000 steps and at the end

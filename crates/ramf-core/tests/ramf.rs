@@ -464,3 +464,28 @@ fn sparse_fusion_equals_dense_fusion_on_a_map_with_local_pairs() {
         assert!((sparse.covs[l] - dense.covs[l]).amax() < 1e-9, "cov {l}");
     }
 }
+
+#[test]
+fn the_relative_map_keeps_the_newest_scans_of_each_landmark() {
+    let r = Matrix2::new(0.01, 0.0, 0.0, 1e-4);
+    let z = |d: f64| Vector2::new(5.0 + d, 0.1 * d);
+    let mut map = RelativeMap::new(3);
+    // One early scan is the only one of landmarks 5 and 6; then 1,000 of 0-1 and 1-2.
+    map.observe(&[(5, z(0.0)), (6, z(1.0))], &r);
+    for k in 0..1000 {
+        let pair = if k % 2 == 0 { [0, 1] } else { [1, 2] };
+        map.observe(&[(pair[0], z(0.0)), (pair[1], z(2.0))], &r);
+    }
+    let readings: usize = map.scans.iter().map(Vec::len).sum();
+    // Pruning runs when the readings double (from 64): at most 128 remain, not 2,002.
+    assert!(readings <= 128, "{readings} readings kept");
+    assert!(map.scans.iter().any(|s| s.iter().any(|p| p.landmark == 5)));
+    let newest = map.scans.last().unwrap();
+    assert_eq!((newest[0].landmark, newest[1].landmark), (1, 2));
+    for id in [0, 1, 2] {
+        let n = map.scans.iter().filter(|s| s.iter().any(|p| p.landmark == id)).count();
+        assert!(n >= 3, "landmark {id}: {n} scans");
+    }
+    // The distances are kept in full either way.
+    assert_eq!(map.pairs[&(0, 1)].count, 500);
+}

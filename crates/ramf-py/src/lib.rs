@@ -783,6 +783,7 @@ fn ramf_options_from(d: &Bound<'_, PyDict>, mut o: RamfOptions) -> PyResult<Ramf
                 )?
             }
             "fusion_model" => o.fusion_model = choice(&key, &v, &[("distances", FusionModel::Distances), ("scans", FusionModel::Scans)])?,
+            "scans_per_landmark" => o.scans_per_landmark = v.extract()?,
             "fusion_every" => o.fusion_every = v.extract()?,
             "loop_gap" => o.loop_gap = v.extract()?,
             "feedback" => o.feedback = choice(&key, &v, &[("retain", Feedback::Retain), ("replace", Feedback::Replace)])?,
@@ -790,7 +791,7 @@ fn ramf_options_from(d: &Bound<'_, PyDict>, mut o: RamfOptions) -> PyResult<Ramf
             "fusion_gate_sigmas" => o.fusion_gate_sigmas = v.extract()?,
             _ => {
                 return Err(input_error(format!(
-                    "ramf_options: unknown key '{key}' (known: prediction, redraw_below, covariance_floor, unscented, map_update, pose_floor, scan_split, fusion, fusion_model, fusion_every, loop_gap, feedback, fusion_unscented, fusion_gate_sigmas)"
+                    "ramf_options: unknown key '{key}' (known: prediction, redraw_below, covariance_floor, unscented, map_update, pose_floor, scan_split, fusion, fusion_model, scans_per_landmark, fusion_every, loop_gap, feedback, fusion_unscented, fusion_gate_sigmas)"
                 )))
             }
         }

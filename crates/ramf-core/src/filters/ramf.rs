@@ -90,6 +90,10 @@ pub struct RamfOptions {
     pub scan_split: ScanSplit,
     pub fusion: FusionSchedule,
     pub fusion_model: FusionModel,
+    /// Under `FusionModel::Scans`, the newest scans kept per landmark (bounds memory and
+    /// fusion cost on long runs; a reading's error shrinks like 1/√n, so past 50 scans
+    /// a landmark's shape gains little).
+    pub scans_per_landmark: usize,
     /// Steps between partial (or periodic) fusions.
     pub fusion_every: u64,
     /// A landmark unseen for this many steps and seen again closes a loop.
@@ -117,6 +121,7 @@ impl RamfOptions {
             scan_split: ScanSplit::Shared,
             fusion: FusionSchedule::Loop,
             fusion_model: FusionModel::Distances,
+            scans_per_landmark: 50,
             fusion_every: 5,
             loop_gap: 20,
             feedback: Feedback::Retain,
@@ -144,6 +149,13 @@ impl RamfOptions {
                 name: "fusion_every",
                 value: 0.0,
                 reason: "must be at least 1",
+            });
+        }
+        if self.fusion_model == FusionModel::Scans && self.scans_per_landmark == 0 {
+            return Err(Error::InvalidParameter {
+                name: "scans_per_landmark",
+                value: 0.0,
+                reason: "must be at least 1 with fusion_model = scans",
             });
         }
         if let Some(f) = self.redraw_below {
@@ -179,13 +191,15 @@ impl RamfOptions {
     /// The repaired default (measured in docs/ramf.md): an ESS-triggered redraw against
     /// weight collapse; a covariance floor on each landmark from the pose share of its best
     /// sighting, and on the pose from the best-placed landmark it sees (information the
-    /// independent map would count twice); the fused map fed back into the absolute map.
+    /// independent map would count twice); the fused map fed back into the absolute map;
+    /// whole-map fusions with the scans kept whole.
     pub fn repaired(known_correspondences: bool) -> Self {
         Self {
             redraw_below: Some(0.5),
             map_update: MapUpdate::Floor,
             pose_floor: true,
             feedback: Feedback::Replace,
+            fusion_model: FusionModel::Scans,
             ..Self::common(known_correspondences)
         }
     }
@@ -244,7 +258,11 @@ impl Ramf {
             name,
             noise: setup.sensor.noise_covariance(options.bearing_quantization),
             amf: AbsoluteMap::new(setup.sensor.max_range.max(1.0)),
-            rmf: RelativeMap::new(ramf.fusion_model == FusionModel::Scans),
+            rmf: RelativeMap::new(if ramf.fusion_model == FusionModel::Scans {
+                ramf.scans_per_landmark
+            } else {
+                0
+            }),
             landmark_of_truth: HashMap::new(),
             ugpf,
             setup,

@@ -8,7 +8,7 @@
 
 use super::scan_fusion::ScanPoint;
 use nalgebra::{Matrix2, Vector2};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 
 /// One pair's distance estimate.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -51,29 +51,59 @@ pub fn scan_point(z: &Vector2<f64>, r: &Matrix2<f64>) -> (Vector2<f64>, Matrix2<
     (z[0] * Vector2::new(cs, sn), g * r * g.transpose())
 }
 
-/// The relative map: every measured pair's distance and, when asked to keep them, every
-/// scan of two or more landmarks whole (for [`super::scan_fusion`]).
+/// The relative map: every measured pair's distance and, when asked to keep them, the
+/// scans of two or more landmarks whole (for [`super::scan_fusion`]): the newest
+/// `scans_per_landmark` scans of each landmark, so memory and fusion cost stay bounded on
+/// a long run.
 #[derive(Debug, Clone, Default)]
 pub struct RelativeMap {
     pub pairs: BTreeMap<(usize, usize), Distance>,
-    /// The kept scans; `ScanPoint::landmark` is the landmark's id.
+    /// The kept scans, oldest first; `ScanPoint::landmark` is the landmark's id.
     pub scans: Vec<Vec<ScanPoint>>,
-    keep_scans: bool,
+    /// Scans kept per landmark; 0 keeps none.
+    scans_per_landmark: usize,
+    /// Readings in `scans` after the last pruning.
+    pruned_at: usize,
 }
 
 impl RelativeMap {
-    /// An empty relative map; `keep_scans` keeps every scan whole as well (memory grows
-    /// with the readings).
-    pub fn new(keep_scans: bool) -> Self {
+    /// An empty relative map keeping the newest `scans_per_landmark` scans of each
+    /// landmark whole (0: distances only).
+    pub fn new(scans_per_landmark: usize) -> Self {
         Self {
-            keep_scans,
+            scans_per_landmark,
             ..Self::default()
         }
     }
 
+    fn readings(&self) -> usize {
+        self.scans.iter().map(Vec::len).sum()
+    }
+
+    /// Drops the scans none of whose landmarks is among the newest `scans_per_landmark`
+    /// scans that see it.
+    fn prune(&mut self) {
+        let mut newer: HashMap<usize, usize> = HashMap::new();
+        let mut keep = vec![false; self.scans.len()];
+        for (i, scan) in self.scans.iter().enumerate().rev() {
+            if scan
+                .iter()
+                .any(|p| newer.get(&p.landmark).copied().unwrap_or(0) < self.scans_per_landmark)
+            {
+                keep[i] = true;
+                for p in scan {
+                    *newer.entry(p.landmark).or_default() += 1;
+                }
+            }
+        }
+        let mut kept = keep.into_iter();
+        self.scans.retain(|_| kept.next().expect("one flag a scan"));
+        self.pruned_at = self.readings();
+    }
+
     /// Updates every pair of the scan's sightings (landmark id, z).
     pub fn observe(&mut self, sightings: &[(usize, Vector2<f64>)], r: &Matrix2<f64>) {
-        if self.keep_scans && sightings.len() >= 2 {
+        if self.scans_per_landmark > 0 && sightings.len() >= 2 {
             self.scans.push(
                 sightings
                     .iter()
@@ -87,6 +117,10 @@ impl RelativeMap {
                     })
                     .collect(),
             );
+            // Pruning costs a pass over the scans: only when they doubled since the last.
+            if self.readings() > 2 * self.pruned_at.max(64) {
+                self.prune();
+            }
         }
         for (a, (i, z_i)) in sightings.iter().enumerate() {
             for (j, z_j) in &sightings[a + 1..] {
