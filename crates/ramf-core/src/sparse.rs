@@ -41,7 +41,9 @@ impl SparseCholesky {
         mut entries: Vec<(usize, usize, f64)>,
         what: &'static str,
     ) -> Result<Self> {
-        entries.sort_unstable_by_key(|&(r, c, _)| (c, r));
+        if !entries.is_sorted_by_key(|&(r, c, _)| (c, r)) {
+            entries.sort_unstable_by_key(|&(r, c, _)| (c, r));
+        }
         let mut col_ptr = vec![0usize; n + 1];
         let mut row_idx: Vec<usize> = Vec::with_capacity(entries.len());
         let mut values: Vec<f64> = Vec::with_capacity(entries.len());

@@ -483,7 +483,11 @@ fn the_relative_map_keeps_the_newest_scans_of_each_landmark() {
     let newest = map.scans.last().unwrap();
     assert_eq!((newest[0].landmark, newest[1].landmark), (1, 2));
     for id in [0, 1, 2] {
-        let n = map.scans.iter().filter(|s| s.iter().any(|p| p.landmark == id)).count();
+        let n = map
+            .scans
+            .iter()
+            .filter(|s| s.iter().any(|p| p.landmark == id))
+            .count();
         assert!(n >= 3, "landmark {id}: {n} scans");
     }
     // The distances are kept in full either way.

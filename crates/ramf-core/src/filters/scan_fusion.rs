@@ -148,12 +148,48 @@ struct Solution {
     poses: Vec<Option<Vector3<f64>>>,
 }
 
-/// Adds the 2 × 2 block m at landmarks (a, a)'s upper triangle of the information matrix.
-fn add_diagonal(entries: &mut Vec<(usize, usize, f64)>, a: usize, m: &Matrix2<f64>) {
-    for r in 0..2 {
-        for q in r..2 {
-            entries.push((2 * a + r, 2 * a + q, m[(r, q)]));
+/// The landmark information matrix by 2 × 2 blocks (a, c), a ≤ c: summed here, so that
+/// the sparse factorization gets each entry once (the Schur complement adds a block for
+/// every pair of readings in a scan). Column c holds (a, block) for a ≤ c; a landmark
+/// has a few dozen neighbours, so a linear search beats hashing.
+struct Blocks(Vec<Vec<(usize, Matrix2<f64>)>>);
+
+impl Blocks {
+    fn new(landmarks: usize) -> Self {
+        Self(vec![Vec::new(); landmarks])
+    }
+
+    /// Adds m at (a, c) (and mᵀ at (c, a)).
+    fn add(&mut self, a: usize, c: usize, m: &Matrix2<f64>) {
+        let (a, c, m) = if a <= c {
+            (a, c, *m)
+        } else {
+            (c, a, m.transpose())
+        };
+        let column = &mut self.0[c];
+        match column.iter_mut().find(|(row, _)| *row == a) {
+            Some((_, block)) => *block += m,
+            None => column.push((a, m)),
         }
+    }
+
+    /// The upper triangle's entries in column order (rows ascending), as the sparse
+    /// factorization stores them.
+    fn entries(mut self) -> Vec<(usize, usize, f64)> {
+        let mut entries = Vec::new();
+        for (c, column) in self.0.iter_mut().enumerate() {
+            column.sort_unstable_by_key(|(a, _)| *a);
+            for q in 0..2 {
+                for (a, m) in column.iter() {
+                    for r in 0..2 {
+                        if *a < c || r <= q {
+                            entries.push((2 * a + r, 2 * c + q, m[(r, q)]));
+                        }
+                    }
+                }
+            }
+        }
+        entries
     }
 }
 
@@ -193,10 +229,10 @@ fn gauss_newton(
     loop {
         iteration += 1;
         // S = H_FF - Σ_s H_Fs H_ss⁻¹ H_sF and b = -g_F + Σ_s H_Fs H_ss⁻¹ g_s.
-        let mut entries: Vec<(usize, usize, f64)> = Vec::new();
+        let mut blocks = Blocks::new(k);
         let mut b = vec![0.0; 2 * k];
         for l in 0..k {
-            add_diagonal(&mut entries, l, &prior[l]);
+            blocks.add(l, l, &prior[l]);
             let g = prior[l] * (means[l] - prior_means[l]);
             b[2 * l] -= g.x;
             b[2 * l + 1] -= g.y;
@@ -216,7 +252,7 @@ fn gauss_newton(
                 let lambda = information[si][i];
                 let (e, j_f, j_s) = residual(pose, &means[s.landmark], &s.point);
                 let l = s.landmark;
-                add_diagonal(&mut entries, l, &(j_f.transpose() * lambda * j_f));
+                blocks.add(l, l, &(j_f.transpose() * lambda * j_f));
                 let g = j_f.transpose() * lambda * e;
                 b[2 * l] -= g.x;
                 b[2 * l + 1] -= g.y;
@@ -232,24 +268,18 @@ fn gauss_newton(
                 let g = h_as * h_inv * g_s;
                 b[2 * a] += g.x;
                 b[2 * a + 1] += g.y;
+                let left = h_as * h_inv;
                 for &(c, h_cs) in &coupling {
+                    // Each unordered pair of readings once (a reading's own block too).
                     if a <= c {
-                        let block = -(h_as * h_inv * h_cs.transpose());
-                        if a == c {
-                            add_diagonal(&mut entries, a, &block);
-                        } else {
-                            for r in 0..2 {
-                                for q in 0..2 {
-                                    entries.push((2 * a + r, 2 * c + q, block[(r, q)]));
-                                }
-                            }
-                        }
+                        let block = -(left * h_cs.transpose());
+                        blocks.add(a, c, &block);
                     }
                 }
             }
             eliminated.push(Some((h_inv, g_s, coupling)));
         }
-        let s = SparseCholesky::new(2 * k, entries, "scan fusion information")?;
+        let s = SparseCholesky::new(2 * k, blocks.entries(), "scan fusion information")?;
         let mut step = b;
         s.solve(&mut step);
         let mut largest: f64 = 0.0;
