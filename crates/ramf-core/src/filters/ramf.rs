@@ -19,13 +19,14 @@ use super::scan_fusion::{self, ScanPoint};
 use super::ugpf::{Prediction, Sighting, Ugpf, UgpfOptions};
 use super::{Estimate, Estimator, EstimatorOptions, LandmarkEstimate, Setup, UpdateReport};
 use crate::association::{self, Candidate, Decision};
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::gaussian::raise_to;
 use crate::geometry::Pose2;
 use crate::models::{Control, Observation, RangeBearing};
 use crate::unscented::UnscentedParameters;
 use nalgebra::{Matrix2, Matrix3, Vector2};
 use std::collections::{BTreeMap, HashMap};
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// Which scans feed which map.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -232,6 +233,8 @@ pub struct Ramf {
     last_loop_closure: Option<u64>,
     /// Times the pose floor raised the pose covariance.
     pub pose_floor_events: usize,
+    /// Whole-map scan fusions that fell back to the distances (numerically flexible).
+    scan_fusion_fallbacks: AtomicUsize,
 }
 
 impl Ramf {
@@ -275,6 +278,7 @@ impl Ramf {
             loop_closures: 0,
             last_loop_closure: None,
             pose_floor_events: 0,
+            scan_fusion_fallbacks: AtomicUsize::new(0),
         })
     }
 
@@ -332,7 +336,7 @@ impl Ramf {
             return Ok(None);
         }
         let graph_rigid = fusion::rigidity(means.len(), &pairs).rigid();
-        let fused = if whole && self.ramf.fusion_model == FusionModel::Scans && graph_rigid {
+        let by_scans = if whole && self.ramf.fusion_model == FusionModel::Scans && graph_rigid {
             let index: HashMap<usize, usize> =
                 ids.iter().enumerate().map(|(k, id)| (*id, k)).collect();
             let scans: Vec<Vec<ScanPoint>> = self
@@ -352,15 +356,29 @@ impl Ramf {
                 .collect();
             // The gate in σ: a reading's Mahalanobis distance (2 dof).
             let gate = self.ramf.fusion_gate_sigmas.map(|g| g * g);
-            scan_fusion::shape_fusion(&means, &covs, &scans, gate)?
+            match scan_fusion::shape_fusion(&means, &covs, &scans, gate) {
+                Ok(fused) => Some(fused),
+                // Generically rigid but numerically near-flexible (collinear landmarks,
+                // wrong associations): the information matrix is not definite. The
+                // distances fuse then, and the fallback is counted.
+                Err(Error::NotPositiveDefinite { .. }) => {
+                    self.scan_fusion_fallbacks.fetch_add(1, Ordering::Relaxed);
+                    None
+                }
+                Err(e) => return Err(e),
+            }
         } else {
-            fusion::fuse(
+            None
+        };
+        let fused = match by_scans {
+            Some(fused) => fused,
+            None => fusion::fuse(
                 &self.ramf.fusion_unscented,
                 &means,
                 &covs,
                 &pairs,
                 self.ramf.fusion_gate_sigmas,
-            )?
+            )?,
         };
         let rigid = self.ramf.feedback == Feedback::Replace && graph_rigid;
         let map = ids
@@ -659,6 +677,10 @@ impl Estimator for Ramf {
             ("fusion_pairs_gated", self.pairs_gated as f64),
             ("relative_pairs", self.rmf.pairs.len() as f64),
             ("relative_scans", self.rmf.scans.len() as f64),
+            (
+                "scan_fusion_fallbacks",
+                self.scan_fusion_fallbacks.load(Ordering::Relaxed) as f64,
+            ),
             ("rigidity_rank", rigidity.rank as f64),
             ("rigidity_needed", rigidity.needed as f64),
             (

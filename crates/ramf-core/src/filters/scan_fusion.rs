@@ -313,9 +313,12 @@ fn gauss_newton(
     }
 }
 
-/// Prior weight that only fixes the gauge: small enough that the shape is the scans' alone
-/// (to ~1e-6 of the prior's distortion), large enough for a well-conditioned solve.
-const GAUGE_WEIGHT: f64 = 1e-6;
+/// Prior weight that only fixes the gauge. The prior pulls the shape by about this weight
+/// × (prior information / scan information) × the prior's distortion: 1e-3 × (0.04 m² /
+/// 4 m²) × 1 m ≈ 1e-5 m in the paper's runs, far below the readings' noise; smaller
+/// weights (1e-6 was tried) leave the gauge directions' information at the round-off of
+/// the Schur complement, and the factorization then fails on real data (MR.CLAM).
+const GAUGE_WEIGHT: f64 = 1e-3;
 
 /// The map's shape from the scans alone, placed where the absolute map puts it: the
 /// absolute map's readings are the scans' readings again, so as a prior it would count
