@@ -4,11 +4,14 @@
 //!
 //! Square grids of K landmarks 20 m apart, each with σ = 0.5 m, and a measured distance for
 //! every pair closer than 50 m (the pairs a 25 m sensor sees together). Prints the median
-//! wall time of the sparse fusion and, where it is affordable, of the dense reference
-//! (eqs. 10-21 as written), and the process's peak resident memory so far.
+//! wall time of the sparse distance fusion, of the scan fusion (`ramf`'s whole-map default:
+//! one scan from the centre of every grid cell, seeing the landmarks within 35 m, 12 a
+//! scan) and, where it is affordable, of the dense reference (eqs. 10-21 as written), and
+//! the process's peak resident memory so far.
 
 use nalgebra::{Matrix2, Vector2};
 use ramf_core::filters::fusion::{fuse, fuse_dense, PairMeasurement};
+use ramf_core::filters::scan_fusion::{shape_fusion, ScanPoint};
 use ramf_core::unscented::UnscentedParameters;
 use std::time::Instant;
 
@@ -39,6 +42,37 @@ fn problem(side: usize) -> (Vec<Vector2<f64>>, Vec<Matrix2<f64>>, Vec<PairMeasur
     (means, covs, pairs)
 }
 
+/// One scan from the centre of every grid cell, heading varying, of the landmarks within
+/// 35 m, in the sensor frame with a few centimetres of deterministic error.
+fn scans(side: usize, means: &[Vector2<f64>]) -> Vec<Vec<ScanPoint>> {
+    let mut scans = Vec::new();
+    for cell in 0..side * side {
+        let centre = Vector2::new(
+            20.0 * (cell % side) as f64 + 10.0,
+            20.0 * (cell / side) as f64 + 10.0,
+        );
+        let (sn, cs) = (0.1 * cell as f64).sin_cos();
+        let scan: Vec<ScanPoint> = means
+            .iter()
+            .enumerate()
+            .filter(|(_, f)| (*f - centre).norm() < 35.0)
+            .map(|(landmark, f)| {
+                let d = f - centre;
+                let error = 0.03 * ((landmark * 13 + cell * 7) % 7) as f64 - 0.09;
+                ScanPoint {
+                    landmark,
+                    point: Vector2::new(cs * d.x + sn * d.y + error, -sn * d.x + cs * d.y),
+                    cov: Matrix2::identity() * 0.01,
+                }
+            })
+            .collect();
+        if scan.len() >= 2 {
+            scans.push(scan);
+        }
+    }
+    scans
+}
+
 fn median_seconds(repeats: usize, mut f: impl FnMut()) -> f64 {
     let mut t: Vec<f64> = (0..repeats)
         .map(|_| {
@@ -63,8 +97,8 @@ fn main() {
         .map(|a| a.parse().expect("the largest grid side, an integer"))
         .unwrap_or(100);
     println!(
-        "{:>8} {:>8} {:>12} {:>12} {:>14}",
-        "K", "pairs", "sparse ms", "dense ms", "peak RSS MB"
+        "{:>8} {:>8} {:>12} {:>12} {:>12} {:>14}",
+        "K", "pairs", "sparse ms", "scans ms", "dense ms", "peak RSS MB"
     );
     for side in [9, 15, 20, 32, 45, 71, 100, 141]
         .into_iter()
@@ -79,6 +113,10 @@ fn main() {
         let sparse = median_seconds(repeats, || {
             fuse(&params, &means, &covs, &pairs, None).unwrap();
         });
+        let scans = scans(side, &means);
+        let by_scans = median_seconds(repeats, || {
+            shape_fusion(&means, &covs, &scans, None).unwrap();
+        });
         let dense = if side <= 15 {
             let t = median_seconds(repeats, || {
                 fuse_dense(&params, &means, &covs, &pairs, None).unwrap();
@@ -88,10 +126,11 @@ fn main() {
             format!("{:>12}", "-")
         };
         println!(
-            "{:>8} {:>8} {:12.1} {dense} {:14.0}",
+            "{:>8} {:>8} {:12.1} {:12.1} {dense} {:14.0}",
             side * side,
             pairs.len(),
             sparse * 1e3,
+            by_scans * 1e3,
             peak_rss_mb()
         );
     }
