@@ -29,44 +29,86 @@ use faer::{Accum, Conj, Mat, MatMut, Par, Side};
 
 /// A = L Lᵀ of a sparse SPD matrix, L supernodal under a fill-reducing permutation.
 pub struct SparseCholesky {
+    /// A's upper-triangle pattern, kept to refactor a matrix of the same pattern.
+    pattern: SymbolicSparseColMat<usize>,
     symbolic: SymbolicCholesky<usize>,
     values: Vec<f64>,
+}
+
+/// The compressed columns of the n × n upper triangle given by `entries` (row ≤ column;
+/// repeated entries add up): its pattern and values.
+fn compress(
+    n: usize,
+    mut entries: Vec<(usize, usize, f64)>,
+) -> (SymbolicSparseColMat<usize>, Vec<f64>) {
+    if !entries.is_sorted_by_key(|&(r, c, _)| (c, r)) {
+        entries.sort_unstable_by_key(|&(r, c, _)| (c, r));
+    }
+    let mut col_ptr = vec![0usize; n + 1];
+    let mut row_idx: Vec<usize> = Vec::with_capacity(entries.len());
+    let mut values: Vec<f64> = Vec::with_capacity(entries.len());
+    let mut last = None;
+    for (r, c, v) in entries {
+        assert!(
+            r <= c && c < n,
+            "sparse: entry ({r}, {c}) outside the upper triangle"
+        );
+        if last == Some((r, c)) {
+            *values.last_mut().expect("a previous entry") += v;
+        } else {
+            row_idx.push(r);
+            values.push(v);
+            col_ptr[c + 1] += 1;
+            last = Some((r, c));
+        }
+    }
+    for c in 0..n {
+        col_ptr[c + 1] += col_ptr[c];
+    }
+    (
+        SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx),
+        values,
+    )
+}
+
+/// The numeric factor of A (pattern `pattern`, values `values`) on `symbolic`.
+fn factor(
+    symbolic: &SymbolicCholesky<usize>,
+    pattern: &SymbolicSparseColMat<usize>,
+    values: &[f64],
+    what: &'static str,
+) -> Result<Vec<f64>> {
+    let a = SparseColMatRef::new(pattern.as_ref(), values);
+    let mut factor = vec![0.0; symbolic.len_val()];
+    let mut memory =
+        MemBuffer::new(symbolic.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default()));
+    symbolic
+        .factorize_numeric_llt(
+            &mut factor,
+            a,
+            Side::Upper,
+            Default::default(),
+            Par::Seq,
+            MemStack::new(&mut memory),
+            Default::default(),
+        )
+        .map_err(|_| Error::NotPositiveDefinite { what })?;
+    Ok(factor)
 }
 
 impl SparseCholesky {
     /// Factors the n × n matrix whose upper triangle is `entries` (row ≤ column; repeated
     /// entries add up). `what` names the matrix in the error if it is not PD.
-    pub fn new(
-        n: usize,
-        mut entries: Vec<(usize, usize, f64)>,
+    pub fn new(n: usize, entries: Vec<(usize, usize, f64)>, what: &'static str) -> Result<Self> {
+        let (pattern, values) = compress(n, entries);
+        Self::from_compressed(pattern, &values, what)
+    }
+
+    fn from_compressed(
+        pattern: SymbolicSparseColMat<usize>,
+        values: &[f64],
         what: &'static str,
     ) -> Result<Self> {
-        if !entries.is_sorted_by_key(|&(r, c, _)| (c, r)) {
-            entries.sort_unstable_by_key(|&(r, c, _)| (c, r));
-        }
-        let mut col_ptr = vec![0usize; n + 1];
-        let mut row_idx: Vec<usize> = Vec::with_capacity(entries.len());
-        let mut values: Vec<f64> = Vec::with_capacity(entries.len());
-        let mut last = None;
-        for (r, c, v) in entries {
-            assert!(
-                r <= c && c < n,
-                "sparse: entry ({r}, {c}) outside the upper triangle"
-            );
-            if last == Some((r, c)) {
-                *values.last_mut().expect("a previous entry") += v;
-            } else {
-                row_idx.push(r);
-                values.push(v);
-                col_ptr[c + 1] += 1;
-                last = Some((r, c));
-            }
-        }
-        for c in 0..n {
-            col_ptr[c + 1] += col_ptr[c];
-        }
-        let pattern = SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx);
-        let a = SparseColMatRef::new(pattern.as_ref(), &values);
         let params = CholeskySymbolicParams {
             supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SUPERNODAL,
             ..Default::default()
@@ -82,25 +124,31 @@ impl SparseCholesky {
                 "{what}: out of memory in the symbolic factorization"
             ))
         })?;
-        let mut factor = vec![0.0; symbolic.len_val()];
-        let mut memory = MemBuffer::new(
-            symbolic.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default()),
-        );
-        symbolic
-            .factorize_numeric_llt(
-                &mut factor,
-                a,
-                Side::Upper,
-                Default::default(),
-                Par::Seq,
-                MemStack::new(&mut memory),
-                Default::default(),
-            )
-            .map_err(|_| Error::NotPositiveDefinite { what })?;
+        let values = factor(&symbolic, &pattern, values, what)?;
         Ok(Self {
+            pattern,
             symbolic,
-            values: factor,
+            values,
         })
+    }
+
+    /// Factors a new matrix of the same order: on the kept ordering and symbolic factor
+    /// when its pattern is the same (Gauss-Newton iterations), from scratch otherwise.
+    pub fn refactor(
+        &mut self,
+        entries: Vec<(usize, usize, f64)>,
+        what: &'static str,
+    ) -> Result<()> {
+        let n = self.len();
+        let (pattern, values) = compress(n, entries);
+        let same = pattern.col_ptr() == self.pattern.col_ptr()
+            && pattern.row_idx() == self.pattern.row_idx();
+        if same {
+            self.values = factor(&self.symbolic, &self.pattern, &values, what)?;
+        } else {
+            *self = Self::from_compressed(pattern, &values, what)?;
+        }
+        Ok(())
     }
 
     /// The order n.
@@ -338,6 +386,37 @@ mod tests {
             }
         }
         assert!(checked >= n);
+    }
+
+    #[test]
+    fn refactoring_gives_the_new_matrix_with_the_same_or_another_pattern() {
+        let n = 30;
+        let (entries, dense) = example(n);
+        let mut chol = SparseCholesky::new(n, entries.clone(), "test").unwrap();
+        let b: Vec<f64> = (0..n).map(|i| (i as f64 * 0.21).cos()).collect();
+        let check = |chol: &SparseCholesky, dense: &DMatrix<f64>| {
+            let mut x = b.clone();
+            chol.solve(&mut x);
+            let reference = dense
+                .clone()
+                .cholesky()
+                .unwrap()
+                .solve(&nalgebra::DVector::from_vec(b.clone()));
+            for i in 0..n {
+                assert!((x[i] - reference[i]).abs() < 1e-12);
+            }
+        };
+        // Same pattern, new values: the diagonal doubled.
+        let doubled: Vec<_> = entries
+            .iter()
+            .map(|&(r, c, v)| (r, c, if r == c { 2.0 * v } else { v }))
+            .collect();
+        chol.refactor(doubled, "test").unwrap();
+        check(&chol, &(&dense + DMatrix::from_diagonal(&dense.diagonal())));
+        // Another pattern: the diagonal alone.
+        let diagonal: Vec<_> = entries.iter().copied().filter(|e| e.0 == e.1).collect();
+        chol.refactor(diagonal, "test").unwrap();
+        check(&chol, &DMatrix::from_diagonal(&dense.diagonal()));
     }
 
     #[test]

@@ -226,6 +226,7 @@ fn gauss_newton(
         })
         .collect();
     let mut iteration = 0;
+    let mut factored: Option<SparseCholesky> = None;
     loop {
         iteration += 1;
         // S = H_FF - Σ_s H_Fs H_ss⁻¹ H_sF and b = -g_F + Σ_s H_Fs H_ss⁻¹ g_s.
@@ -279,7 +280,16 @@ fn gauss_newton(
             }
             eliminated.push(Some((h_inv, g_s, coupling)));
         }
-        let s = SparseCholesky::new(2 * k, blocks.entries(), "scan fusion information")?;
+        const WHAT: &str = "scan fusion information";
+        // The pattern stays from one iteration to the next: keep the ordering and symbolic
+        // factorization.
+        let s = match factored.as_mut() {
+            Some(s) => {
+                s.refactor(blocks.entries(), WHAT)?;
+                s
+            }
+            None => factored.insert(SparseCholesky::new(2 * k, blocks.entries(), WHAT)?),
+        };
         let mut step = b;
         s.solve(&mut step);
         let mut largest: f64 = 0.0;
