@@ -354,22 +354,28 @@ mod tests {
         (entries, dense)
     }
 
-    #[test]
-    fn solve_and_selected_inverse_match_dense() {
-        let n = 60;
-        let (entries, dense) = example(n);
-        let chol = SparseCholesky::new(n, entries, "test").unwrap();
+    /// The sparse solve of A x = b against nalgebra's dense Cholesky, b_i = sin(0.37 i).
+    fn assert_solves_like_dense(chol: &SparseCholesky, dense: &DMatrix<f64>) {
+        let n = dense.nrows();
         let b: Vec<f64> = (0..n).map(|i| (i as f64 * 0.37).sin()).collect();
         let mut x = b.clone();
         chol.solve(&mut x);
-        let dense_x = dense
+        let reference = dense
             .clone()
             .cholesky()
             .unwrap()
             .solve(&nalgebra::DVector::from_vec(b));
         for i in 0..n {
-            assert!((x[i] - dense_x[i]).abs() < 1e-12);
+            assert!((x[i] - reference[i]).abs() < 1e-12);
         }
+    }
+
+    #[test]
+    fn solve_and_selected_inverse_match_dense() {
+        let n = 60;
+        let (entries, dense) = example(n);
+        let chol = SparseCholesky::new(n, entries, "test").unwrap();
+        assert_solves_like_dense(&chol, &dense);
         let z = chol.selected_inverse();
         let inv = dense.clone().try_inverse().unwrap();
         let mut checked = 0;
@@ -393,30 +399,17 @@ mod tests {
         let n = 30;
         let (entries, dense) = example(n);
         let mut chol = SparseCholesky::new(n, entries.clone(), "test").unwrap();
-        let b: Vec<f64> = (0..n).map(|i| (i as f64 * 0.21).cos()).collect();
-        let check = |chol: &SparseCholesky, dense: &DMatrix<f64>| {
-            let mut x = b.clone();
-            chol.solve(&mut x);
-            let reference = dense
-                .clone()
-                .cholesky()
-                .unwrap()
-                .solve(&nalgebra::DVector::from_vec(b.clone()));
-            for i in 0..n {
-                assert!((x[i] - reference[i]).abs() < 1e-12);
-            }
-        };
         // Same pattern, new values: the diagonal doubled.
         let doubled: Vec<_> = entries
             .iter()
             .map(|&(r, c, v)| (r, c, if r == c { 2.0 * v } else { v }))
             .collect();
         chol.refactor(doubled, "test").unwrap();
-        check(&chol, &(&dense + DMatrix::from_diagonal(&dense.diagonal())));
+        assert_solves_like_dense(&chol, &(&dense + DMatrix::from_diagonal(&dense.diagonal())));
         // Another pattern: the diagonal alone.
         let diagonal: Vec<_> = entries.iter().copied().filter(|e| e.0 == e.1).collect();
         chol.refactor(diagonal, "test").unwrap();
-        check(&chol, &DMatrix::from_diagonal(&dense.diagonal()));
+        assert_solves_like_dense(&chol, &DMatrix::from_diagonal(&dense.diagonal()));
     }
 
     #[test]
