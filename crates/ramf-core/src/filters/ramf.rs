@@ -335,8 +335,11 @@ impl Ramf {
         if pairs.is_empty() {
             return Ok(None);
         }
-        let graph_rigid = fusion::rigidity(means.len(), &pairs).rigid();
-        let by_scans = if whole && self.ramf.fusion_model == FusionModel::Scans && graph_rigid {
+        let scans_model = whole && self.ramf.fusion_model == FusionModel::Scans;
+        // The pebble game only where its answer is used: the scan model and the feedback.
+        let graph_rigid = (scans_model || self.ramf.feedback == Feedback::Replace)
+            && fusion::rigidity(means.len(), &pairs).rigid();
+        let by_scans = if scans_model && graph_rigid {
             let index: HashMap<usize, usize> =
                 ids.iter().enumerate().map(|(k, id)| (*id, k)).collect();
             let scans: Vec<Vec<ScanPoint>> = self

@@ -62,7 +62,8 @@ pub struct RelativeMap {
     pub scans: Vec<Vec<ScanPoint>>,
     /// Scans kept per landmark; 0 keeps none.
     scans_per_landmark: usize,
-    /// Readings in `scans` after the last pruning.
+    /// Readings in `scans`, and that count after the last pruning.
+    readings: usize,
     pruned_at: usize,
 }
 
@@ -74,10 +75,6 @@ impl RelativeMap {
             scans_per_landmark,
             ..Self::default()
         }
-    }
-
-    fn readings(&self) -> usize {
-        self.scans.iter().map(Vec::len).sum()
     }
 
     /// Drops the scans none of whose landmarks is among the newest `scans_per_landmark`
@@ -98,7 +95,8 @@ impl RelativeMap {
         }
         let mut kept = keep.into_iter();
         self.scans.retain(|_| kept.next().expect("one flag a scan"));
-        self.pruned_at = self.readings();
+        self.readings = self.scans.iter().map(Vec::len).sum();
+        self.pruned_at = self.readings;
     }
 
     /// Updates every pair of the scan's sightings (landmark id, z).
@@ -117,8 +115,9 @@ impl RelativeMap {
                     })
                     .collect(),
             );
+            self.readings += sightings.len();
             // Pruning costs a pass over the scans: only when they doubled since the last.
-            if self.readings() > 2 * self.pruned_at.max(64) {
+            if self.readings > 2 * self.pruned_at.max(64) {
                 self.prune();
             }
         }
@@ -162,5 +161,6 @@ impl RelativeMap {
             scan.retain(|p| p.landmark != id);
         }
         self.scans.retain(|scan| scan.len() >= 2);
+        self.readings = self.scans.iter().map(Vec::len).sum();
     }
 }
