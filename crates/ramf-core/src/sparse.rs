@@ -161,12 +161,6 @@ impl SparseCholesky {
         self.len() == 0
     }
 
-    /// Stored entries of L (the memory is eight bytes each, and as much again for the
-    /// selected inverse).
-    pub fn stored(&self) -> usize {
-        self.values.len()
-    }
-
     /// x with A x = b, in place.
     pub fn solve(&self, b: &mut [f64]) {
         let n = self.len();
