@@ -158,20 +158,14 @@ def run(
     scenario: Scenario,
     name: str,
     *,
-    seed: int = 0,
-    particles: int = 200,
-    known_correspondences: bool = False,
-    gate_probability: float = 0.99,
-    new_landmark_probability: float = 0.9999,
-    confirm_after: int = 2,
-    drop_after: int = 3,
-    resample_threshold: float = 0.5,
-    unscented: tuple[float, float, float] = (1.0, 2.0, 0.0),
-    bearing_quantization: bool = True,
     ramf_options: dict[str, object] | None = None,
     progress: Callable[[int], object] | None = None,
+    **options: object,
 ) -> RunResult: ...
 def estimators() -> list[str]: ...
+def option_defaults() -> dict[str, object]: ...
+def ramf_defaults(name: str, known_correspondences: bool = False) -> dict[str, object]: ...
+def option_docs() -> dict[str, dict[str, str]]: ...
 
 class Filter:
     def __init__(
@@ -181,21 +175,12 @@ class Filter:
         sensor: RangeBearingSensor,
         initial_pose: Vec3,
         *,
-        seed: int = 0,
-        particles: int = 200,
-        known_correspondences: bool = False,
-        gate_probability: float = 0.99,
-        new_landmark_probability: float = 0.9999,
-        confirm_after: int = 2,
-        drop_after: int = 3,
-        resample_threshold: float = 0.5,
-        unscented: tuple[float, float, float] = (1.0, 2.0, 0.0),
-        bearing_quantization: bool = True,
         ramf_options: dict[str, object] | None = None,
+        **options: object,
     ) -> None: ...
     @property
     def name(self) -> str: ...
     def predict(self, control: Vec3) -> None: ...
     def update(self, observations: Array) -> IntArray: ...
-    def pose(self) -> tuple[list[float], Array]: ...
+    def pose(self) -> tuple[Array, Array]: ...
     def estimate(self) -> dict[str, Array]: ...

@@ -15,9 +15,10 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from . import PAPER_COMPARISON, __version__, estimators
+from . import PAPER_COMPARISON, __version__
 from .config import read_toml
 from .errors import InputError, RamfError
+from .runner import estimators, option_defaults
 
 EPILOG = """\
 examples:
@@ -93,7 +94,7 @@ def parser() -> argparse.ArgumentParser:
         "--particles",
         type=int,
         default=None,
-        help="particles of the particle filters (default 200)",
+        help=f"particles of the particle filters (default {option_defaults()['particles']})",
     )
     r.add_argument(
         "--known-correspondences",
@@ -210,7 +211,7 @@ def command_run(args: argparse.Namespace) -> int:
         return value if value is not None else config.get(name, default)
 
     seed = option("seed", 1)
-    particles = option("particles", 200)
+    particles = option("particles", option_defaults()["particles"])
     if seed < 0:
         raise InputError(f"--seed: must be >= 0, got {seed}")
     if particles < 1:

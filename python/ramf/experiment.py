@@ -12,11 +12,12 @@ from typing import Any
 
 import numpy as np
 
-from . import __version__, _core, run
+from . import __version__, _core
 from .datasets import Recording
 from .errors import InputError
 from .metrics import evaluate, landmarks_observed
 from .output import map_csv_text, summary_json, tum_text, write_atomic
+from .runner import option_defaults, run
 
 REFERENCE = "gtsam"
 """The smoothing reference's name in filter lists (optional extra ``ramf[gtsam]``)."""
@@ -46,7 +47,7 @@ def run_experiment(
     filters: Sequence[str],
     *,
     seed: int,
-    particles: int = 200,
+    particles: int | None = None,
     known_correspondences: bool = False,
     out: Path | None = None,
     plot: bool = True,
@@ -55,8 +56,11 @@ def run_experiment(
     """Runs each filter on a scenario or a recorded dataset; writes the output files to
     ``out`` if given. ``progress`` shows a bar per filter on runs of 10,000 steps or more.
 
-    Returns the summary (the content of summary.json).
+    ``particles`` None takes the core's default. Returns the summary (the content of
+    summary.json).
     """
+    if particles is None:
+        particles = int(option_defaults()["particles"])  # type: ignore[call-overload]
     recording = source if isinstance(source, Recording) else None
     scenario = recording.scenario if recording else source
     has_ids = bool((scenario.observations[:, 3] >= 0).any())

@@ -29,8 +29,9 @@ from typing import Any
 
 import numpy as np
 
-from . import _core, run
+from . import _core
 from .errors import InputError
+from .runner import run
 
 REGULARIZER = 1e-3
 """Each motion covariance gets this fraction of its own translation and rotation variance

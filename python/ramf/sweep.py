@@ -30,7 +30,6 @@ interrupted sweep keeps every finished row and ``--resume`` runs only the missin
 
 from __future__ import annotations
 
-import inspect
 import itertools
 import json
 import math
@@ -43,10 +42,11 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from . import __version__, _core, run
+from . import __version__, _core
 from .config import read_toml
 from .errors import InputError
 from .metrics import evaluate
+from .runner import option_defaults, run
 from .scenarios import world_by_name
 
 RESULTS = "results.parquet"
@@ -106,7 +106,7 @@ PARAMETERS: dict[str, Parameter] = {
 """Every parameter a sweep may vary."""
 
 RUN_PARAMETERS = ("particles", "known_correspondences", "gate_probability", "resample_threshold")
-RUN_DEFAULTS = {n: inspect.signature(run).parameters[n].default for n in RUN_PARAMETERS}
+RUN_DEFAULTS = {n: option_defaults()[n] for n in RUN_PARAMETERS}
 """What ramf.run uses for a parameter the sweep leaves alone (stored in its row)."""
 MOTION_PARAMETERS = ("sigma_distance", "sigma_turn_deg")
 SENSOR_PARAMETERS = ("sigma_range", "sigma_bearing_deg", "field_of_view_deg")

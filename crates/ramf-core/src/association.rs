@@ -1,6 +1,7 @@
 //! Data association (RAMF.md §5): χ² gating, maximum likelihood, one observation per
 //! landmark per scan, new-landmark creation, an optional band that discards ambiguous
-//! observations, and a known-correspondence mode.
+//! observations, a known-correspondence mode, and the [`Frontend`] that puts them together
+//! for every SLAM filter.
 //!
 //! For observation m and candidate landmark j with innovation ν and covariance S,
 //! d² = νᵀ S⁻¹ ν and log L = -½ d² - ½ ln det(2π S). A pair is admissible when
@@ -11,7 +12,8 @@
 
 use crate::error::{Error, Result};
 use crate::geometry::Pose2;
-use crate::models::RangeBearing;
+use crate::map::{Track, TrackPolicy};
+use crate::models::{Observation, RangeBearing};
 use nalgebra::{Matrix2, Matrix3, Vector2};
 use std::cmp::Ordering;
 
@@ -209,4 +211,154 @@ pub fn known(
             _ => Decision::Discard,
         })
         .collect()
+}
+
+/// What known correspondences remember: which map landmark each true id started.
+pub trait TruthIndex {
+    fn landmark_of(&self, truth: usize) -> Option<usize>;
+    fn record(&mut self, truth: usize, landmark: usize);
+}
+
+impl TruthIndex for std::collections::HashMap<usize, usize> {
+    fn landmark_of(&self, truth: usize) -> Option<usize> {
+        self.get(&truth).copied()
+    }
+    fn record(&mut self, truth: usize, landmark: usize) {
+        self.insert(truth, landmark);
+    }
+}
+
+/// Persistent, for FastSLAM's particles (a resampled copy costs O(1)).
+impl TruthIndex for imbl::OrdMap<usize, usize> {
+    fn landmark_of(&self, truth: usize) -> Option<usize> {
+        self.get(&truth).copied()
+    }
+    fn record(&mut self, truth: usize, landmark: usize) {
+        self.insert(truth, landmark);
+    }
+}
+
+/// The association and track front end every SLAM filter calls (RAMF.md §3, §5): the
+/// candidate search, the decisions (known ids or maximum likelihood), and the tentative
+/// landmarks a scan should have seen. A filter supplies only its map's spatial index and
+/// its innovation (ν, S) of a reading against a landmark.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Frontend {
+    pub options: AssociationOptions,
+    pub sensor: RangeBearing,
+    /// R as the estimator assumes it.
+    pub noise: Matrix2<f64>,
+}
+
+impl Frontend {
+    pub fn known_correspondences(&self) -> bool {
+        self.options.known_correspondences
+    }
+
+    /// Step 1, the search: for each reading, the landmarks inside its [`search_disc`] from
+    /// x ~ N(x, P_x) (none with known correspondences). `near(centre, radius)` is the
+    /// map's spatial index; a superset is fine, the gate decides.
+    pub fn search(
+        &self,
+        scan: &[Observation],
+        x: &Pose2,
+        p_x: &Matrix3<f64>,
+        max_landmark_trace: f64,
+        near: impl Fn(&Vector2<f64>, f64) -> Vec<usize>,
+    ) -> Vec<Vec<usize>> {
+        if self.known_correspondences() {
+            return vec![Vec::new(); scan.len()];
+        }
+        let gate = self.options.new_landmark_gate();
+        scan.iter()
+            .map(|obs| {
+                let (centre, radius) = search_disc(
+                    &self.sensor,
+                    x,
+                    p_x,
+                    &obs.z(),
+                    &self.noise,
+                    gate,
+                    max_landmark_trace,
+                );
+                near(&centre, radius)
+            })
+            .collect()
+    }
+
+    /// Step 2, the decisions: by the true ids with known correspondences, otherwise
+    /// [`maximum_likelihood`] over the candidates `near` (from [`Frontend::search`]) scored
+    /// by `innovation(landmark, z) = (ν, S)`.
+    pub fn decide(
+        &self,
+        scan: &[Observation],
+        truth: &impl TruthIndex,
+        near: &[Vec<usize>],
+        mut innovation: impl FnMut(usize, &Vector2<f64>) -> Result<(Vector2<f64>, Matrix2<f64>)>,
+    ) -> Result<Vec<Decision>> {
+        if self.known_correspondences() {
+            let ids: Vec<Option<usize>> = scan.iter().map(|z| z.landmark).collect();
+            return Ok(known(&ids, |t| truth.landmark_of(t)));
+        }
+        let mut candidates = Vec::with_capacity(scan.len());
+        for (obs, ids) in scan.iter().zip(near) {
+            let z = obs.z();
+            let mut cs = Vec::with_capacity(ids.len());
+            for &id in ids {
+                let (nu, s) = innovation(id, &z)?;
+                cs.extend(Candidate::new(id, &nu, &s));
+            }
+            candidates.push(cs);
+        }
+        Ok(maximum_likelihood(&self.options, &candidates))
+    }
+
+    /// Both steps: [`Frontend::search`] then [`Frontend::decide`].
+    #[allow(clippy::too_many_arguments)]
+    pub fn associate(
+        &self,
+        scan: &[Observation],
+        truth: &impl TruthIndex,
+        x: &Pose2,
+        p_x: &Matrix3<f64>,
+        max_landmark_trace: f64,
+        near: impl Fn(&Vector2<f64>, f64) -> Vec<usize>,
+        innovation: impl FnMut(usize, &Vector2<f64>) -> Result<(Vector2<f64>, Matrix2<f64>)>,
+    ) -> Result<Vec<Decision>> {
+        let near = self.search(scan, x, p_x, max_landmark_trace, near);
+        self.decide(scan, truth, &near, innovation)
+    }
+
+    /// Records that reading `obs` started landmark `id` (with known correspondences, the
+    /// landmark of its true id from now on).
+    pub fn started(&self, truth: &mut impl TruthIndex, obs: &Observation, id: usize) {
+        if let (true, Some(t)) = (self.known_correspondences(), obs.landmark) {
+            truth.record(t, id);
+        }
+    }
+
+    /// The tentative landmarks among `landmarks` (id, mean, track) that the sensor at x
+    /// should have seen (predicted in view) and this scan did not (`seen(id)` false):
+    /// each is to record a miss ([`Track::missed`]) and go if that says so. None with
+    /// known correspondences, where every landmark is real.
+    pub fn unseen_in_view(
+        &self,
+        policy: &TrackPolicy,
+        x: &Pose2,
+        landmarks: impl IntoIterator<Item = (usize, Vector2<f64>, Track)>,
+        seen: impl Fn(usize) -> bool,
+    ) -> Vec<usize> {
+        if self.known_correspondences() {
+            return Vec::new();
+        }
+        landmarks
+            .into_iter()
+            .filter(|(id, mean, track)| {
+                !seen(*id)
+                    && !track.confirmed(policy, false)
+                    && self.sensor.in_view(&self.sensor.expected(x, mean))
+            })
+            .map(|(id, _, _)| id)
+            .collect()
+    }
 }

@@ -37,6 +37,22 @@ pub enum Error {
     /// A problem too large for the chosen estimator (its cost would explode).
     #[error("{0}")]
     TooLarge(String),
+    /// An option key that does not exist; `scope` prefixes the message (e.g. "ramf_options: ").
+    #[error("{scope}unknown key '{key}' (known: {known})")]
+    UnknownOption {
+        scope: &'static str,
+        key: String,
+        known: String,
+    },
+    /// An option given a value of the wrong kind.
+    #[error("{key}: {message}")]
+    InvalidOption { key: String, message: String },
+    /// An argument of an entry point (array, control, scan) that is malformed.
+    #[error("{0}")]
+    InvalidArgument(String),
+    /// A broken invariant of the core itself: a bug, never the user's input.
+    #[error("internal error: {0}")]
+    Internal(String),
 }
 
 /// Result with the core's error type.

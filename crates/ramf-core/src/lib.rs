@@ -13,6 +13,7 @@ pub mod gaussian;
 pub mod geometry;
 pub mod map;
 pub mod models;
+pub mod options;
 pub mod random;
 pub mod sim;
 pub mod sparse;

@@ -181,11 +181,11 @@ fn sensor_jacobians_match_numeric() {
                 let xv = DVector::from_column_slice(x.to_vector().as_slice());
                 let fv = DVector::from_column_slice(f.as_slice());
                 let h_of_x = |v: &DVector<f64>| {
-                    DVector::from_column_slice(sensor.predict(&pose_of(v), &f).as_slice())
+                    DVector::from_column_slice(sensor.expected(&pose_of(v), &f).as_slice())
                 };
                 let h_of_f = |v: &DVector<f64>| {
                     DVector::from_column_slice(
-                        sensor.predict(&x, &Vector2::new(v[0], v[1])).as_slice(),
+                        sensor.expected(&x, &Vector2::new(v[0], v[1])).as_slice(),
                     )
                 };
                 assert_close(
@@ -201,11 +201,11 @@ fn sensor_jacobians_match_numeric() {
 
                 // The residual ν = z ⊖ h(x, f) at a reading far from the prediction (bearing
                 // residual near ±π): ∂ν/∂x = -H_x.
-                let z_hat = sensor.predict(&x, &f);
+                let z_hat = sensor.expected(&x, &f);
                 let z = Vector2::new(z_hat[0] + 0.7, wrap_angle(z_hat[1] + PI - 0.01));
                 let nu = |v: &DVector<f64>| {
                     DVector::from_column_slice(
-                        RangeBearing::residual(&z, &sensor.predict(&pose_of(v), &f)).as_slice(),
+                        RangeBearing::residual(&z, &sensor.expected(&pose_of(v), &f)).as_slice(),
                     )
                 };
                 assert_close(
@@ -228,7 +228,7 @@ fn inverse_model_inverts_and_its_jacobians_match_numeric() {
                 Vector2::new(1e-9, -0.3),
             ] {
                 let f = sensor.inverse(&x, &z);
-                let back = sensor.predict(&x, &f);
+                let back = sensor.expected(&x, &f);
                 if z[0] > 1e-6 {
                     assert!(
                         RangeBearing::residual(&back, &z).norm() < 1e-9,

@@ -54,7 +54,7 @@ fn ukf_step(
     let rd = DMatrix::from_column_slice(2, 2, r.as_slice());
     for (z, f) in zs {
         let h = |x: &DVector<f64>| {
-            DVector::from_column_slice(sensor.predict(&Pose2::new(x[0], x[1], x[2]), f).as_slice())
+            DVector::from_column_slice(sensor.expected(&Pose2::new(x[0], x[1], x[2]), f).as_slice())
         };
         let zd = DVector::from_column_slice(z.as_slice());
         unscented_update(&UT, mean, cov, &[0, 1, 2], &[2], h, &zd, &[1], &rd, &[2]).unwrap();
@@ -104,7 +104,7 @@ fn ugpf_agrees_with_the_ukf_on_a_near_linear_problem() {
         let zs: Vec<(Vector2<f64>, Vector2<f64>)> = landmarks
             .iter()
             .map(|f| {
-                let z = sensor.predict(&truth, f);
+                let z = sensor.expected(&truth, f);
                 let noise = Vector2::new(
                     0.1 * rng.sample::<f64, _>(StandardNormal),
                     0.2f64.to_radians() * rng.sample::<f64, _>(StandardNormal),
@@ -163,7 +163,7 @@ fn relative_map_is_the_scalar_kalman_filter() {
     for k in 0..400 {
         let x = Pose2::new(0.01 * k as f64, -0.02 * k as f64, 0.001 * k as f64);
         let noisy = |f: &Vector2<f64>, rng: &mut rand_chacha::ChaCha8Rng| {
-            sensor.predict(&x, f)
+            sensor.expected(&x, f)
                 + Vector2::new(
                     0.2 * rng.sample::<f64, _>(StandardNormal),
                     1f64.to_radians() * rng.sample::<f64, _>(StandardNormal),
@@ -370,7 +370,7 @@ fn sparse_fusion_equals_dense_fusion() {
         ] {
             let (dense, full) = fuse_dense(&params, &means, &covs, pairs, gate).unwrap();
             let sparse = fuse(&params, &means, &covs, pairs, gate).unwrap();
-            assert_eq!(sparse.pairs_used, dense.pairs_used);
+            assert_eq!(sparse.used, dense.used);
             for l in 0..k {
                 let (dm, dc) = (
                     (sparse.means[l] - dense.means[l]).amax(),
@@ -399,7 +399,7 @@ fn sparse_fusion_equals_dense_fusion() {
         Some(3.0),
     )
     .unwrap();
-    assert!(gated.pairs_gated >= 1);
+    assert!(gated.gated >= 1);
 }
 
 #[test]

@@ -139,7 +139,7 @@ fn scan_fusion_equals_a_dense_gauss_newton_over_poses_and_landmarks() {
         assert!((fused.means[l] - m).amax() < 1e-6, "mean {l}");
         assert!((fused.covs[l] - c).amax() < 1e-7 * c.amax(), "cov {l}");
     }
-    assert_eq!(fused.pairs_gated, 0);
+    assert_eq!(fused.gated, 0);
 }
 
 #[test]
@@ -179,7 +179,7 @@ fn the_gate_drops_a_misassociated_reading() {
     scans[4][wrong].landmark = 8;
     let ungated = fuse_scans(&means, &covs, &scans, 1.0, None).unwrap();
     let gated = fuse_scans(&means, &covs, &scans, 1.0, Some(13.8)).unwrap();
-    assert!(gated.pairs_gated >= 1);
+    assert!(gated.gated >= 1);
     let error = |m: &[Vector2<f64>]| {
         (0..truth.len())
             .map(|l| (m[l] - clean.means[l]).norm())

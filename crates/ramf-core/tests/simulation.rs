@@ -48,7 +48,7 @@ fn scans_see_exactly_the_landmarks_in_range() {
             // Bearings lie on the 1° beam grid.
             let beams = z.bearing / res;
             assert!((beams - beams.round()).abs() < 1e-9);
-            let truth = s.sensor.predict(x, &s.landmarks[z.landmark.unwrap()]);
+            let truth = s.sensor.expected(x, &s.landmarks[z.landmark.unwrap()]);
             normalized.push((z.range - truth[0]) / sigma_r);
         }
     }

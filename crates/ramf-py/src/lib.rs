@@ -8,17 +8,12 @@ use numpy::ndarray::{Array1, Array2, Array3};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use ramf_core::association::AssociationOptions;
-use ramf_core::filters::amf::MapUpdate;
-use ramf_core::filters::ramf::{Feedback, FusionModel, FusionSchedule, RamfOptions, ScanSplit};
-use ramf_core::filters::ugpf::Prediction;
 use ramf_core::filters::{self, Estimator, EstimatorOptions, RunResult, Setup};
-use ramf_core::map::TrackPolicy;
 use ramf_core::models::{
     Ackermann, MotionModel, Observation, Odometry, PaperStep, RangeBearing, Unicycle,
 };
+use ramf_core::options::{Value, ESTIMATOR_FIELDS, RAMF_FIELDS};
 use ramf_core::sim::{self, PaperSim, Path, Scenario, World};
-use ramf_core::unscented::UnscentedParameters;
 use ramf_core::{Error, Pose2};
 use std::sync::Arc;
 
@@ -26,6 +21,7 @@ use std::sync::Arc;
 fn to_py_err(err: Error) -> PyErr {
     let class = match err {
         Error::InvalidScenario(_) => "ScenarioError",
+        Error::Internal(_) => "InternalError",
         Error::NotPositiveDefinite { .. } => "NumericalError",
         _ => "InputError",
     };
@@ -61,8 +57,14 @@ fn internal_error(panic: Box<dyn std::any::Any + Send>) -> PyErr {
     })
 }
 
-fn input_error(message: String) -> PyErr {
+/// A malformed scenario (world, path, recorded arrays): `ramf.ScenarioError`.
+fn scenario_error(message: String) -> PyErr {
     to_py_err(Error::InvalidScenario(message))
+}
+
+/// A malformed argument of a step-API call: `ramf.InputError`.
+fn argument_error(message: String) -> PyErr {
+    to_py_err(Error::InvalidArgument(message))
 }
 
 trait IntoPy<T> {
@@ -84,16 +86,19 @@ fn array_of_pose(x: &Pose2) -> [f64; 3] {
 }
 
 /// Reads an (n, k) float array, checking the column count and that every value is finite.
-fn rows<const K: usize>(what: &str, a: &PyReadonlyArray2<'_, f64>) -> PyResult<Vec<[f64; K]>> {
+fn rows<const K: usize>(
+    what: &str,
+    a: &PyReadonlyArray2<'_, f64>,
+) -> Result<Vec<[f64; K]>, String> {
     let a = a.as_array();
     if a.ncols() != K {
-        return Err(input_error(format!(
+        return Err(format!(
             "{what}: expected an (n, {K}) array, got shape {:?}",
             a.shape()
-        )));
+        ));
     }
     if a.iter().any(|v| !v.is_finite()) {
-        return Err(input_error(format!("{what}: contains NaN or infinity")));
+        return Err(format!("{what}: contains NaN or infinity"));
     }
     Ok(a.rows()
         .into_iter()
@@ -273,7 +278,7 @@ impl PySensor {
     /// ẑ = h(x, f) = (range, bearing).
     fn predict(&self, pose: [f64; 3], landmark: [f64; 2]) -> [f64; 2] {
         self.0
-            .predict(&pose_of(pose), &Vector2::from(landmark))
+            .expected(&pose_of(pose), &Vector2::from(landmark))
             .into()
     }
 
@@ -317,7 +322,7 @@ impl PyPath {
         laps: usize,
         dt: f64,
     ) -> PyResult<Self> {
-        let points = rows::<2>("waypoints", &points)?;
+        let points = rows::<2>("waypoints", &points).map_err(scenario_error)?;
         Ok(Self(Path::Waypoints {
             points: points.into_iter().map(Vector2::from).collect(),
             step_length,
@@ -330,7 +335,7 @@ impl PyPath {
     /// Explicit commands (a (T, 3) array) from `initial_pose`.
     #[staticmethod]
     fn controls(initial_pose: [f64; 3], controls: PyReadonlyArray2<'_, f64>) -> PyResult<Self> {
-        let controls = rows::<3>("controls", &controls)?;
+        let controls = rows::<3>("controls", &controls).map_err(scenario_error)?;
         Ok(Self(Path::Controls {
             initial_pose: pose_of(initial_pose),
             controls: controls.into_iter().map(Vector3::from).collect(),
@@ -361,7 +366,7 @@ impl PyWorld {
         sensor: &PySensor,
         steps: Option<usize>,
     ) -> PyResult<Self> {
-        let landmarks = rows::<2>("landmarks", &landmarks)?;
+        let landmarks = rows::<2>("landmarks", &landmarks).map_err(scenario_error)?;
         Ok(Self(World {
             name,
             landmarks: landmarks.into_iter().map(Vector2::from).collect(),
@@ -454,25 +459,28 @@ impl PyScenario {
         landmarks: Option<PyReadonlyArray2<'_, f64>>,
         true_poses: Option<PyReadonlyArray2<'_, f64>>,
     ) -> PyResult<Self> {
-        let controls: Vec<Vector3<f64>> = rows::<3>("controls", &controls)?
+        let controls: Vec<Vector3<f64>> = rows::<3>("controls", &controls)
+            .map_err(scenario_error)?
             .into_iter()
             .map(Vector3::from)
             .collect();
         let landmarks: Vec<Vector2<f64>> = match landmarks {
-            Some(l) => rows::<2>("landmarks", &l)?
+            Some(l) => rows::<2>("landmarks", &l)
+                .map_err(scenario_error)?
                 .into_iter()
                 .map(Vector2::from)
                 .collect(),
             None => Vec::new(),
         };
         let mut scans = vec![Vec::new(); controls.len()];
-        for (i, [step, range, bearing, id]) in rows::<4>("observations", &observations)?
+        for (i, [step, range, bearing, id]) in rows::<4>("observations", &observations)
+            .map_err(scenario_error)?
             .into_iter()
             .enumerate()
         {
             let k = step as usize;
             if step.fract() != 0.0 || step < 1.0 || k > controls.len() {
-                return Err(input_error(format!(
+                return Err(scenario_error(format!(
                     "observations row {i}: step {step} is not an integer in 1..={}",
                     controls.len()
                 )));
@@ -485,14 +493,15 @@ impl PyScenario {
             });
         }
         let true_poses = match true_poses {
-            Some(t) => rows::<3>("true_poses", &t)?
+            Some(t) => rows::<3>("true_poses", &t)
+                .map_err(scenario_error)?
                 .into_iter()
                 .map(pose_of)
                 .collect(),
             None => vec![pose_of(initial_pose)],
         };
         if true_poses[0].residual(&pose_of(initial_pose)).norm() > 1e-9 {
-            return Err(input_error(
+            return Err(scenario_error(
                 "true_poses[0] differs from initial_pose".into(),
             ));
         }
@@ -680,166 +689,139 @@ impl PyRunResult {
     }
 }
 
-/// The keyword options every estimator entry point takes, documented in `ramf.run`.
-#[allow(clippy::too_many_arguments)]
-fn options(
-    seed: u64,
-    particles: usize,
-    known_correspondences: bool,
-    gate_probability: f64,
-    new_landmark_probability: f64,
-    confirm_after: u32,
-    drop_after: u32,
-    resample_threshold: f64,
-    unscented: (f64, f64, f64),
-    bearing_quantization: bool,
-    name: &str,
-    ramf_options: Option<&Bound<'_, PyDict>>,
-) -> PyResult<EstimatorOptions> {
-    let options = EstimatorOptions {
-        seed,
-        particles,
-        association: AssociationOptions {
-            gate_probability,
-            new_landmark_probability,
-            known_correspondences,
-        },
-        tracks: TrackPolicy {
-            confirm_after,
-            drop_after,
-        },
-        resample_threshold,
-        unscented: UnscentedParameters {
-            alpha: unscented.0,
-            beta: unscented.1,
-            kappa: unscented.2,
-        },
-        bearing_quantization,
-        ramf: None,
-        ..EstimatorOptions::default()
-    };
-    options.validate().py()?;
-    if let Some(d) = ramf_options {
-        if !name.starts_with("ramf") {
-            return Err(input_error(format!(
-                "ramf_options: only for ramf and ramf-paper, not {name}"
-            )));
-        }
-        let base = if name == "ramf-paper" {
-            RamfOptions::paper(known_correspondences)
-        } else {
-            RamfOptions::repaired(known_correspondences)
-        };
-        let ramf = ramf_options_from(d, base)?;
-        ramf.validate().py()?;
-        return Ok(EstimatorOptions {
-            ramf: Some(ramf),
-            ..options
-        });
-    }
-    Ok(options)
+/// An option's value from Python: bool, int, float, str, None or a 3-sequence of numbers.
+fn value_of(key: &str, v: &Bound<'_, PyAny>) -> PyResult<Value> {
+    use pyo3::types::{PyBool, PyFloat, PyInt, PyString};
+    Ok(if v.is_none() {
+        Value::None
+    } else if v.is_instance_of::<PyBool>() {
+        Value::Bool(v.extract()?)
+    } else if v.is_instance_of::<PyInt>() {
+        Value::Int(v.extract().map_err(|_| {
+            to_py_err(Error::InvalidOption {
+                key: key.into(),
+                message: format!("integer {v} out of range"),
+            })
+        })?)
+    } else if v.is_instance_of::<PyFloat>() {
+        Value::Float(v.extract()?)
+    } else if v.is_instance_of::<PyString>() {
+        Value::Text(v.extract()?)
+    } else if let Ok(t) = v.extract::<(f64, f64, f64)>() {
+        Value::Triple([t.0, t.1, t.2])
+    } else {
+        return Err(to_py_err(Error::InvalidOption {
+            key: key.into(),
+            message: format!("unsupported value of type {}", v.get_type().name()?),
+        }));
+    })
 }
 
-/// RAMF's settings from a dict of overrides (strings for the named choices).
-fn ramf_options_from(d: &Bound<'_, PyDict>, mut o: RamfOptions) -> PyResult<RamfOptions> {
-    fn choice<T: Copy>(key: &str, v: &Bound<'_, PyAny>, names: &[(&str, T)]) -> PyResult<T> {
-        let s: String = v.extract()?;
-        names
-            .iter()
-            .find(|(n, _)| *n == s)
-            .map(|(_, t)| *t)
-            .ok_or_else(|| {
-                let known: Vec<&str> = names.iter().map(|(n, _)| *n).collect();
-                input_error(format!(
-                    "ramf_options: {key}: '{s}' is not one of {}",
-                    known.join(", ")
-                ))
+fn values_of(d: Option<&Bound<'_, PyDict>>) -> PyResult<Vec<(String, Value)>> {
+    d.map_or(Ok(Vec::new()), |d| {
+        d.iter()
+            .map(|(k, v)| {
+                let key: String = k.extract()?;
+                let value = value_of(&key, &v)?;
+                Ok((key, value))
             })
+            .collect()
+    })
+}
+
+fn py_value(py: Python<'_>, v: &Value) -> PyResult<Py<PyAny>> {
+    Ok(match v {
+        Value::Bool(b) => b.into_pyobject(py)?.to_owned().into_any().unbind(),
+        Value::Int(i) => i.into_pyobject(py)?.into_any().unbind(),
+        Value::Float(x) => x.into_pyobject(py)?.into_any().unbind(),
+        Value::Text(s) => s.into_pyobject(py)?.into_any().unbind(),
+        Value::Triple(t) => (t[0], t[1], t[2]).into_pyobject(py)?.into_any().unbind(),
+        Value::None => py.None(),
+    })
+}
+
+fn dict_of<'py>(py: Python<'py>, values: &[(&str, Value)]) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    for (k, v) in values {
+        d.set_item(*k, py_value(py, v)?)?;
     }
-    let ut = |v: &Bound<'_, PyAny>| -> PyResult<UnscentedParameters> {
-        let (alpha, beta, kappa): (f64, f64, f64) = v.extract()?;
-        Ok(UnscentedParameters { alpha, beta, kappa })
-    };
-    for (k, v) in d.iter() {
-        let key: String = k.extract()?;
-        match key.as_str() {
-            "prediction" => o.prediction = choice(&key, &v, &[("retained", Prediction::Retained), ("redraw", Prediction::Redraw)])?,
-            "redraw_below" => o.redraw_below = v.extract()?,
-            "covariance_floor" => o.covariance_floor = v.extract()?,
-            "unscented" => o.unscented = ut(&v)?,
-            "map_update" => o.map_update = choice(&key, &v, &[("independent", MapUpdate::Independent), ("floor", MapUpdate::Floor)])?,
-            "pose_floor" => o.pose_floor = v.extract()?,
-            "scan_split" => o.scan_split = choice(&key, &v, &[("shared", ScanSplit::Shared), ("alternate", ScanSplit::Alternate)])?,
-            "fusion" => {
-                o.fusion = choice(
-                    &key,
-                    &v,
-                    &[
-                        ("loop", FusionSchedule::Loop),
-                        ("periodic", FusionSchedule::Periodic),
-                        ("end", FusionSchedule::End),
-                        ("never", FusionSchedule::Never),
-                    ],
-                )?
-            }
-            "fusion_model" => o.fusion_model = choice(&key, &v, &[("distances", FusionModel::Distances), ("scans", FusionModel::Scans)])?,
-            "scans_per_landmark" => o.scans_per_landmark = v.extract()?,
-            "fusion_every" => o.fusion_every = v.extract()?,
-            "loop_gap" => o.loop_gap = v.extract()?,
-            "feedback" => o.feedback = choice(&key, &v, &[("retain", Feedback::Retain), ("replace", Feedback::Replace)])?,
-            "fusion_unscented" => o.fusion_unscented = ut(&v)?,
-            "fusion_gate_sigmas" => o.fusion_gate_sigmas = v.extract()?,
-            _ => {
-                return Err(input_error(format!(
-                    "ramf_options: unknown key '{key}' (known: prediction, redraw_below, covariance_floor, unscented, map_update, pose_floor, scan_split, fusion, fusion_model, scans_per_landmark, fusion_every, loop_gap, feedback, fusion_unscented, fusion_gate_sigmas)"
-                )))
-            }
-        }
+    Ok(d)
+}
+
+/// The options of estimator `name` from the keyword arguments (the core checks them).
+fn options(
+    name: &str,
+    options: Option<&Bound<'_, PyDict>>,
+    ramf_options: Option<&Bound<'_, PyDict>>,
+) -> PyResult<EstimatorOptions> {
+    let ramf = ramf_options.map(|d| values_of(Some(d))).transpose()?;
+    ramf_core::options::estimator_options(name, &values_of(options)?, ramf.as_deref()).py()
+}
+
+/// Every estimator option's default value, by key (`ramf.run`'s keyword arguments).
+#[pyfunction]
+fn option_defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
+    let values = ramf_core::options::values(&EstimatorOptions::default(), ESTIMATOR_FIELDS);
+    dict_of(py, &values)
+}
+
+/// The default RAMF settings of profile `name` (`ramf` or `ramf-paper`), by key.
+#[pyfunction]
+#[pyo3(signature = (name, known_correspondences=false))]
+fn ramf_defaults<'py>(
+    py: Python<'py>,
+    name: &str,
+    known_correspondences: bool,
+) -> PyResult<Bound<'py, PyDict>> {
+    let profile = filters::ramf_profile(name, known_correspondences).ok_or_else(|| {
+        to_py_err(Error::InvalidArgument(format!(
+            "{name}: not a RAMF profile (ramf, ramf-paper)"
+        )))
+    })?;
+    dict_of(py, &ramf_core::options::values(&profile, RAMF_FIELDS))
+}
+
+/// The documentation of every option: {"estimator": {key: text}, "ramf": {key: text}}.
+#[pyfunction]
+fn option_docs(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
+    let d = PyDict::new(py);
+    let estimator = PyDict::new(py);
+    for f in ESTIMATOR_FIELDS {
+        estimator.set_item(f.key, f.doc)?;
     }
-    Ok(o)
+    let ramf = PyDict::new(py);
+    for f in RAMF_FIELDS {
+        ramf.set_item(f.key, f.doc)?;
+    }
+    d.set_item("estimator", estimator)?;
+    d.set_item("ramf", ramf)?;
+    Ok(d)
+}
+
+/// Runs `f`, turning a panic into `ramf.errors.InternalError`: a panic is a bug, and it
+/// must reach Python as an ordinary exception, never abort the interpreter.
+fn guarded<T>(f: impl FnOnce() -> PyResult<T>) -> PyResult<T> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(f))
+        .unwrap_or_else(|p| Err(internal_error(p)))
 }
 
 /// Runs the estimator `name` over the whole scenario (the loop runs in Rust, GIL released).
 /// `progress(k)` is called after every `PROGRESS_EVERY`-th step and the last.
 #[pyfunction]
-#[pyo3(signature = (scenario, name, *, seed=0, particles=200, known_correspondences=false, gate_probability=0.99, new_landmark_probability=0.9999, confirm_after=2, drop_after=3, resample_threshold=0.5, unscented=(1.0, 2.0, 0.0), bearing_quantization=true, ramf_options=None, progress=None))]
-#[allow(clippy::too_many_arguments)]
+#[pyo3(signature = (scenario, name, *, ramf_options=None, progress=None, **options))]
 fn run(
     py: Python<'_>,
     scenario: &PyScenario,
     name: &str,
-    seed: u64,
-    particles: usize,
-    known_correspondences: bool,
-    gate_probability: f64,
-    new_landmark_probability: f64,
-    confirm_after: u32,
-    drop_after: u32,
-    resample_threshold: f64,
-    unscented: (f64, f64, f64),
-    bearing_quantization: bool,
     ramf_options: Option<&Bound<'_, PyDict>>,
     progress: Option<Py<PyAny>>,
+    options: Option<&Bound<'_, PyDict>>,
 ) -> PyResult<PyRunResult> {
-    let options = options(
-        seed,
-        particles,
-        known_correspondences,
-        gate_probability,
-        new_landmark_probability,
-        confirm_after,
-        drop_after,
-        resample_threshold,
-        unscented,
-        bearing_quantization,
-        name,
-        ramf_options,
-    )?;
+    let options = guarded(|| self::options(name, options, ramf_options))?;
     let scenario = Arc::clone(&scenario.0);
     let result = py.detach(|| {
-        // A panic is a bug; it must reach Python as an exception, not abort the process.
-        std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            let mut estimator = filters::build(name, &Setup::of(&scenario), &options)?;
+        guarded(|| {
+            let mut estimator = filters::build(name, &Setup::of(&scenario), &options).py()?;
             let steps = scenario.steps();
             let mut report = |k: usize| {
                 if let Some(callback) = &progress {
@@ -849,13 +831,10 @@ fn run(
                     }
                 }
             };
-            filters::run_observed(estimator.as_mut(), &scenario, &mut report)
-        }))
+            filters::run_observed(estimator.as_mut(), &scenario, &mut report).py()
+        })
     });
-    match result {
-        Ok(r) => Ok(PyRunResult(r.py()?)),
-        Err(panic) => Err(internal_error(panic)),
-    }
+    Ok(PyRunResult(result?))
 }
 
 /// Steps between two progress reports of `run`.
@@ -867,6 +846,9 @@ fn estimators() -> Vec<&'static str> {
     filters::ESTIMATORS.to_vec()
 }
 
+/// A pose belief as numpy arrays: mean (3,) and covariance (3, 3).
+type MeanAndCovariance<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray2<f64>>);
+
 /// One estimator driven step by step: `predict(control)`, `update(observations)`, `estimate()`.
 #[pyclass(name = "Filter", module = "ramf._core")]
 struct PyFilter(Box<dyn Estimator>);
@@ -874,45 +856,24 @@ struct PyFilter(Box<dyn Estimator>);
 #[pymethods]
 impl PyFilter {
     #[new]
-    #[pyo3(signature = (name, motion, sensor, initial_pose, *, seed=0, particles=200, known_correspondences=false, gate_probability=0.99, new_landmark_probability=0.9999, confirm_after=2, drop_after=3, resample_threshold=0.5, unscented=(1.0, 2.0, 0.0), bearing_quantization=true, ramf_options=None))]
-    #[allow(clippy::too_many_arguments)]
+    #[pyo3(signature = (name, motion, sensor, initial_pose, *, ramf_options=None, **options))]
     fn new(
         name: &str,
         motion: &PyMotionModel,
         sensor: &PySensor,
         initial_pose: [f64; 3],
-        seed: u64,
-        particles: usize,
-        known_correspondences: bool,
-        gate_probability: f64,
-        new_landmark_probability: f64,
-        confirm_after: u32,
-        drop_after: u32,
-        resample_threshold: f64,
-        unscented: (f64, f64, f64),
-        bearing_quantization: bool,
         ramf_options: Option<&Bound<'_, PyDict>>,
+        options: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
         let setup = Setup {
             motion: motion.0,
             sensor: sensor.0,
             initial_pose: pose_of(initial_pose),
         };
-        let options = options(
-            seed,
-            particles,
-            known_correspondences,
-            gate_probability,
-            new_landmark_probability,
-            confirm_after,
-            drop_after,
-            resample_threshold,
-            unscented,
-            bearing_quantization,
-            name,
-            ramf_options,
-        )?;
-        Ok(Self(filters::build(name, &setup, &options).py()?))
+        guarded(|| {
+            let options = self::options(name, options, ramf_options)?;
+            Ok(Self(filters::build(name, &setup, &options).py()?))
+        })
     }
 
     #[getter]
@@ -926,7 +887,7 @@ impl PyFilter {
         if u.iter().any(|v| !v.is_finite()) {
             return Err(to_py_err(Error::NonFinite { what: "control" }));
         }
-        self.0.predict(&u).py()
+        guarded(|| self.0.predict(&u).py())
     }
 
     /// Measurement update with one scan: an (m, 2) array of (range, bearing) or (m, 3) with
@@ -938,7 +899,8 @@ impl PyFilter {
     ) -> PyResult<Bound<'py, PyArray1<i64>>> {
         let a = observations.as_array();
         let scan: Vec<Observation> = match a.ncols() {
-            2 => rows::<2>("observations", &observations)?
+            2 => rows::<2>("observations", &observations)
+                .map_err(argument_error)?
                 .into_iter()
                 .map(|[range, bearing]| Observation {
                     range,
@@ -946,7 +908,8 @@ impl PyFilter {
                     landmark: None,
                 })
                 .collect(),
-            3 => rows::<3>("observations", &observations)?
+            3 => rows::<3>("observations", &observations)
+                .map_err(argument_error)?
                 .into_iter()
                 .map(|[range, bearing, id]| Observation {
                     range,
@@ -955,14 +918,19 @@ impl PyFilter {
                 })
                 .collect(),
             _ => {
-                return Err(input_error(format!(
+                return Err(argument_error(format!(
                     "observations: expected an (m, 2) or (m, 3) array, got shape {:?}",
                     a.shape()
                 )))
             }
         };
-        sim::validate_scan(&scan).py()?;
-        let report = self.0.update(&scan).py()?;
+        sim::validate_scan(&scan)
+            .map_err(|e| match e {
+                Error::InvalidScenario(m) => Error::InvalidArgument(format!("observations: {m}")),
+                e => e,
+            })
+            .py()?;
+        let report = guarded(|| self.0.update(&scan).py())?;
         Ok(Array1::from_iter(
             report
                 .associations
@@ -973,15 +941,18 @@ impl PyFilter {
     }
 
     /// The pose belief: (mean (3,), covariance (3, 3)).
-    fn pose<'py>(&self, py: Python<'py>) -> ([f64; 3], Bound<'py, PyArray2<f64>>) {
-        let (x, p) = self.0.pose();
-        (array_of_pose(&x), matrix3(py, &p))
+    fn pose<'py>(&self, py: Python<'py>) -> PyResult<MeanAndCovariance<'py>> {
+        let (x, p) = guarded(|| Ok(self.0.pose()))?;
+        Ok((
+            Array1::from_vec(array_of_pose(&x).to_vec()).into_pyarray(py),
+            matrix3(py, &p),
+        ))
     }
 
     /// The belief with its map: a dict of numpy arrays (pose, pose_cov, landmark_ids,
     /// landmark_means, landmark_covs).
     fn estimate<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let e = self.0.estimate();
+        let e = guarded(|| Ok(self.0.estimate()))?;
         let d = PyDict::new(py);
         d.set_item(
             "pose",
@@ -1018,5 +989,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(paper_world, m)?)?;
     m.add_function(wrap_pyfunction!(run, m)?)?;
     m.add_function(wrap_pyfunction!(estimators, m)?)?;
+    m.add_function(wrap_pyfunction!(option_defaults, m)?)?;
+    m.add_function(wrap_pyfunction!(ramf_defaults, m)?)?;
+    m.add_function(wrap_pyfunction!(option_docs, m)?)?;
     Ok(())
 }

@@ -147,7 +147,7 @@ impl AbsoluteMap {
         let sigma = SigmaPoints::new_semidefinite(params, &a, &p_a)?;
         self.covariance_repairs += sigma.repaired as usize;
         let h = |a: &Vector5<f64>| {
-            sensor.predict(&Pose2::new(a[2], a[3], a[4]), &Vector2::new(a[0], a[1]))
+            sensor.expected(&Pose2::new(a[2], a[3], a[4]), &Vector2::new(a[0], a[1]))
         };
         let t = unscented_transform(&sigma, h, &Angles(&[4]), &Angles(&[1]));
         let s = t.cov + r;

@@ -31,7 +31,7 @@ fn jacobian_block(state: &JointState, setup: &Setup, slot: usize) -> (Vector2<f6
     let mut h = DMatrix::zeros(2, 5);
     h.view_mut((0, 0), (2, 3)).copy_from(&h_x);
     h.view_mut((0, 3), (2, 2)).copy_from(&h_f);
-    (setup.sensor.predict(&x, &f), h)
+    (setup.sensor.expected(&x, &f), h)
 }
 
 impl Linearization for Extended {

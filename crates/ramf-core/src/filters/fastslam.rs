@@ -16,7 +16,7 @@
 //! landmark update copies O(log K) nodes, yet no two particles share a mutable landmark.
 
 use super::{Estimate, Estimator, EstimatorOptions, LandmarkEstimate, Setup, UpdateReport};
-use crate::association::{self, Candidate, Decision};
+use crate::association::{Candidate, Decision, Frontend};
 use crate::error::{Error, Result};
 use crate::geometry::{wrap_angle, Pose2};
 use crate::map::Track;
@@ -71,6 +71,7 @@ pub struct FastSlam {
     setup: Setup,
     options: EstimatorOptions,
     noise: Matrix2<f64>,
+    frontend: Frontend,
     particles: Vec<Particle>,
     resampling: ChaCha8Rng,
     step: u64,
@@ -129,6 +130,11 @@ impl FastSlam {
         let gate = options.association.new_landmark_gate();
         let det_2r = (2.0 * noise).determinant();
         Ok(Self {
+            frontend: Frontend {
+                options: options.association,
+                sensor: setup.sensor,
+                noise,
+            },
             proposal,
             log_new_landmark: -0.5 * gate - TAU.ln() - 0.5 * det_2r.ln(),
             max_landmark_trace: noise[(0, 0)] + setup.sensor.max_range.powi(2) * noise[(1, 1)],
@@ -223,42 +229,23 @@ impl FastSlam {
         let known = self.options.association.known_correspondences;
         let prior = p.prior.take().unwrap_or_else(Matrix3::zeros);
         let predicted = p.pose;
-        let decisions = if known {
-            let ids: Vec<Option<usize>> = scan.iter().map(|z| z.landmark).collect();
-            association::known(&ids, |t| p.truth.get(&t).copied())
-        } else {
-            let gate = self.options.association.new_landmark_gate();
-            let candidates: Vec<Vec<Candidate>> = scan
-                .iter()
-                .map(|obs| {
-                    let z = obs.z();
-                    let (centre, radius) = association::search_disc(
-                        sensor,
-                        &predicted,
-                        &prior,
-                        &z,
-                        &self.noise,
-                        gate,
-                        self.max_landmark_trace,
-                    );
-                    p.grid
-                        .near(&centre, radius)
-                        .into_iter()
-                        .filter_map(|id| {
-                            let lm = &p.landmarks[&id];
-                            let (h_x, h_f) = sensor.jacobians(&predicted, &lm.mean);
-                            let s = h_x * prior * h_x.transpose()
-                                + h_f * lm.cov * h_f.transpose()
-                                + self.noise;
-                            let nu =
-                                RangeBearing::residual(&z, &sensor.predict(&predicted, &lm.mean));
-                            Candidate::new(id, &nu, &s)
-                        })
-                        .collect()
-                })
-                .collect();
-            association::maximum_likelihood(&self.options.association, &candidates)
-        };
+        let decisions = self.frontend.associate(
+            scan,
+            &p.truth,
+            &predicted,
+            &prior,
+            self.max_landmark_trace,
+            |centre, radius| p.grid.near(centre, radius),
+            |id, z| {
+                let lm = &p.landmarks[&id];
+                let (h_x, h_f) = sensor.jacobians(&predicted, &lm.mean);
+                let s = h_x * prior * h_x.transpose() + h_f * lm.cov * h_f.transpose() + self.noise;
+                Ok((
+                    RangeBearing::residual(z, &sensor.expected(&predicted, &lm.mean)),
+                    s,
+                ))
+            },
+        )?;
 
         if self.proposal == Proposal::Measurement {
             let (mut mu, mut sigma) = (predicted, prior);
@@ -268,7 +255,7 @@ impl FastSlam {
                     let (h_x, h_f) = sensor.jacobians(&mu, &lm.mean);
                     let l =
                         h_x * sigma * h_x.transpose() + h_f * lm.cov * h_f.transpose() + self.noise;
-                    let nu = RangeBearing::residual(&obs.z(), &sensor.predict(&mu, &lm.mean));
+                    let nu = RangeBearing::residual(&obs.z(), &sensor.expected(&mu, &lm.mean));
                     let l_inv = l.try_inverse().ok_or(Error::NotPositiveDefinite {
                         what: "FastSLAM 2.0 L",
                     })?;
@@ -299,7 +286,7 @@ impl FastSlam {
                     let lm = p.landmarks.get_mut(id).expect("associated landmark exists");
                     let (_, h_f) = sensor.jacobians(&x, &lm.mean);
                     let s = h_f * lm.cov * h_f.transpose() + self.noise;
-                    let nu = RangeBearing::residual(&z, &sensor.predict(&x, &lm.mean));
+                    let nu = RangeBearing::residual(&z, &sensor.expected(&x, &lm.mean));
                     if self.proposal == Proposal::Motion {
                         p.log_weight += log_gaussian(&nu, &s).unwrap_or(f64::NEG_INFINITY);
                     }
@@ -330,12 +317,9 @@ impl FastSlam {
                             track: Track::first_sighting(),
                         },
                     );
+                    self.frontend.started(&mut p.truth, obs, id);
                     // Known ids need no candidate search, so no index.
-                    if known {
-                        if let Some(t) = obs.landmark {
-                            p.truth.insert(t, id);
-                        }
-                    } else {
+                    if !known {
                         p.grid.insert(id, &f);
                         p.log_weight += self.log_new_landmark;
                     }
@@ -347,23 +331,23 @@ impl FastSlam {
             p.history.push_back(assigned);
         }
         // Tentative landmarks in view that were not seen.
-        if !known {
-            let near = p.grid.near(&x.position(), sensor.max_range);
-            for id in near {
-                if seen.contains(&id) {
-                    continue;
-                }
-                let lm = p.landmarks.get(&id).expect("indexed landmark exists");
-                if lm.track.confirmed(&self.options.tracks, false)
-                    || !sensor.in_view(&sensor.predict(&x, &lm.mean))
-                {
-                    continue;
-                }
-                let lm = p.landmarks.get_mut(&id).expect("indexed landmark exists");
-                if lm.track.missed(&self.options.tracks, false) {
-                    p.landmarks.remove(&id);
-                    p.grid.remove(id);
-                }
+        let policy = self.options.tracks;
+        let near = match known {
+            true => Vec::new(),
+            false => p.grid.near(&x.position(), sensor.max_range),
+        };
+        let in_view = near.into_iter().filter_map(|id| {
+            let lm = p.landmarks.get(&id)?;
+            Some((id, lm.mean, lm.track))
+        });
+        for id in self
+            .frontend
+            .unseen_in_view(&policy, &x, in_view, |id| seen.contains(&id))
+        {
+            let lm = p.landmarks.get_mut(&id).expect("indexed landmark exists");
+            if lm.track.missed(&policy, false) {
+                p.landmarks.remove(&id);
+                p.grid.remove(id);
             }
         }
         Ok(())

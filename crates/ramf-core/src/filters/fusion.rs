@@ -56,8 +56,10 @@ impl Rigidity {
 pub struct Fused {
     pub means: Vec<Vector2<f64>>,
     pub covs: Vec<Matrix2<f64>>,
-    pub pairs_used: usize,
-    pub pairs_gated: usize,
+    /// Measurements fused: pairs (distance fusion) or scan readings (scan fusion).
+    pub used: usize,
+    /// Measurements the gate left out, counted the same way.
+    pub gated: usize,
 }
 
 fn check(means: &[Vector2<f64>], covs: &[Matrix2<f64>], pairs: &[PairMeasurement]) -> Result<()> {
@@ -297,8 +299,8 @@ pub fn fuse_dense(
         covs: (0..k)
             .map(|l| pa_new.fixed_view::<2, 2>(2 * l, 2 * l).into_owned())
             .collect(),
-        pairs_used: rows.len(),
-        pairs_gated: pairs.len() - rows.len(),
+        used: rows.len(),
+        gated: pairs.len() - rows.len(),
     };
     Ok((fused, pa_new))
 }
@@ -400,8 +402,8 @@ pub fn fuse(
     Ok(Fused {
         means,
         covs,
-        pairs_used: used,
-        pairs_gated: pairs.len() - used,
+        used,
+        gated: pairs.len() - used,
     })
 }
 

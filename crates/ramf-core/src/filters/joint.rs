@@ -6,7 +6,7 @@
 //! only in how they linearize, which a [`Linearization`] supplies.
 
 use super::{Estimate, Estimator, EstimatorOptions, LandmarkEstimate, Setup, UpdateReport};
-use crate::association::{self, Candidate, Decision};
+use crate::association::{Decision, Frontend};
 use crate::error::{Error, Result};
 use crate::geometry::Pose2;
 use crate::map::Track;
@@ -174,6 +174,7 @@ pub struct JointSlam<L: Linearization> {
     options: EstimatorOptions,
     /// R as the estimator assumes it (σ_b² + res²/12 with beams, by default).
     noise: Matrix2<f64>,
+    frontend: Frontend,
     state: JointState,
     grid: Grid,
     slot_of: HashMap<usize, usize>,
@@ -189,6 +190,11 @@ impl<L: Linearization> JointSlam<L> {
         options.validate()?;
         let noise = setup.sensor.noise_covariance(options.bearing_quantization);
         Ok(Self {
+            frontend: Frontend {
+                options: options.association,
+                sensor: setup.sensor,
+                noise,
+            },
             linearization,
             grid: Grid::new(setup.sensor.max_range.max(1.0)),
             state: JointState::new(&setup.initial_pose),
@@ -208,45 +214,19 @@ impl<L: Linearization> JointSlam<L> {
     }
 
     fn decide(&self, scan: &[Observation]) -> Result<Vec<Decision>> {
-        if self.options.association.known_correspondences {
-            let ids: Vec<Option<usize>> = scan.iter().map(|z| z.landmark).collect();
-            return Ok(association::known(&ids, |t| {
-                self.landmark_of_truth.get(&t).copied()
-            }));
-        }
-        let gate = self.options.association.new_landmark_gate();
-        let x = self.state.pose();
-        let p_xx = self.state.pose_cov();
-        let mut candidates = Vec::with_capacity(scan.len());
-        for obs in scan {
-            let z = obs.z();
-            let (p, radius) = association::search_disc(
-                &self.setup.sensor,
-                &x,
-                &p_xx,
-                &z,
-                &self.noise,
-                gate,
-                self.max_landmark_trace,
-            );
-            let mut cs = Vec::new();
-            for id in self.grid.near(&p, radius) {
+        self.frontend.associate(
+            scan,
+            &self.landmark_of_truth,
+            &self.state.pose(),
+            &self.state.pose_cov(),
+            self.max_landmark_trace,
+            |p, radius| self.grid.near(p, radius),
+            |id, z| {
                 let slot = self.slot_of[&id];
-                let (nu, s) = self.linearization.innovation(
-                    &self.state,
-                    &self.setup,
-                    slot,
-                    &z,
-                    &self.noise,
-                )?;
-                cs.extend(Candidate::new(id, &nu, &s));
-            }
-            candidates.push(cs);
-        }
-        Ok(association::maximum_likelihood(
-            &self.options.association,
-            &candidates,
-        ))
+                self.linearization
+                    .innovation(&self.state, &self.setup, slot, z, &self.noise)
+            },
+        )
     }
 
     fn reindex(&mut self) {
@@ -292,20 +272,18 @@ impl<L: Linearization> Estimator for JointSlam<L> {
                 associations[m] = Some(*id);
             }
         }
-        // Tentative landmarks that should have been seen and were not.
-        let known = self.options.association.known_correspondences;
-        let x = self.state.pose();
-        let drop: Vec<usize> = (0..self.state.slots.len())
-            .filter(|&k| {
-                !seen[k]
-                    && self
-                        .setup
-                        .sensor
-                        .in_view(&self.setup.sensor.predict(&x, &self.state.landmark_mean(k)))
-                    && self.state.slots[k]
-                        .track
-                        .missed(&self.options.tracks, known)
-            })
+        // Tentative landmarks that should have been seen and were not (by slot).
+        let policy = self.options.tracks;
+        let slots = self.state.slots.iter().enumerate();
+        let unseen = self.frontend.unseen_in_view(
+            &policy,
+            &self.state.pose(),
+            slots.map(|(k, s)| (k, self.state.landmark_mean(k), s.track)),
+            |k| seen[k],
+        );
+        let drop: Vec<usize> = unseen
+            .into_iter()
+            .filter(|&k| self.state.slots[k].track.missed(&policy, false))
             .collect();
         for &k in &drop {
             self.grid.remove(self.state.slots[k].id);
@@ -329,9 +307,8 @@ impl<L: Linearization> Estimator for JointSlam<L> {
                 self.next_id += 1;
                 self.state.augment(id, &f, &p_ff, &p_fx);
                 self.max_landmark_trace = self.max_landmark_trace.max(p_ff.trace());
-                if let Some(t) = scan[m].landmark.filter(|_| known) {
-                    self.landmark_of_truth.insert(t, id);
-                }
+                self.frontend
+                    .started(&mut self.landmark_of_truth, &scan[m], id);
                 associations[m] = Some(id);
             }
         }

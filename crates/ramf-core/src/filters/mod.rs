@@ -82,6 +82,7 @@ pub trait Estimator: Send + Sync {
 
 /// Options shared by every estimator, with the defaults of RAMF.md. An estimator ignores
 /// the options it has no use for (dead reckoning ignores all but none matter to it).
+/// Their keys and user-facing documentation: [`crate::options::ESTIMATOR_FIELDS`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct EstimatorOptions {
     /// Seeds the estimator's own random generator (particle filters), on
@@ -154,7 +155,18 @@ impl EstimatorOptions {
             self.unscented.kappa,
         )?;
         self.association.validate()?;
-        self.tracks.validate()
+        self.tracks.validate()?;
+        self.ramf.as_ref().map_or(Ok(()), RamfOptions::validate)
+    }
+}
+
+/// The RAMF profile an estimator name stands for: [`RamfOptions::repaired`] for `ramf`,
+/// [`RamfOptions::paper`] for `ramf-paper`, None for the other estimators.
+pub fn ramf_profile(name: &str, known_correspondences: bool) -> Option<RamfOptions> {
+    match name {
+        "ramf" => Some(RamfOptions::repaired(known_correspondences)),
+        "ramf-paper" => Some(RamfOptions::paper(known_correspondences)),
+        _ => None,
     }
 }
 
@@ -199,13 +211,10 @@ pub fn build(name: &str, setup: &Setup, options: &EstimatorOptions) -> Result<Bo
         "fastslam1" => Box::new(FastSlam::new(Proposal::Motion, setup, options)?),
         "fastslam2" => Box::new(FastSlam::new(Proposal::Measurement, setup, options)?),
         "ramf" | "ramf-paper" => {
+            let name = if name == "ramf" { "ramf" } else { "ramf-paper" };
             let known = options.association.known_correspondences;
-            let (name, profile) = if name == "ramf" {
-                ("ramf", RamfOptions::repaired(known))
-            } else {
-                ("ramf-paper", RamfOptions::paper(known))
-            };
-            let profile = options.ramf.unwrap_or(profile);
+            let profile = options.ramf.or_else(|| ramf_profile(name, known));
+            let profile = profile.ok_or_else(|| Error::Internal(format!("{name}: no profile")))?;
             Box::new(Ramf::new(name, setup, options, profile)?)
         }
         _ => return Err(Error::UnknownEstimator(name.into(), ESTIMATORS.join(", "))),

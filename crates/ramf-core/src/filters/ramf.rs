@@ -18,7 +18,7 @@ use super::rmf::RelativeMap;
 use super::scan_fusion::{self, ScanPoint};
 use super::ugpf::{Prediction, Sighting, Ugpf, UgpfOptions};
 use super::{Estimate, Estimator, EstimatorOptions, LandmarkEstimate, Setup, UpdateReport};
-use crate::association::{self, Candidate, Decision};
+use crate::association::{Decision, Frontend};
 use crate::error::{Error, Result};
 use crate::gaussian::raise_to;
 use crate::geometry::Pose2;
@@ -74,7 +74,8 @@ pub enum FusionModel {
     Scans,
 }
 
-/// RAMF's settings beyond [`EstimatorOptions`].
+/// RAMF's settings beyond [`EstimatorOptions`]; their keys and user-facing documentation:
+/// [`crate::options::RAMF_FIELDS`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RamfOptions {
     pub prediction: Prediction,
@@ -209,6 +210,17 @@ impl RamfOptions {
 /// Landmark estimates (mean, covariance) by id.
 type LandmarkMap = BTreeMap<usize, (Vector2<f64>, Matrix2<f64>)>;
 
+/// What a fusion of some landmarks gave.
+struct Fusion {
+    /// The fused estimates of those landmarks.
+    map: LandmarkMap,
+    /// Pairs (distance model) or scan readings (scan model) its gate left out.
+    gated: usize,
+    /// Under `Feedback::Replace`, whether the pair graph was rigid (only then do the
+    /// distances fix the shape); false otherwise.
+    rigid: bool,
+}
+
 /// RAMF: UGPF + absolute map + relative map + fusion.
 pub struct Ramf {
     name: &'static str,
@@ -216,6 +228,7 @@ pub struct Ramf {
     options: EstimatorOptions,
     ramf: RamfOptions,
     noise: Matrix2<f64>,
+    frontend: Frontend,
     ugpf: Ugpf,
     amf: AbsoluteMap,
     rmf: RelativeMap,
@@ -223,8 +236,8 @@ pub struct Ramf {
     step: u64,
     /// Fusions run (partial and whole).
     pub fusions: usize,
-    /// Pairs left out by the fusion gate, over all fusions.
-    pub pairs_gated: usize,
+    /// Pairs (or scan readings) left out by the fusion gate, over all fusions.
+    pub gated: usize,
     /// The last scan saw again a landmark unseen for `loop_gap` steps.
     loop_closed: bool,
     /// Loop closures detected.
@@ -246,6 +259,7 @@ impl Ramf {
         ramf: RamfOptions,
     ) -> Result<Self> {
         options.validate()?;
+        ramf.validate()?;
         let ugpf = Ugpf::new(
             UgpfOptions {
                 particles: options.particles,
@@ -257,9 +271,15 @@ impl Ramf {
             options.seed,
             setup.initial_pose,
         );
+        let noise = setup.sensor.noise_covariance(options.bearing_quantization);
         Ok(Self {
             name,
-            noise: setup.sensor.noise_covariance(options.bearing_quantization),
+            noise,
+            frontend: Frontend {
+                options: options.association,
+                sensor: setup.sensor,
+                noise,
+            },
             amf: AbsoluteMap::new(setup.sensor.max_range.max(1.0)),
             rmf: RelativeMap::new(if ramf.fusion_model == FusionModel::Scans {
                 ramf.scans_per_landmark
@@ -273,7 +293,7 @@ impl Ramf {
             ramf,
             step: 0,
             fusions: 0,
-            pairs_gated: 0,
+            gated: 0,
             loop_closed: false,
             loop_closures: 0,
             last_loop_closure: None,
@@ -325,12 +345,10 @@ impl Ramf {
         (means, covs, pairs)
     }
 
-    /// Fuses the landmarks `ids` (sorted; `whole`: the whole map): the fused map, the
-    /// pairs (or scan readings) gated out, and — under `Feedback::Replace` — whether the
-    /// pair graph was rigid (only then do distances fix the shape; false otherwise).
+    /// Fuses the landmarks `ids` (sorted; `whole`: the whole map), None without pairs.
     /// The scan model needs the rigidity too (the scans are the pair graph's cliques): a
     /// flexible graph leaves shape the scans do not fix, and the distances fuse it then.
-    fn fuse(&self, ids: &[usize], whole: bool) -> Result<Option<(LandmarkMap, usize, bool)>> {
+    fn fuse(&self, ids: &[usize], whole: bool) -> Result<Option<Fusion>> {
         let (means, covs, pairs) = self.problem(ids);
         if pairs.is_empty() {
             return Ok(None);
@@ -389,7 +407,11 @@ impl Ramf {
             .zip(fused.means.into_iter().zip(fused.covs))
             .map(|(id, mc)| (*id, mc))
             .collect();
-        Ok(Some((map, fused.pairs_gated, rigid)))
+        Ok(Some(Fusion {
+            map,
+            gated: fused.gated,
+            rigid,
+        }))
     }
 
     /// The rigidity of the whole confirmed map's pair graph.
@@ -398,27 +420,6 @@ impl Ramf {
         fusion::rigidity(means.len(), &pairs)
     }
 
-    /// Candidate landmarks for each observation, by the search radius of RAMF.md §5.
-    fn candidates(&self, scan: &[Observation], x: &Pose2, p_x: &Matrix3<f64>) -> Vec<Vec<usize>> {
-        let gate = self.options.association.new_landmark_gate();
-        scan.iter()
-            .map(|obs| {
-                let (centre, radius) = association::search_disc(
-                    &self.setup.sensor,
-                    x,
-                    p_x,
-                    &obs.z(),
-                    &self.noise,
-                    gate,
-                    self.amf.max_trace,
-                );
-                self.amf.near(&centre, radius)
-            })
-            .collect()
-    }
-
-    /// The association map for this step: the absolute map, overlaid with a fusion when
-    /// the schedule asks for one (written back under `Feedback::Replace`).
     /// The confirmed landmarks predicted in view from the current pose mean, sorted.
     fn in_view(&self) -> Vec<usize> {
         let (x, _) = self.ugpf.belief();
@@ -431,14 +432,18 @@ impl Ramf {
             .filter(|id| {
                 let l = &self.amf.landmarks[id];
                 l.track.confirmed(&self.options.tracks, known)
-                    && sensor.in_view(&sensor.predict(&x, &l.mean))
+                    && sensor.in_view(&sensor.expected(&x, &l.mean))
             })
             .collect();
         ids.sort_unstable();
         ids
     }
 
-    fn association_map(&mut self) -> Result<LandmarkMap> {
+    /// Runs the fusion the schedule asks for at this step, if any, and writes it back into
+    /// the absolute map under `Feedback::Replace` where the pair graph is rigid. Returns
+    /// the fused estimates (empty without a fusion): this step's association map is the
+    /// absolute map overlaid with them.
+    fn run_scheduled_fusion(&mut self) -> Result<LandmarkMap> {
         let due = self.step % self.ramf.fusion_every == 0;
         let ids: Option<(Vec<usize>, bool)> = match self.ramf.fusion {
             FusionSchedule::Loop if self.loop_closed => Some((self.confirmed(), true)),
@@ -449,16 +454,16 @@ impl Ramf {
         self.loop_closed = false;
         let mut overlay = BTreeMap::new();
         if let Some((ids, whole)) = ids.filter(|(ids, _)| ids.len() >= 2) {
-            if let Some((fused, gated, rigid)) = self.fuse(&ids, whole)? {
+            if let Some(fusion) = self.fuse(&ids, whole)? {
                 self.fusions += 1;
-                self.pairs_gated += gated;
+                self.gated += fusion.gated;
                 // A flexible pair graph leaves some shape unconstrained: keep the map then.
-                if self.ramf.feedback == Feedback::Replace && rigid {
-                    for (id, (m, c)) in &fused {
+                if self.ramf.feedback == Feedback::Replace && fusion.rigid {
+                    for (id, (m, c)) in &fusion.map {
                         self.amf.set(*id, *m, *c);
                     }
                 }
-                overlay = fused;
+                overlay = fusion.map;
             }
         }
         Ok(overlay)
@@ -469,6 +474,157 @@ impl Ramf {
             let l = &self.amf.landmarks[&id];
             (l.mean, l.cov)
         })
+    }
+
+    /// Step 1: the scan's decisions against the map of this step. The search runs on the
+    /// absolute map before the scheduled fusion (which may move it), the scores on the
+    /// fused estimates, from the predicted pose belief.
+    fn associate(&mut self, scan: &[Observation]) -> Result<Vec<Decision>> {
+        let (x, p_x) = self.ugpf.belief();
+        let near = self
+            .frontend
+            .search(scan, &x, &p_x, self.amf.max_trace, |c, r| {
+                self.amf.near(c, r)
+            });
+        let overlay = self.run_scheduled_fusion()?;
+        let sensor = self.setup.sensor;
+        self.frontend
+            .decide(scan, &self.landmark_of_truth, &near, |id, z| {
+                let (f, p_f) = self.estimate_of(&overlay, id);
+                let (h_x, h_f) = sensor.jacobians(&x, &f);
+                let s = h_x * p_x * h_x.transpose() + h_f * p_f * h_f.transpose() + self.noise;
+                Ok((RangeBearing::residual(z, &sensor.expected(&x, &f)), s))
+            })
+    }
+
+    /// Step 2: the UGPF's update with the associated readings, then (repaired profile) the
+    /// pose floor from the best-placed landmark seen.
+    fn correct_pose(&mut self, scan: &[Observation], decisions: &[Decision]) -> Result<()> {
+        let sightings: Vec<Sighting> = scan
+            .iter()
+            .zip(decisions)
+            .filter_map(|(obs, d)| match d {
+                Decision::Landmark(id) => {
+                    let l = &self.amf.landmarks[id];
+                    Some(Sighting {
+                        z: obs.z(),
+                        landmark: l.mean,
+                        landmark_cov: l.cov,
+                    })
+                }
+                _ => None,
+            })
+            .collect();
+        self.ugpf
+            .update(&self.setup.sensor, &self.noise, &sightings)?;
+        if !self.ramf.pose_floor {
+            return Ok(());
+        }
+        let floor = decisions
+            .iter()
+            .filter_map(|d| match d {
+                Decision::Landmark(id) => Some(self.amf.landmarks[id].pose_floor),
+                _ => None,
+            })
+            .min_by(|a, b| a.trace().total_cmp(&b.trace()));
+        if let Some(floor) = floor {
+            let (x, p) = self.ugpf.belief();
+            let raised = raise_to(&p, &floor);
+            if raised != p {
+                self.pose_floor_events += 1;
+                self.ugpf.set_belief(x, raised)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Step 3: the absolute map from the corrected pose belief — updates, new landmarks,
+    /// loop detection. Returns each reading's landmark.
+    fn update_absolute_map(
+        &mut self,
+        scan: &[Observation],
+        decisions: &[Decision],
+    ) -> Result<Vec<Option<usize>>> {
+        let sensor = self.setup.sensor;
+        let (x, p_x) = self.ugpf.belief();
+        let mut associations = vec![None; scan.len()];
+        for (m, (obs, d)) in scan.iter().zip(decisions).enumerate() {
+            let z = obs.z();
+            associations[m] = match d {
+                Decision::Landmark(id) => {
+                    self.detect_loop_closure(*id);
+                    self.amf.update(
+                        &self.ramf.unscented,
+                        self.ramf.map_update,
+                        &sensor,
+                        &x,
+                        &p_x,
+                        *id,
+                        &z,
+                        &self.noise,
+                        self.step,
+                    )?;
+                    Some(*id)
+                }
+                Decision::New => {
+                    let id = self.amf.initialize(
+                        &self.ramf.unscented,
+                        &sensor,
+                        &x,
+                        &p_x,
+                        &z,
+                        &self.noise,
+                        self.step,
+                    )?;
+                    self.frontend.started(&mut self.landmark_of_truth, obs, id);
+                    Some(id)
+                }
+                Decision::Discard => None,
+            };
+        }
+        Ok(associations)
+    }
+
+    /// A loop closes when a landmark unseen for `loop_gap` steps is seen again; one closure
+    /// is fused, then `loop_gap` steps pass before the next (a revisit re-finds old
+    /// landmarks at every step).
+    fn detect_loop_closure(&mut self, id: usize) {
+        if self.amf.landmarks[&id].last_seen + self.ramf.loop_gap < self.step
+            && self
+                .last_loop_closure
+                .is_none_or(|s| s + self.ramf.loop_gap < self.step)
+        {
+            self.loop_closed = true;
+            self.loop_closures += 1;
+            self.last_loop_closure = Some(self.step);
+        }
+    }
+
+    /// Step 5: tentative landmarks in view that were not seen record a miss, and go from
+    /// both maps when the track policy says so.
+    fn drop_unseen(&mut self, associations: &[Option<usize>]) {
+        let (x, _) = self.ugpf.belief();
+        let policy = self.options.tracks;
+        let near = match self.frontend.known_correspondences() {
+            true => Vec::new(),
+            false => self.amf.near(&x.position(), self.setup.sensor.max_range),
+        };
+        let landmarks = near.into_iter().map(|id| {
+            let l = &self.amf.landmarks[&id];
+            (id, l.mean, l.track)
+        });
+        let seen = |id: usize| associations.contains(&Some(id));
+        for id in self.frontend.unseen_in_view(&policy, &x, landmarks, seen) {
+            let l = self
+                .amf
+                .landmarks
+                .get_mut(&id)
+                .expect("indexed landmark exists");
+            if l.track.missed(&policy, false) {
+                self.amf.remove(id);
+                self.rmf.remove(id);
+            }
+        }
     }
 }
 
@@ -481,136 +637,25 @@ impl Estimator for Ramf {
         self.ugpf.predict(&self.setup.motion, control)
     }
 
+    /// The five steps of the module doc: association (with the scheduled fusion), the
+    /// UGPF's pose update, the absolute map, the relative map, the tracks.
     fn update(&mut self, scan: &[Observation]) -> Result<UpdateReport> {
         self.step += 1;
-        let sensor = self.setup.sensor;
-        let known = self.options.association.known_correspondences;
-        let (x_prior, p_prior) = self.ugpf.belief();
-        let near = if known {
-            vec![Vec::new(); scan.len()]
-        } else {
-            self.candidates(scan, &x_prior, &p_prior)
-        };
-        let overlay = self.association_map()?;
-        let decisions = if known {
-            let ids: Vec<Option<usize>> = scan.iter().map(|z| z.landmark).collect();
-            association::known(&ids, |t| self.landmark_of_truth.get(&t).copied())
-        } else {
-            let candidates: Vec<Vec<Candidate>> = scan
-                .iter()
-                .zip(&near)
-                .map(|(obs, ids)| {
-                    ids.iter()
-                        .filter_map(|&id| {
-                            let (f, p_f) = self.estimate_of(&overlay, id);
-                            let (h_x, h_f) = sensor.jacobians(&x_prior, &f);
-                            let s = h_x * p_prior * h_x.transpose()
-                                + h_f * p_f * h_f.transpose()
-                                + self.noise;
-                            let nu =
-                                RangeBearing::residual(&obs.z(), &sensor.predict(&x_prior, &f));
-                            Candidate::new(id, &nu, &s)
-                        })
-                        .collect()
-                })
-                .collect();
-            association::maximum_likelihood(&self.options.association, &candidates)
-        };
-
+        let decisions = self.associate(scan)?;
         let (feeds_absolute, feeds_relative) = match self.ramf.scan_split {
             ScanSplit::Shared => (true, true),
             ScanSplit::Alternate => (self.step % 2 == 0, self.step % 2 == 1),
         };
-        let mut associations = vec![None; scan.len()];
-        if feeds_absolute {
-            let sightings: Vec<Sighting> = scan
-                .iter()
-                .zip(&decisions)
-                .filter_map(|(obs, d)| match d {
-                    Decision::Landmark(id) => {
-                        let l = &self.amf.landmarks[id];
-                        Some(Sighting {
-                            z: obs.z(),
-                            landmark: l.mean,
-                            landmark_cov: l.cov,
-                        })
-                    }
-                    _ => None,
-                })
-                .collect();
-            self.ugpf.update(&sensor, &self.noise, &sightings)?;
-            if self.ramf.pose_floor {
-                let floor = decisions
-                    .iter()
-                    .filter_map(|d| match d {
-                        Decision::Landmark(id) => Some(self.amf.landmarks[id].pose_floor),
-                        _ => None,
-                    })
-                    .min_by(|a, b| a.trace().total_cmp(&b.trace()));
-                if let Some(floor) = floor {
-                    let (x, p) = self.ugpf.belief();
-                    let raised = raise_to(&p, &floor);
-                    if raised != p {
-                        self.pose_floor_events += 1;
-                        self.ugpf.set_belief(x, raised)?;
-                    }
-                }
-            }
-            let (x, p_x) = self.ugpf.belief();
-            for (m, (obs, d)) in scan.iter().zip(&decisions).enumerate() {
-                let z = obs.z();
-                associations[m] = match d {
-                    Decision::Landmark(id) => {
-                        // A loop closes when a landmark unseen for `loop_gap` steps is seen
-                        // again; one closure is fused, then `loop_gap` steps pass before the
-                        // next (a revisit re-finds old landmarks at every step).
-                        if self.amf.landmarks[id].last_seen + self.ramf.loop_gap < self.step
-                            && self
-                                .last_loop_closure
-                                .is_none_or(|s| s + self.ramf.loop_gap < self.step)
-                        {
-                            self.loop_closed = true;
-                            self.loop_closures += 1;
-                            self.last_loop_closure = Some(self.step);
-                        }
-                        self.amf.update(
-                            &self.ramf.unscented,
-                            self.ramf.map_update,
-                            &sensor,
-                            &x,
-                            &p_x,
-                            *id,
-                            &z,
-                            &self.noise,
-                            self.step,
-                        )?;
-                        Some(*id)
-                    }
-                    Decision::New => {
-                        let id = self.amf.initialize(
-                            &self.ramf.unscented,
-                            &sensor,
-                            &x,
-                            &p_x,
-                            &z,
-                            &self.noise,
-                            self.step,
-                        )?;
-                        if let (true, Some(t)) = (known, obs.landmark) {
-                            self.landmark_of_truth.insert(t, id);
-                        }
-                        Some(id)
-                    }
-                    Decision::Discard => None,
-                };
-            }
+        let associations = if feeds_absolute {
+            self.correct_pose(scan, &decisions)?;
+            self.update_absolute_map(scan, &decisions)?
         } else {
-            for (m, d) in decisions.iter().enumerate() {
-                if let Decision::Landmark(id) = d {
-                    associations[m] = Some(*id);
-                }
-            }
-        }
+            let landmark = |d: &Decision| match d {
+                Decision::Landmark(id) => Some(*id),
+                _ => None,
+            };
+            decisions.iter().map(landmark).collect()
+        };
         if feeds_relative {
             let readings: Vec<(usize, Vector2<f64>)> = scan
                 .iter()
@@ -619,29 +664,7 @@ impl Estimator for Ramf {
                 .collect();
             self.rmf.observe(&readings, &self.noise);
         }
-        // Tentative landmarks in view that were not seen.
-        if !known {
-            let (x, _) = self.ugpf.belief();
-            let seen: Vec<usize> = associations.iter().flatten().copied().collect();
-            let missing: Vec<usize> = self
-                .amf
-                .near(&x.position(), sensor.max_range)
-                .into_iter()
-                .filter(|id| !seen.contains(id))
-                .collect();
-            for id in missing {
-                let policy = self.options.tracks;
-                let l = self
-                    .amf
-                    .landmarks
-                    .get_mut(&id)
-                    .expect("indexed landmark exists");
-                if sensor.in_view(&sensor.predict(&x, &l.mean)) && l.track.missed(&policy, false) {
-                    self.amf.remove(id);
-                    self.rmf.remove(id);
-                }
-            }
-        }
+        self.drop_unseen(&associations);
         Ok(UpdateReport { associations })
     }
 
@@ -656,7 +679,7 @@ impl Estimator for Ramf {
             None
         } else {
             // A fusion that fails numerically leaves the absolute map as the output.
-            self.fuse(&ids, true).ok().flatten().map(|(m, _, _)| m)
+            self.fuse(&ids, true).ok().flatten().map(|f| f.map)
         };
         let overlay = fused.unwrap_or_default();
         Estimate {
@@ -677,7 +700,7 @@ impl Estimator for Ramf {
         vec![
             ("fusions", self.fusions as f64),
             ("loop_closures", self.loop_closures as f64),
-            ("fusion_pairs_gated", self.pairs_gated as f64),
+            ("fusion_pairs_gated", self.gated as f64),
             ("relative_pairs", self.rmf.pairs.len() as f64),
             ("relative_scans", self.rmf.scans.len() as f64),
             (

@@ -136,8 +136,8 @@ pub fn fuse_scans(
     Ok(Fused {
         means: solution.means,
         covs: solution.covs,
-        pairs_used: used,
-        pairs_gated: total - used,
+        used,
+        gated: total - used,
     })
 }
 

@@ -240,7 +240,7 @@ impl Ugpf {
                 let mut lw = prior.log_pdf_of_residual(&x.residual(&prior_mean))
                     - proposal.log_pdf_of_residual(&x.residual(&mu));
                 for (z, f, likelihood) in &readings {
-                    let nu = RangeBearing::residual(z, &sensor.predict(x, f));
+                    let nu = RangeBearing::residual(z, &sensor.expected(x, f));
                     lw += likelihood.log_pdf_of_residual(&nu);
                 }
                 lw
@@ -269,7 +269,7 @@ impl Ugpf {
         r: &Matrix2<f64>,
     ) -> Result<(Pose2, Matrix3<f64>)> {
         let points = SigmaPoints::new(&self.options.unscented, &mu.to_vector(), sigma)?;
-        let h = |x: &Vector3<f64>| sensor.predict(&Pose2::new(x[0], x[1], x[2]), &s.landmark);
+        let h = |x: &Vector3<f64>| sensor.expected(&Pose2::new(x[0], x[1], x[2]), &s.landmark);
         let t = unscented_transform(&points, h, &Angles(&[2]), &Angles(&[1]));
         let s_zz = t.cov + r;
         let p_xz = t.cross_cov;

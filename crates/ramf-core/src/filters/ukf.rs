@@ -61,7 +61,7 @@ fn measure(setup: &Setup) -> impl Fn(&DVector<f64>) -> DVector<f64> + '_ {
     |a: &DVector<f64>| {
         let z = setup
             .sensor
-            .predict(&Pose2::new(a[0], a[1], a[2]), &Vector2::new(a[3], a[4]));
+            .expected(&Pose2::new(a[0], a[1], a[2]), &Vector2::new(a[3], a[4]));
         DVector::from_column_slice(z.as_slice())
     }
 }

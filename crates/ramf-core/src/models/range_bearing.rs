@@ -103,8 +103,8 @@ impl RangeBearing {
         (s, Vector2::new(-sn * ox - cs * oy, cs * ox - sn * oy))
     }
 
-    /// ẑ = h(x, f).
-    pub fn predict(&self, x: &Pose2, f: &Vector2<f64>) -> Vector2<f64> {
+    /// ẑ = h(x, f): the expected measurement (not a time update, which filters call `predict`).
+    pub fn expected(&self, x: &Pose2, f: &Vector2<f64>) -> Vector2<f64> {
         // The hot path of every particle filter: no trigonometry for an unmounted sensor.
         let (t, theta) = if self.offset == Pose2::default() {
             (x.position(), x.theta)
@@ -200,7 +200,7 @@ impl RangeBearing {
         f: &Vector2<f64>,
         rng: &mut R,
     ) -> Option<Vector2<f64>> {
-        let z = self.predict(x, f);
+        let z = self.expected(x, f);
         if !self.in_view(&z) {
             return None;
         }

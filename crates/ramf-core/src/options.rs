@@ -1,0 +1,399 @@
+//! Every option a user can set on an estimator, in one table each for [`EstimatorOptions`]
+//! and [`RamfOptions`]: its key, its documentation and how it is read and written. The
+//! bindings, the CLI and the docs take keys, defaults and texts from here; the checks of
+//! the values live in the options types' `validate`, which every builder calls.
+
+use crate::error::{Error, Result};
+use crate::filters::amf::MapUpdate;
+use crate::filters::ramf::{Feedback, FusionModel, FusionSchedule, RamfOptions, ScanSplit};
+use crate::filters::ugpf::Prediction;
+use crate::filters::EstimatorOptions;
+use crate::unscented::UnscentedParameters;
+
+/// An option's value as a user writes it (Python, TOML or the command line).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Value {
+    Bool(bool),
+    Int(i128),
+    Float(f64),
+    Text(String),
+    /// (α, β, κ) of an unscented transform.
+    Triple([f64; 3]),
+    /// No value: an optional setting turned off.
+    None,
+}
+
+impl std::fmt::Display for Value {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Value::Bool(b) => write!(f, "{b}"),
+            Value::Int(i) => write!(f, "{i}"),
+            Value::Float(x) => write!(f, "{x}"),
+            Value::Text(s) => write!(f, "'{s}'"),
+            Value::Triple([a, b, c]) => write!(f, "({a}, {b}, {c})"),
+            Value::None => write!(f, "None"),
+        }
+    }
+}
+
+fn wrong(key: &str, expected: &str, got: &Value) -> Error {
+    Error::InvalidOption {
+        key: key.into(),
+        message: format!("expected {expected}, got {got}"),
+    }
+}
+
+/// A type an option can hold.
+pub trait OptionValue: Sized {
+    fn read(key: &str, v: &Value) -> Result<Self>;
+    fn value(&self) -> Value;
+}
+
+macro_rules! integer {
+    ($($t:ty),*) => {$(
+        impl OptionValue for $t {
+            fn read(key: &str, v: &Value) -> Result<Self> {
+                let what = concat!("an integer in the range of ", stringify!($t));
+                match v {
+                    Value::Int(i) => <$t>::try_from(*i).map_err(|_| wrong(key, what, v)),
+                    _ => Err(wrong(key, what, v)),
+                }
+            }
+            fn value(&self) -> Value {
+                Value::Int(*self as i128)
+            }
+        }
+    )*};
+}
+integer!(u32, u64, usize);
+
+impl OptionValue for f64 {
+    fn read(key: &str, v: &Value) -> Result<Self> {
+        match v {
+            Value::Float(x) => Ok(*x),
+            Value::Int(i) => Ok(*i as f64),
+            _ => Err(wrong(key, "a number", v)),
+        }
+    }
+    fn value(&self) -> Value {
+        Value::Float(*self)
+    }
+}
+
+impl OptionValue for bool {
+    fn read(key: &str, v: &Value) -> Result<Self> {
+        match v {
+            Value::Bool(b) => Ok(*b),
+            _ => Err(wrong(key, "true or false", v)),
+        }
+    }
+    fn value(&self) -> Value {
+        Value::Bool(*self)
+    }
+}
+
+impl OptionValue for Option<f64> {
+    fn read(key: &str, v: &Value) -> Result<Self> {
+        match v {
+            Value::None => Ok(None),
+            _ => f64::read(key, v).map(Some),
+        }
+    }
+    fn value(&self) -> Value {
+        self.map_or(Value::None, Value::Float)
+    }
+}
+
+impl OptionValue for UnscentedParameters {
+    fn read(key: &str, v: &Value) -> Result<Self> {
+        match v {
+            Value::Triple([alpha, beta, kappa]) => Ok(Self {
+                alpha: *alpha,
+                beta: *beta,
+                kappa: *kappa,
+            }),
+            _ => Err(wrong(key, "(alpha, beta, kappa)", v)),
+        }
+    }
+    fn value(&self) -> Value {
+        Value::Triple([self.alpha, self.beta, self.kappa])
+    }
+}
+
+/// Named choices: an enum option is written as one of its names.
+macro_rules! choices {
+    ($t:ty { $($name:literal => $variant:expr),+ $(,)? }) => {
+        impl OptionValue for $t {
+            fn read(key: &str, v: &Value) -> Result<Self> {
+                const NAMES: &[&str] = &[$($name),+];
+                match v {
+                    $(Value::Text(s) if s == $name => Ok($variant),)+
+                    _ => Err(Error::InvalidOption {
+                        key: key.into(),
+                        message: format!("{v} is not one of {}", NAMES.join(", ")),
+                    }),
+                }
+            }
+            fn value(&self) -> Value {
+                $(if *self == $variant { return Value::Text($name.into()); })+
+                unreachable!("every variant is named")
+            }
+        }
+    };
+}
+choices!(Prediction { "retained" => Prediction::Retained, "redraw" => Prediction::Redraw });
+choices!(MapUpdate { "independent" => MapUpdate::Independent, "floor" => MapUpdate::Floor });
+choices!(ScanSplit { "shared" => ScanSplit::Shared, "alternate" => ScanSplit::Alternate });
+choices!(FusionSchedule {
+    "loop" => FusionSchedule::Loop,
+    "periodic" => FusionSchedule::Periodic,
+    "end" => FusionSchedule::End,
+    "never" => FusionSchedule::Never,
+});
+choices!(FusionModel { "distances" => FusionModel::Distances, "scans" => FusionModel::Scans });
+choices!(Feedback { "retain" => Feedback::Retain, "replace" => Feedback::Replace });
+
+/// One option of the options type `T`.
+pub struct Field<T> {
+    pub key: &'static str,
+    /// What it does, its unit and what its default was chosen by (one paragraph).
+    pub doc: &'static str,
+    pub get: fn(&T) -> Value,
+    pub set: fn(&mut T, &Value) -> Result<()>,
+}
+
+macro_rules! field {
+    ($key:literal, $doc:literal, $($path:ident).+) => {
+        Field {
+            key: $key,
+            doc: $doc,
+            get: |o| OptionValue::value(&o.$($path).+),
+            set: |o, v| {
+                o.$($path).+ = OptionValue::read($key, v)?;
+                Ok(())
+            },
+        }
+    };
+}
+
+/// The options every estimator takes ([`EstimatorOptions`]).
+pub const ESTIMATOR_FIELDS: &[Field<EstimatorOptions>] = &[
+    field!(
+        "seed",
+        "Seeds the estimator's own random draws (particle filters), independent of the \
+         scenario's noise.",
+        seed
+    ),
+    field!(
+        "particles",
+        "Particle count of the particle filters (FastSLAM, RAMF's UGPF); ignored by the \
+         others. 200 as in the paper.",
+        particles
+    ),
+    field!(
+        "known_correspondences",
+        "Give the estimator the observations' true landmark ids instead of letting it \
+         associate them.",
+        association.known_correspondences
+    ),
+    field!(
+        "gate_probability",
+        "Probability mass of the chi-square gate (2 dof) inside which a landmark may take \
+         an observation; 0.99 rejects one true match in a hundred.",
+        association.gate_probability
+    ),
+    field!(
+        "new_landmark_probability",
+        "An observation starts a new landmark only if every landmark lies beyond this gate \
+         (>= gate_probability); between the gates it is discarded as ambiguous. 0.9999: \
+         without the band, the 1% of true matches outside the gate each start a duplicate \
+         landmark. Equal to gate_probability: no band.",
+        association.new_landmark_probability
+    ),
+    field!(
+        "confirm_after",
+        "Sightings after which a landmark enters the output map (2: one spurious reading \
+         never does).",
+        tracks.confirm_after
+    ),
+    field!(
+        "drop_after",
+        "Scans in which a tentative landmark was in view but unseen before it is removed.",
+        tracks.drop_after
+    ),
+    field!(
+        "resample_threshold",
+        "Particle filters resample when the effective sample size falls below this \
+         fraction of the particles (Doucet et al. 2000's usual 0.5); 1 resamples at every \
+         update.",
+        resample_threshold
+    ),
+    field!(
+        "unscented",
+        "(alpha, beta, kappa) of UKF-SLAM's unscented transforms, each over at most six \
+         states; (1, 2, 0) puts the sigma points at +-sqrt(n) sigma.",
+        unscented
+    ),
+    field!(
+        "bearing_quantization",
+        "Add the beam quantization variance res^2/12 to the bearing variance (RAMF.md §7).",
+        bearing_quantization
+    ),
+    field!(
+        "joint_max_landmarks",
+        "EKF/UKF-SLAM refuse a landmark beyond this many: their step costs O(K^2) (about \
+         1 s a step and 800 MB of covariance past 5,000).",
+        joint_max_landmarks
+    ),
+];
+
+/// RAMF's own settings ([`RamfOptions`]); each profile sets its defaults.
+pub const RAMF_FIELDS: &[Field<RamfOptions>] = &[
+    field!(
+        "prediction",
+        "Where the UGPF's prediction particles come from: 'retained' (the weighted set) \
+         or 'redraw' (a fresh draw of N(x, P) every step, Kotecha & Djuric's GPF).",
+        prediction
+    ),
+    field!(
+        "redraw_below",
+        "Redraw the particles from N(x, P) when N_eff falls below this fraction of N; \
+         None never does.",
+        redraw_below
+    ),
+    field!(
+        "covariance_floor",
+        "Smallest eigenvalue any pose covariance may have [m^2, rad^2].",
+        covariance_floor
+    ),
+    field!(
+        "unscented",
+        "(alpha, beta, kappa) of the UGPF's importance density and the map updates (<= 5 \
+         states).",
+        unscented
+    ),
+    field!(
+        "map_update",
+        "'independent' (each landmark from the pose belief alone, the paper) or 'floor' \
+         (a landmark's covariance kept above the pose share of its best sighting).",
+        map_update
+    ),
+    field!(
+        "pose_floor",
+        "After the pose update, raise P to at least the pose covariance of the sighted \
+         landmark whose best sighting was the most certain.",
+        pose_floor
+    ),
+    field!(
+        "scan_split",
+        "'shared' (every scan feeds both maps) or 'alternate' (even steps the absolute map, \
+         odd steps the relative map).",
+        scan_split
+    ),
+    field!(
+        "fusion",
+        "When the relative map is fused: 'loop' (the landmarks in view every fusion_every \
+         steps, the whole map when a loop closes), 'periodic', 'end' or 'never'.",
+        fusion
+    ),
+    field!(
+        "fusion_model",
+        "What whole-map fusions fuse: 'distances' (the pairs' distances by eqs. 10-21) or \
+         'scans' (each scan kept whole, its pose marginalized, by Gauss-Newton).",
+        fusion_model
+    ),
+    field!(
+        "scans_per_landmark",
+        "Under fusion_model = 'scans', the newest scans kept per landmark (bounds memory \
+         and fusion cost on long runs).",
+        scans_per_landmark
+    ),
+    field!(
+        "fusion_every",
+        "Steps between partial (or periodic) fusions.",
+        fusion_every
+    ),
+    field!(
+        "loop_gap",
+        "A landmark unseen for this many steps and seen again closes a loop.",
+        loop_gap
+    ),
+    field!(
+        "feedback",
+        "'retain' (the absolute map keeps its own estimates, the paper) or 'replace' (it \
+         takes the fused ones where the pair graph is rigid).",
+        feedback
+    ),
+    field!(
+        "fusion_unscented",
+        "(alpha, beta, kappa) of the fusion UKF over 2K states (alpha small keeps the \
+         points near the mean).",
+        fusion_unscented
+    ),
+    field!(
+        "fusion_gate_sigmas",
+        "Leave out pairs (or scan readings) whose innovation exceeds this many sigma; None \
+         keeps every one.",
+        fusion_gate_sigmas
+    ),
+];
+
+/// Sets `key` of `options` from the table `fields`; `scope` prefixes the key in errors.
+pub fn set<T>(
+    options: &mut T,
+    fields: &[Field<T>],
+    scope: &'static str,
+    key: &str,
+    v: &Value,
+) -> Result<()> {
+    match fields.iter().find(|f| f.key == key) {
+        Some(f) => (f.set)(options, v).map_err(|e| match e {
+            Error::InvalidOption { key, message } => Error::InvalidOption {
+                key: format!("{scope}{key}"),
+                message,
+            },
+            e => e,
+        }),
+        None => Err(Error::UnknownOption {
+            scope,
+            key: key.into(),
+            known: fields.iter().map(|f| f.key).collect::<Vec<_>>().join(", "),
+        }),
+    }
+}
+
+/// The values of every field of `options`, in table order.
+pub fn values<T>(options: &T, fields: &[Field<T>]) -> Vec<(&'static str, Value)> {
+    fields.iter().map(|f| (f.key, (f.get)(options))).collect()
+}
+
+/// The options of estimator `name` from keyword values on top of the defaults, and RAMF's
+/// settings (`ramf`, only for the RAMF profiles) on top of the profile's; validated.
+pub fn estimator_options(
+    name: &str,
+    values: &[(String, Value)],
+    ramf: Option<&[(String, Value)]>,
+) -> Result<EstimatorOptions> {
+    let estimators = crate::filters::ESTIMATORS;
+    if !estimators.contains(&name) {
+        return Err(Error::UnknownEstimator(name.into(), estimators.join(", ")));
+    }
+    let mut options = EstimatorOptions::default();
+    for (key, v) in values {
+        set(&mut options, ESTIMATOR_FIELDS, "", key, v)?;
+    }
+    if let Some(overrides) = ramf {
+        let known = options.association.known_correspondences;
+        let mut profile =
+            crate::filters::ramf_profile(name, known).ok_or_else(|| Error::InvalidOption {
+                key: "ramf_options".into(),
+                message: format!("only for ramf and ramf-paper, not {name}"),
+            })?;
+        for (key, v) in overrides {
+            set(&mut profile, RAMF_FIELDS, "ramf_options: ", key, v)?;
+        }
+        options.ramf = Some(profile);
+    }
+    options.validate()?;
+    Ok(options)
+}
