@@ -56,6 +56,30 @@ pub struct Pose2 {
     pub theta: f64,
 }
 
+/// a ⊕ b ([`Pose2::compose`]).
+impl std::ops::Mul for Pose2 {
+    type Output = Pose2;
+    fn mul(self, b: Pose2) -> Pose2 {
+        self.compose(&b)
+    }
+}
+
+/// x ⊞ δ ([`Pose2::plus`]).
+impl std::ops::Add<Vector3<f64>> for Pose2 {
+    type Output = Pose2;
+    fn add(self, d: Vector3<f64>) -> Pose2 {
+        self.plus(&d)
+    }
+}
+
+/// a ⊖ b ([`Pose2::residual`]).
+impl std::ops::Sub for Pose2 {
+    type Output = Vector3<f64>;
+    fn sub(self, b: Pose2) -> Vector3<f64> {
+        self.residual(&b)
+    }
+}
+
 impl Pose2 {
     /// A pose with its heading wrapped to (-π, π].
     pub fn new(x: f64, y: f64, theta: f64) -> Self {
@@ -119,6 +143,33 @@ impl Pose2 {
     /// R(θ) p + t: a point of this pose's frame in the world frame.
     pub fn transform_point(&self, p: &Vector2<f64>) -> Vector2<f64> {
         rotation(self.theta) * p + self.position()
+    }
+
+    /// x ⊞ δ = (x + δx, y + δy, θ + δθ), θ wrapped: a correction δ in (x, y, θ) — a Kalman
+    /// step, a sampled deviation, a weighted mean's offset — applied to the pose. It undoes
+    /// [`Pose2::residual`]: a ⊞ (b ⊖ a) = b.
+    pub fn plus(&self, d: &Vector3<f64>) -> Pose2 {
+        Pose2::new(self.x + d[0], self.y + d[1], self.theta + d[2])
+    }
+
+    /// Jacobians (J_ab_a, J_ab_b) of a⁻¹ ⊕ b (= [`Pose2::between`]) with respect to a and
+    /// to b, in (x, y, θ).
+    pub fn between_jacobians(&self, b: &Pose2) -> (Matrix3<f64>, Matrix3<f64>) {
+        let (s, c) = self.theta.sin_cos();
+        let (dx, dy) = (b.x - self.x, b.y - self.y);
+        let j_a = Matrix3::new(
+            -c,
+            -s,
+            -s * dx + c * dy,
+            s,
+            -c,
+            -c * dx - s * dy,
+            0.0,
+            0.0,
+            -1.0,
+        );
+        let j_b = Matrix3::new(c, s, 0.0, -s, c, 0.0, 0.0, 0.0, 1.0);
+        (j_a, j_b)
     }
 
     /// The difference self ⊖ other in (x, y, θ) with the heading difference wrapped:

@@ -48,6 +48,16 @@ impl UnscentedParameters {
         Ok(Self { alpha, beta, kappa })
     }
 
+    /// Checks these parameters as the option `key` (α > 0, β and κ finite).
+    pub fn validate(&self, key: &str) -> Result<()> {
+        Self::new(self.alpha, self.beta, self.kappa)
+            .map(drop)
+            .map_err(|e| Error::InvalidOption {
+                key: key.into(),
+                message: e.to_string(),
+            })
+    }
+
     /// λ = α²(n + κ) - n.
     pub fn lambda(&self, n: usize) -> f64 {
         let n = n as f64;

@@ -262,24 +262,6 @@ fn inverse_model_inverts_and_its_jacobians_match_numeric() {
 }
 
 #[test]
-fn pose_composition_jacobians_match_numeric() {
-    let b = Pose2::new(0.3, -1.2, 2.5);
-    for a in poses() {
-        let (j_a, j_b) = a.compose_jacobians(&b);
-        let av = DVector::from_column_slice(a.to_vector().as_slice());
-        let bv = DVector::from_column_slice(b.to_vector().as_slice());
-        let of_a = |v: &DVector<f64>| {
-            DVector::from_column_slice(pose_of(v).compose(&b).to_vector().as_slice())
-        };
-        let of_b = |v: &DVector<f64>| {
-            DVector::from_column_slice(a.compose(&pose_of(v)).to_vector().as_slice())
-        };
-        assert_close(&to_d(j_a), &numeric(of_a, &av, &[2]), "J_ab_a");
-        assert_close(&to_d(j_b), &numeric(of_b, &bv, &[2]), "J_ab_b");
-    }
-}
-
-#[test]
 fn quantization_variance_is_uniform_beam_error() {
     // A bearing rounded to beams of width w is off by U(-w/2, w/2): variance w²/12.
     let w = 1f64.to_radians();
@@ -300,4 +282,71 @@ fn quantization_variance_is_uniform_beam_error() {
     );
     assert!((r - Matrix2::new(0.2 * 0.2, 0.0, 0.0, w * w / 12.0)).amax() < 1e-18);
     assert_eq!(s.noise_covariance(false)[(1, 1)], 0.0);
+}
+
+/// Pairs (a, b) at ordinary points, near zero and with headings near ±π (on both sides).
+fn pose_pairs() -> Vec<(Pose2, Pose2)> {
+    vec![
+        (Pose2::new(1.0, -2.0, 0.7), Pose2::new(3.0, 0.5, -1.2)),
+        (
+            Pose2::new(1e-9, -1e-9, 1e-9),
+            Pose2::new(-1e-9, 1e-9, -1e-9),
+        ),
+        (
+            Pose2::new(4.0, 1.0, PI - 1e-7),
+            Pose2::new(-2.0, 3.0, -PI + 1e-7),
+        ),
+        (
+            Pose2::new(-3.0, 2.0, -PI + 1e-7),
+            Pose2::new(0.5, -0.5, PI - 1e-7),
+        ),
+    ]
+}
+
+#[test]
+fn pose_composition_and_between_jacobians_match_differences() {
+    for (a, b) in pose_pairs() {
+        let (va, vb) = (
+            DVector::from_column_slice(a.to_vector().as_slice()),
+            DVector::from_column_slice(b.to_vector().as_slice()),
+        );
+        let compose =
+            |x: &Pose2, y: &Pose2| DVector::from_column_slice((*x * *y).to_vector().as_slice());
+        let between =
+            |x: &Pose2, y: &Pose2| DVector::from_column_slice(x.between(y).to_vector().as_slice());
+        let (j_a, j_b) = a.compose_jacobians(&b);
+        assert_close(
+            &to_d(j_a),
+            &numeric(|v| compose(&pose_of(v), &b), &va, &[2]),
+            "a ⊕ b by a",
+        );
+        assert_close(
+            &to_d(j_b),
+            &numeric(|v| compose(&a, &pose_of(v)), &vb, &[2]),
+            "a ⊕ b by b",
+        );
+        let (j_a, j_b) = a.between_jacobians(&b);
+        assert_close(
+            &to_d(j_a),
+            &numeric(|v| between(&pose_of(v), &b), &va, &[2]),
+            "a⁻¹ ⊕ b by a",
+        );
+        assert_close(
+            &to_d(j_b),
+            &numeric(|v| between(&a, &pose_of(v)), &vb, &[2]),
+            "a⁻¹ ⊕ b by b",
+        );
+    }
+}
+
+#[test]
+fn box_plus_undoes_the_residual_across_the_wrap() {
+    for (a, b) in pose_pairs() {
+        let back = a + (b - a);
+        assert!(
+            (back - b).norm() < 1e-12,
+            "{a:?} ⊞ ({b:?} ⊖ {a:?}) = {back:?}"
+        );
+        assert!(back.theta > -PI && back.theta <= PI);
+    }
 }

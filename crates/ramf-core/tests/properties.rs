@@ -6,7 +6,7 @@ use nalgebra::{DMatrix, DVector, Matrix2, Vector2, Vector3};
 use proptest::prelude::*;
 use ramf_core::filters::fusion::{fuse, rigidity, PairMeasurement};
 use ramf_core::filters::kalman::{ekf_update, unscented_update};
-use ramf_core::filters::ugpf::normalize;
+use ramf_core::filters::particles::normalize;
 use ramf_core::geometry::Pose2;
 use ramf_core::models::{MotionModel, Odometry, PaperStep, Unicycle};
 use ramf_core::unscented::{SigmaPoints, UnscentedParameters};

@@ -139,7 +139,7 @@ impl AbsoluteMap {
         let lm = self
             .landmarks
             .get_mut(&id)
-            .ok_or(Error::InvalidScenario(format!("no landmark {id}")))?;
+            .ok_or_else(|| Error::Internal(format!("absolute map: no landmark {id}")))?;
         let (a, p_a) = stack::<U5>(&[
             (lm.mean.as_slice(), lm.cov.as_slice()),
             (x.to_vector().as_slice(), p_x.as_slice()),

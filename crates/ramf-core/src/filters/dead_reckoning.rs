@@ -34,8 +34,7 @@ impl Estimator for DeadReckoning {
 
     fn predict(&mut self, control: &Control) -> Result<()> {
         let (j_x, j_u) = self.motion.jacobians(&self.pose, control);
-        let m = self.motion.control_covariance();
-        self.cov = j_x * self.cov * j_x.transpose() + j_u * m * j_u.transpose();
+        self.cov = j_x * self.cov * j_x.transpose() + self.motion.process_noise(&j_u);
         self.cov = 0.5 * (self.cov + self.cov.transpose());
         self.pose = self.motion.apply(&self.pose, control);
         Ok(())

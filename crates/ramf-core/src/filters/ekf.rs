@@ -6,9 +6,10 @@
 //! New landmark: f = g(x, z), P_ff = G_x P_xx G_xᵀ + G_z R G_zᵀ, P_f,: = G_x P_x,:.
 
 use super::joint::{JointSlam, JointState, Linearization, HEADING};
-use super::kalman::{block, columns, ekf_update};
+use super::kalman::ekf_update;
 use super::{EstimatorOptions, Setup};
 use crate::error::Result;
+use crate::linalg::{block, columns};
 use crate::models::{Control, RangeBearing};
 use nalgebra::{DMatrix, DVector, Matrix2, Vector2};
 
@@ -43,7 +44,7 @@ impl Linearization for Extended {
         let x = state.pose();
         let (j_x, j_u) = setup.motion.jacobians(&x, control);
         let n = state.mean.len();
-        let q = j_u * setup.motion.control_covariance() * j_u.transpose();
+        let q = setup.motion.process_noise(&j_u);
         let p_xx = j_x * state.pose_cov() * j_x.transpose() + q;
         let p_xm = j_x * state.cov.view((0, 3), (3, n - 3));
         let p_xm = DMatrix::from_column_slice(3, n - 3, p_xm.as_slice());

@@ -15,10 +15,11 @@
 //! Maps are persistent trees (`imbl`): resampling copies a particle in O(1) and a
 //! landmark update copies O(log K) nodes, yet no two particles share a mutable landmark.
 
+use super::particles::{normalize, normalize_log_weights, weighted_mean};
 use super::{Estimate, Estimator, EstimatorOptions, LandmarkEstimate, Setup, UpdateReport};
 use crate::association::{Candidate, Decision, Frontend};
 use crate::error::{Error, Result};
-use crate::geometry::{wrap_angle, Pose2};
+use crate::geometry::Pose2;
 use crate::map::Track;
 use crate::models::{Control, Observation, RangeBearing};
 use crate::random::{generator, particle_generator, Stream};
@@ -199,41 +200,64 @@ impl FastSlam {
 
     /// Normalized weights; uniform (and counted) if every likelihood underflowed.
     fn weights(&mut self) -> Vec<f64> {
-        let max = self
-            .particles
-            .iter()
-            .map(|p| p.log_weight)
-            .fold(f64::NEG_INFINITY, f64::max);
-        if !max.is_finite() {
-            self.weight_resets += 1;
-            for p in &mut self.particles {
-                p.log_weight = 0.0;
+        let log_weights: Vec<f64> = self.particles.iter().map(|p| p.log_weight).collect();
+        match normalize_log_weights(&log_weights) {
+            Some(w) => {
+                for p in &mut self.particles {
+                    p.log_weight -= w.log_total;
+                }
+                w.weights
             }
-            return vec![1.0 / self.particles.len() as f64; self.particles.len()];
+            None => {
+                self.weight_resets += 1;
+                for p in &mut self.particles {
+                    p.log_weight = 0.0;
+                }
+                vec![1.0 / self.particles.len() as f64; self.particles.len()]
+            }
         }
-        let w: Vec<f64> = self
-            .particles
-            .iter()
-            .map(|p| (p.log_weight - max).exp())
-            .collect();
-        let total: f64 = w.iter().sum();
-        let log_total = total.ln() + max;
-        for p in &mut self.particles {
-            p.log_weight -= log_total;
-        }
-        w.into_iter().map(|x| x / total).collect()
     }
 
+    /// One particle's update, in the steps of the module doc: association from the
+    /// predicted pose, (2.0) the pose drawn from the scan-conditioned proposal, the
+    /// landmark EKFs and new landmarks from the sampled pose, the tracks.
     fn update_particle(&self, p: &mut Particle, index: usize, scan: &[Observation]) -> Result<()> {
-        let sensor = &self.setup.sensor;
-        let known = self.options.association.known_correspondences;
         let prior = p.prior.take().unwrap_or_else(Matrix3::zeros);
+        let decisions = self.associate(p, &prior, scan)?;
+        if self.proposal == Proposal::Measurement {
+            self.sample_measurement_proposal(p, &prior, index, scan, &decisions)?;
+        }
+        let mut seen = Vec::with_capacity(scan.len());
+        for (m, (obs, d)) in scan.iter().zip(&decisions).enumerate() {
+            let assigned = match d {
+                Decision::Landmark(id) => {
+                    self.update_landmark(p, *id, &obs.z())?;
+                    Some(*id)
+                }
+                Decision::New => Some(self.start_landmark(p, m, obs)),
+                Decision::Discard => None,
+            };
+            seen.extend(assigned);
+            p.history.push_back(assigned);
+        }
+        self.drop_unseen(p, &seen);
+        Ok(())
+    }
+
+    /// The scan's decisions from the particle's predicted pose and (2.0) its prior.
+    fn associate(
+        &self,
+        p: &Particle,
+        prior: &Matrix3<f64>,
+        scan: &[Observation],
+    ) -> Result<Vec<Decision>> {
+        let sensor = &self.setup.sensor;
         let predicted = p.pose;
-        let decisions = self.frontend.associate(
+        self.frontend.associate(
             scan,
             &p.truth,
             &predicted,
-            &prior,
+            prior,
             self.max_landmark_trace,
             |centre, radius| p.grid.near(centre, radius),
             |id, z| {
@@ -245,97 +269,112 @@ impl FastSlam {
                     s,
                 ))
             },
-        )?;
+        )
+    }
 
-        if self.proposal == Proposal::Measurement {
-            let (mut mu, mut sigma) = (predicted, prior);
-            for (obs, d) in scan.iter().zip(&decisions) {
-                if let Decision::Landmark(id) = d {
-                    let lm = &p.landmarks[id];
-                    let (h_x, h_f) = sensor.jacobians(&mu, &lm.mean);
-                    let l =
-                        h_x * sigma * h_x.transpose() + h_f * lm.cov * h_f.transpose() + self.noise;
-                    let nu = RangeBearing::residual(&obs.z(), &sensor.expected(&mu, &lm.mean));
-                    let l_inv = l.try_inverse().ok_or(Error::NotPositiveDefinite {
-                        what: "FastSLAM 2.0 L",
-                    })?;
-                    p.log_weight += log_gaussian(&nu, &l).unwrap_or(f64::NEG_INFINITY);
-                    let k = sigma * h_x.transpose() * l_inv;
-                    let dx = k * nu;
-                    mu = Pose2::new(mu.x + dx[0], mu.y + dx[1], mu.theta + dx[2]);
-                    sigma -= k * l * k.transpose();
-                    sigma = 0.5 * (sigma + sigma.transpose());
-                }
+    /// FastSLAM 2.0 (thesis eqs. 3.30-3.31, 3.38): the motion prior N(μ, Σ) updated by
+    /// each associated reading in Kalman form, each adding its factor N(ν; 0, L) to the
+    /// weight; the pose is then drawn from the result.
+    fn sample_measurement_proposal(
+        &self,
+        p: &mut Particle,
+        prior: &Matrix3<f64>,
+        index: usize,
+        scan: &[Observation],
+        decisions: &[Decision],
+    ) -> Result<()> {
+        let sensor = &self.setup.sensor;
+        let (mut mu, mut sigma) = (p.pose, *prior);
+        for (obs, d) in scan.iter().zip(decisions) {
+            if let Decision::Landmark(id) = d {
+                let lm = &p.landmarks[id];
+                let (h_x, h_f) = sensor.jacobians(&mu, &lm.mean);
+                let l = h_x * sigma * h_x.transpose() + h_f * lm.cov * h_f.transpose() + self.noise;
+                let nu = RangeBearing::residual(&obs.z(), &sensor.expected(&mu, &lm.mean));
+                let l_inv = l.try_inverse().ok_or(Error::NotPositiveDefinite {
+                    what: "FastSLAM 2.0 L",
+                })?;
+                p.log_weight += log_gaussian(&nu, &l).unwrap_or(f64::NEG_INFINITY);
+                let k = sigma * h_x.transpose() * l_inv;
+                mu = mu.plus(&(k * nu));
+                sigma -= k * l * k.transpose();
+                sigma = 0.5 * (sigma + sigma.transpose());
             }
-            let mut rng = particle_generator(self.options.seed, self.step, 1, index);
-            let root = psd_sqrt(
-                "FastSLAM 2.0 proposal",
-                &DMatrix::from_column_slice(3, 3, sigma.as_slice()),
-            )?;
-            let n = Vector3::from_fn(|_, _| rng.sample::<f64, _>(StandardNormal));
-            let dx = Matrix3::from_iterator(root.iter().copied()) * n;
-            p.pose = Pose2::new(mu.x + dx[0], mu.y + dx[1], mu.theta + dx[2]);
         }
+        let mut rng = particle_generator(self.options.seed, self.step, 1, index);
+        let root = psd_sqrt(
+            "FastSLAM 2.0 proposal",
+            &DMatrix::from_column_slice(3, 3, sigma.as_slice()),
+        )?;
+        let n = Vector3::from_fn(|_, _| rng.sample::<f64, _>(StandardNormal));
+        p.pose = mu.plus(&(Matrix3::from_iterator(root.iter().copied()) * n));
+        Ok(())
+    }
 
+    /// The EKF update of landmark `id` with reading z from the particle's pose; under 1.0
+    /// the reading's likelihood N(ν; 0, S) enters the weight.
+    fn update_landmark(&self, p: &mut Particle, id: usize, z: &Vector2<f64>) -> Result<()> {
+        let sensor = &self.setup.sensor;
         let x = p.pose;
-        let mut seen = Vec::with_capacity(scan.len());
-        for (m, (obs, d)) in scan.iter().zip(&decisions).enumerate() {
-            let z = obs.z();
-            let assigned = match d {
-                Decision::Landmark(id) => {
-                    let lm = p.landmarks.get_mut(id).expect("associated landmark exists");
-                    let (_, h_f) = sensor.jacobians(&x, &lm.mean);
-                    let s = h_f * lm.cov * h_f.transpose() + self.noise;
-                    let nu = RangeBearing::residual(&z, &sensor.expected(&x, &lm.mean));
-                    if self.proposal == Proposal::Motion {
-                        p.log_weight += log_gaussian(&nu, &s).unwrap_or(f64::NEG_INFINITY);
-                    }
-                    let s_inv = s
-                        .try_inverse()
-                        .ok_or(Error::NotPositiveDefinite { what: "FastSLAM S" })?;
-                    let k = lm.cov * h_f.transpose() * s_inv;
-                    lm.mean += k * nu;
-                    let c = lm.cov - k * s * k.transpose();
-                    lm.cov = 0.5 * (c + c.transpose());
-                    lm.track.seen();
-                    if !known {
-                        p.grid.insert(*id, &lm.mean);
-                    }
-                    seen.push(*id);
-                    Some(*id)
-                }
-                Decision::New => {
-                    let id = self.new_id(m);
-                    let (_, g_z) = sensor.inverse_jacobians(&x, &z);
-                    let f = sensor.inverse(&x, &z);
-                    let cov = g_z * self.noise * g_z.transpose();
-                    p.landmarks.insert(
-                        id,
-                        Landmark {
-                            mean: f,
-                            cov: 0.5 * (cov + cov.transpose()),
-                            track: Track::first_sighting(),
-                        },
-                    );
-                    self.frontend.started(&mut p.truth, obs, id);
-                    // Known ids need no candidate search, so no index.
-                    if !known {
-                        p.grid.insert(id, &f);
-                        p.log_weight += self.log_new_landmark;
-                    }
-                    seen.push(id);
-                    Some(id)
-                }
-                Decision::Discard => None,
-            };
-            p.history.push_back(assigned);
+        let lm = p
+            .landmarks
+            .get_mut(&id)
+            .expect("associated landmark exists");
+        let (_, h_f) = sensor.jacobians(&x, &lm.mean);
+        let s = h_f * lm.cov * h_f.transpose() + self.noise;
+        let nu = RangeBearing::residual(z, &sensor.expected(&x, &lm.mean));
+        if self.proposal == Proposal::Motion {
+            p.log_weight += log_gaussian(&nu, &s).unwrap_or(f64::NEG_INFINITY);
         }
-        // Tentative landmarks in view that were not seen.
+        let s_inv = s
+            .try_inverse()
+            .ok_or(Error::NotPositiveDefinite { what: "FastSLAM S" })?;
+        let k = lm.cov * h_f.transpose() * s_inv;
+        lm.mean += k * nu;
+        let c = lm.cov - k * s * k.transpose();
+        lm.cov = 0.5 * (c + c.transpose());
+        lm.track.seen();
+        if !self.frontend.known_correspondences() {
+            p.grid.insert(id, &lm.mean);
+        }
+        Ok(())
+    }
+
+    /// A new landmark f = g(x, z), P_f = G_z R G_zᵀ from reading m; without known ids the
+    /// weight takes p₀, the likelihood of a reading at the new-landmark gate.
+    fn start_landmark(&self, p: &mut Particle, m: usize, obs: &Observation) -> usize {
+        let sensor = &self.setup.sensor;
+        let (x, z) = (p.pose, obs.z());
+        let id = self.new_id(m);
+        let (_, g_z) = sensor.inverse_jacobians(&x, &z);
+        let f = sensor.inverse(&x, &z);
+        let cov = g_z * self.noise * g_z.transpose();
+        p.landmarks.insert(
+            id,
+            Landmark {
+                mean: f,
+                cov: 0.5 * (cov + cov.transpose()),
+                track: Track::first_sighting(),
+            },
+        );
+        self.frontend.started(&mut p.truth, obs, id);
+        // Known ids need no candidate search, so no index.
+        if !self.frontend.known_correspondences() {
+            p.grid.insert(id, &f);
+            p.log_weight += self.log_new_landmark;
+        }
+        id
+    }
+
+    /// Tentative landmarks in view of the particle that this scan did not see record a
+    /// miss, and go when the track policy says so.
+    fn drop_unseen(&self, p: &mut Particle, seen: &[usize]) {
+        if self.frontend.known_correspondences() {
+            return;
+        }
         let policy = self.options.tracks;
-        let near = match known {
-            true => Vec::new(),
-            false => p.grid.near(&x.position(), sensor.max_range),
-        };
+        let x = p.pose;
+        let near = p.grid.near(&x.position(), self.setup.sensor.max_range);
         let in_view = near.into_iter().filter_map(|id| {
             let lm = p.landmarks.get(&id)?;
             Some((id, lm.mean, lm.track))
@@ -350,7 +389,6 @@ impl FastSlam {
                 p.grid.remove(id);
             }
         }
-        Ok(())
     }
 
     /// The id of the landmark that observation m of this scan starts: scan · 2²⁴ + m. Every
@@ -383,7 +421,7 @@ impl Estimator for FastSlam {
                 }
                 Proposal::Measurement => {
                     let (j_x, j_u) = motion.jacobians(&p.pose, control);
-                    let q = j_u * motion.control_covariance() * j_u.transpose();
+                    let q = motion.process_noise(&j_u);
                     let carried = p
                         .prior
                         .map_or(Matrix3::zeros(), |s| j_x * s * j_x.transpose());
@@ -397,7 +435,7 @@ impl Estimator for FastSlam {
 
     fn update(&mut self, scan: &[Observation]) -> Result<UpdateReport> {
         if scan.len() >= MAX_SCAN_LEN || self.scans >= MAX_SCANS {
-            return Err(Error::InvalidScenario(format!(
+            return Err(Error::TooLarge(format!(
                 "FastSLAM handles scans of under {MAX_SCAN_LEN} observations and runs of under {MAX_SCANS} scans"
             )));
         }
@@ -420,25 +458,17 @@ impl Estimator for FastSlam {
         Ok(report)
     }
 
+    /// The particles' mixture: the weighted mean, and the spread of the poses plus (2.0,
+    /// between predict and update) each particle's unsampled prior covariance.
     fn pose(&self) -> (Pose2, Matrix3<f64>) {
         let lw: Vec<f64> = self.particles.iter().map(|p| p.log_weight).collect();
-        let max = lw.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        let w: Vec<f64> = lw.iter().map(|l| (l - max).exp()).collect();
-        let total: f64 = w.iter().sum();
-        let reference = self.particles[0].pose;
-        let mut mean = Vector3::zeros();
-        for (p, wi) in self.particles.iter().zip(&w) {
-            mean += (wi / total) * p.pose.residual(&reference);
-        }
-        let mean = Pose2::new(
-            reference.x + mean[0],
-            reference.y + mean[1],
-            wrap_angle(reference.theta + mean[2]),
-        );
+        let (w, _) = normalize(&lw);
+        let poses: Vec<Pose2> = self.particles.iter().map(|p| p.pose).collect();
+        let mean = weighted_mean(&poses, &w);
         let mut cov = Matrix3::zeros();
         for (p, wi) in self.particles.iter().zip(&w) {
             let d = p.pose.residual(&mean);
-            cov += (wi / total) * (d * d.transpose() + p.prior.unwrap_or_else(Matrix3::zeros));
+            cov += *wi * (d * d.transpose() + p.prior.unwrap_or_else(Matrix3::zeros));
         }
         (mean, cov)
     }

@@ -73,7 +73,7 @@ fn check(means: &[Vector2<f64>], covs: &[Matrix2<f64>], pairs: &[PairMeasurement
     for p in pairs {
         if p.a >= means.len() || p.b >= means.len() || p.a == p.b || p.var.is_nan() || p.var <= 0.0
         {
-            return Err(Error::InvalidScenario(format!("fusion: bad pair {p:?}")));
+            return Err(Error::InvalidArgument(format!("fusion: bad pair {p:?}")));
         }
     }
     Ok(())
@@ -279,8 +279,8 @@ pub fn fuse_dense(
     let nu = &measured - &z_hat;
     let keep = gate(pairs, &nu, &p_zz.diagonal(), gate_sigmas);
     let rows: Vec<usize> = (0..pairs.len()).filter(|&p| keep[p]).collect();
-    let p_zz = crate::filters::kalman::block(&p_zz, &rows, &rows);
-    let p_fz = crate::filters::kalman::columns(&p_fz, &rows);
+    let p_zz = crate::linalg::block(&p_zz, &rows, &rows);
+    let p_fz = crate::linalg::columns(&p_fz, &rows);
     let nu = DVector::from_iterator(rows.len(), rows.iter().map(|&p| nu[p]));
     let (f_new, pa_new) = if rows.is_empty() {
         (f, pa)

@@ -119,7 +119,7 @@ impl JointState {
             )
             .collect();
         self.mean = DVector::from_iterator(keep.len(), keep.iter().map(|&i| self.mean[i]));
-        self.cov = super::kalman::block(&self.cov, &keep, &keep);
+        self.cov = crate::linalg::block(&self.cov, &keep, &keep);
         let mut k = 0;
         self.slots.retain(|_| {
             k += 1;

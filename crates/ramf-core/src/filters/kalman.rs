@@ -11,18 +11,9 @@
 
 use crate::error::{Error, Result};
 use crate::geometry::wrap_angle;
+use crate::linalg::{block, columns};
 use crate::unscented::{psd_solve, unscented_transform, Angles, SigmaPoints, UnscentedParameters};
 use nalgebra::{DMatrix, DVector};
-
-/// The rows and columns `cols` of P.
-pub fn block(cov: &DMatrix<f64>, rows: &[usize], cols: &[usize]) -> DMatrix<f64> {
-    DMatrix::from_fn(rows.len(), cols.len(), |i, j| cov[(rows[i], cols[j])])
-}
-
-/// The columns `cols` of P (all rows).
-pub fn columns(cov: &DMatrix<f64>, cols: &[usize]) -> DMatrix<f64> {
-    DMatrix::from_fn(cov.nrows(), cols.len(), |i, j| cov[(i, cols[j])])
-}
 
 /// x ← x + K ν, P ← P - P_xz S⁻¹ P_xzᵀ for a cross-covariance P_xz (n × m) and S (m × m).
 /// `angles` are the state components to wrap afterwards.

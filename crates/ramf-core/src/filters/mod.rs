@@ -11,6 +11,7 @@ pub mod fastslam;
 pub mod fusion;
 pub mod joint;
 pub mod kalman;
+pub mod particles;
 pub mod ramf;
 pub mod rmf;
 pub mod scan_fusion;
@@ -149,11 +150,7 @@ impl EstimatorOptions {
                 reason: "must be in (0, 1]",
             });
         }
-        UnscentedParameters::new(
-            self.unscented.alpha,
-            self.unscented.beta,
-            self.unscented.kappa,
-        )?;
+        self.unscented.validate("unscented")?;
         self.association.validate()?;
         self.tracks.validate()?;
         self.ramf.as_ref().map_or(Ok(()), RamfOptions::validate)

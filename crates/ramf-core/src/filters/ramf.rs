@@ -153,11 +153,11 @@ impl RamfOptions {
                 reason: "must be at least 1",
             });
         }
-        if self.fusion_model == FusionModel::Scans && self.scans_per_landmark == 0 {
+        if self.scans_per_landmark == 0 {
             return Err(Error::InvalidParameter {
                 name: "scans_per_landmark",
                 value: 0.0,
-                reason: "must be at least 1 with fusion_model = scans",
+                reason: "must be at least 1",
             });
         }
         if let Some(f) = self.redraw_below {
@@ -173,18 +173,13 @@ impl RamfOptions {
             crate::error::positive("fusion_gate_sigmas", g)?;
         }
         crate::error::positive("covariance_floor", self.covariance_floor)?;
-        UnscentedParameters::new(
-            self.unscented.alpha,
-            self.unscented.beta,
-            self.unscented.kappa,
-        )?;
+        self.unscented.validate("unscented")?;
         let f = self.fusion_unscented;
-        UnscentedParameters::new(f.alpha, f.beta, f.kappa)?;
+        f.validate("fusion_unscented")?;
         if f.beta < f.alpha * f.alpha {
-            return Err(Error::InvalidParameter {
-                name: "fusion beta",
-                value: f.beta,
-                reason: "must be >= alpha²",
+            return Err(Error::InvalidOption {
+                key: "fusion_unscented".into(),
+                message: format!("beta must be >= alpha² (got beta = {})", f.beta),
             });
         }
         Ok(())

@@ -17,6 +17,7 @@
 
 use super::fusion::Fused;
 use crate::error::{Error, Result};
+use crate::geometry::rotation;
 use crate::sparse::SparseCholesky;
 use nalgebra::{Matrix2, Matrix2x3, Matrix3, Vector2, Vector3};
 
@@ -47,8 +48,7 @@ pub fn rigid_fit(matches: &[(Vector2<f64>, Vector2<f64>, f64)]) -> Vector3<f64> 
         cross += w * (a.x * b.y - a.y * b.x);
     }
     let phi = cross.atan2(dot);
-    let (sn, cs) = phi.sin_cos();
-    let t = b_bar - Matrix2::new(cs, -sn, sn, cs) * a_bar;
+    let t = b_bar - rotation(phi) * a_bar;
     Vector3::new(t.x, t.y, phi)
 }
 
@@ -59,7 +59,7 @@ fn residual(
     p: &Vector2<f64>,
 ) -> (Vector2<f64>, Matrix2<f64>, Matrix2x3<f64>) {
     let (sn, cs) = pose.z.sin_cos();
-    let rt = Matrix2::new(cs, sn, -sn, cs);
+    let rt = rotation(pose.z).transpose();
     let d = f - Vector2::new(pose.x, pose.y);
     let d_phi = Matrix2::new(-sn, cs, -cs, -sn) * d;
     let j_pose = Matrix2x3::new(-cs, -sn, d_phi.x, sn, -cs, d_phi.y);
@@ -100,7 +100,7 @@ pub fn fuse_scans(
         let mut points = Vec::with_capacity(scan.len());
         for s in scan {
             if s.landmark >= k {
-                return Err(Error::InvalidScenario(format!(
+                return Err(Error::InvalidArgument(format!(
                     "scan fusion: landmark {} of {k}",
                     s.landmark
                 )));
@@ -351,15 +351,10 @@ pub fn shape_fusion(
         .map(|((a, b), c)| (*a, *b, 1.0 / c.trace()))
         .collect();
     let fit = rigid_fit(&matches);
-    let (sn, cs) = fit.z.sin_cos();
-    let rotation = Matrix2::new(cs, -sn, sn, cs);
+    let turn = rotation(fit.z);
     let translation = Vector2::new(fit.x, fit.y);
     Ok(Fused {
-        means: shape
-            .means
-            .iter()
-            .map(|m| rotation * m + translation)
-            .collect(),
+        means: shape.means.iter().map(|m| turn * m + translation).collect(),
         covs: covs.to_vec(),
         ..shape
     })

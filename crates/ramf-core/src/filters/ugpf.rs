@@ -15,9 +15,10 @@
 //! P₀ = 0 (the start is known) and 2-dof step noise make covariances singular; every
 //! covariance gets an eigenvalue floor, and the times it acts are counted.
 
+use super::particles::{normalize, weighted_moments};
 use crate::error::Result;
 use crate::gaussian::{raise_to, Gaussian};
-use crate::geometry::{wrap_angle, Pose2};
+use crate::geometry::Pose2;
 use crate::models::{Control, MotionModel, RangeBearing};
 use crate::random::particle_generator;
 use crate::unscented::{unscented_transform, Angles, SigmaPoints, UnscentedParameters};
@@ -81,43 +82,6 @@ pub fn floor_eigenvalues(p: &Matrix3<f64>, floor: f64) -> (Matrix3<f64>, bool) {
     (raised, changed)
 }
 
-/// Weighted mean (circular in θ) and covariance of poses; weights sum to one.
-pub fn weighted_moments(poses: &[Pose2], weights: &[f64]) -> (Pose2, Matrix3<f64>) {
-    let reference = poses[0];
-    let mut d = Vector3::zeros();
-    for (p, w) in poses.iter().zip(weights) {
-        d += *w * p.residual(&reference);
-    }
-    let mean = Pose2::new(
-        reference.x + d[0],
-        reference.y + d[1],
-        reference.theta + d[2],
-    );
-    let mut cov = Matrix3::zeros();
-    for (p, w) in poses.iter().zip(weights) {
-        let e = p.residual(&mean);
-        cov += *w * e * e.transpose();
-    }
-    (mean, cov)
-}
-
-/// Normalized weights from log-weights, and the effective sample size 1 / Σ w².
-pub fn normalize(log_weights: &[f64]) -> (Vec<f64>, f64) {
-    let max = log_weights
-        .iter()
-        .copied()
-        .fold(f64::NEG_INFINITY, f64::max);
-    let n = log_weights.len();
-    if !max.is_finite() {
-        return (vec![1.0 / n as f64; n], n as f64);
-    }
-    let w: Vec<f64> = log_weights.iter().map(|l| (l - max).exp()).collect();
-    let total: f64 = w.iter().sum();
-    let w: Vec<f64> = w.into_iter().map(|x| x / total).collect();
-    let ess = 1.0 / w.iter().map(|x| x * x).sum::<f64>();
-    (w, ess)
-}
-
 impl Ugpf {
     /// All particles at the known start x₀, P₀ = 0 (floored).
     pub fn new(options: UgpfOptions, seed: u64, x0: Pose2) -> Self {
@@ -161,7 +125,7 @@ impl Ugpf {
         Ok((0..self.particles.len())
             .map(|_| {
                 let d = g.sample(&mut rng);
-                Pose2::new(mean.x + d[0], mean.y + d[1], mean.theta + d[2])
+                mean.plus(&d)
             })
             .collect())
     }
@@ -281,7 +245,7 @@ impl Ugpf {
         let k = p_xz * s_inv;
         let nu = RangeBearing::residual(&s.z, &t.mean);
         let dx = k * nu;
-        let next = Pose2::new(mu.x + dx[0], mu.y + dx[1], wrap_angle(mu.theta + dx[2]));
+        let next = mu.plus(&dx);
         let c = sigma - k * s_zz * k.transpose();
         Ok((next, 0.5 * (c + c.transpose())))
     }

@@ -13,10 +13,11 @@
 //! that of a small UT whatever the map size.
 
 use super::joint::{JointSlam, JointState, Linearization, HEADING};
-use super::kalman::{self, block, regress};
+use super::kalman::{self, regress};
 use super::{EstimatorOptions, Setup};
 use crate::error::Result;
 use crate::geometry::Pose2;
+use crate::linalg::block;
 use crate::models::Control;
 use crate::unscented::{
     psd_solve, stack, unscented_transform, Angles, SigmaPoints, UnscentedParameters, EUCLIDEAN,

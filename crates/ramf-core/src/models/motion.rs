@@ -298,9 +298,8 @@ impl MotionModel {
         Matrix3::from_diagonal(&self.control_sigmas().map(|s| s * s))
     }
 
-    /// The pose-space process noise Q = J_f_u M J_f_uᵀ linearized at (x, u).
-    pub fn process_noise(&self, x: &Pose2, u: &Control) -> Matrix3<f64> {
-        let (_, j_u) = self.jacobians(x, u);
+    /// The pose-space process noise Q = J_f_u M J_f_uᵀ, from J_f_u at (x, u).
+    pub fn process_noise(&self, j_u: &Matrix3<f64>) -> Matrix3<f64> {
         j_u * self.control_covariance() * j_u.transpose()
     }
 
