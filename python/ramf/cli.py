@@ -199,10 +199,9 @@ def read_run_config(path: Path) -> dict[str, Any]:
 
 
 def command_run(args: argparse.Namespace) -> int:
-    from .datasets import DATASET_PREFIXES, recording_by_name
     from .experiment import parse_filters, run_experiment
     from .output import table
-    from .scenarios import scenario_by_name
+    from .sources import load, scenario_of, stem
 
     config = read_run_config(args.config) if args.config else {}
 
@@ -218,14 +217,10 @@ def command_run(args: argparse.Namespace) -> int:
         raise InputError(f"--particles: must be >= 1, got {particles}")
     filters = parse_filters(option("filters", default_filters()))
     name = option("scenario", "paper-sim2")
-    if name.startswith(DATASET_PREFIXES):
-        source: Any = recording_by_name(name)
-        scenario = source.scenario
-    else:
-        source = scenario = scenario_by_name(name, seed)
+    source = load(name, seed)
+    scenario = scenario_of(source)
     out = option("out", None)
-    stem = scenario.name if source is not scenario else Path(name).stem
-    out = Path(out) if out is not None else Path("runs") / f"{stem}-seed{seed}"
+    out = Path(out) if out is not None else Path("runs") / f"{stem(name, source)}-seed{seed}"
     summary = run_experiment(
         source,
         filters,

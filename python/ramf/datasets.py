@@ -17,6 +17,7 @@ step. Noise defaults are measured from the data (docs/datasets.md, and
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -348,25 +349,50 @@ def load_freiburg(directory: str | Path, *, variant: str | None = None) -> Recor
 
 # --- by name -------------------------------------------------------------------------------
 
-DATASET_PREFIXES = ("mrclam:", "victoria:", "freiburg:")
+
+def _mrclam_by_name(rest: str, name: str) -> Recording:
+    folder, robot = rest, 1
+    head, _, tail = rest.rpartition(":")
+    if head and (tail.isdigit() or tail.startswith("robot")):
+        number = tail.removeprefix("robot")
+        if not number.isdigit():
+            raise ScenarioError(f"'{name}': robot must be robot1-robot5 or 1-5")
+        folder, robot = head, int(number)
+    return load_mrclam(folder, robot)
+
+
+@dataclass(frozen=True)
+class Dataset:
+    """A dataset the command line and :func:`ramf.sources.load` name as ``kind:DIR...``."""
+
+    kind: str
+    usage: str
+    load: Callable[[str, str], Recording]  # (the name after "kind:", the whole name)
+
+
+DATASETS: dict[str, Dataset] = {
+    d.kind: d
+    for d in (
+        Dataset("mrclam", "mrclam:DIR[:robotN]", _mrclam_by_name),
+        Dataset("victoria", "victoria:DIR", lambda rest, _: load_victoria(rest)),
+        Dataset("freiburg", "freiburg:DIR", lambda rest, _: load_freiburg(rest)),
+    )
+}
+"""Every dataset loader by its name's prefix: the one registry of datasets."""
+
+
+def is_dataset_name(name: str) -> bool:
+    """Whether ``name`` names a dataset (``kind:...`` with a known kind)."""
+    kind, colon, _ = name.partition(":")
+    return bool(colon) and kind in DATASETS
 
 
 def recording_by_name(name: str) -> Recording:
-    """``mrclam:DIR[:robotN]``, ``victoria:DIR`` or ``freiburg:DIR``."""
+    """A dataset by its command-line name (:data:`DATASETS`: ``mrclam:DIR[:robotN]``,
+    ``victoria:DIR``, ``freiburg:DIR``)."""
     kind, _, rest = name.partition(":")
+    if kind not in DATASETS:
+        raise ScenarioError(f"'{name}': unknown dataset (known: {', '.join(DATASETS)})")
     if not rest:
         raise ScenarioError(f"'{name}': give the dataset's folder after '{kind}:'")
-    if kind == "mrclam":
-        folder, robot = rest, 1
-        head, _, tail = rest.rpartition(":")
-        if head and (tail.isdigit() or tail.startswith("robot")):
-            number = tail.removeprefix("robot")
-            if not number.isdigit():
-                raise ScenarioError(f"'{name}': robot must be robot1-robot5 or 1-5")
-            folder, robot = head, int(number)
-        return load_mrclam(folder, robot)
-    if kind == "victoria":
-        return load_victoria(rest)
-    if kind == "freiburg":
-        return load_freiburg(rest)
-    raise ScenarioError(f"'{name}': unknown dataset (known: mrclam, victoria, freiburg)")
+    return DATASETS[kind].load(rest, name)

@@ -17,6 +17,7 @@ Every metric that does not apply (no ground truth, no map, no covariance) is ``N
 from __future__ import annotations
 
 from collections import Counter
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -25,6 +26,48 @@ from scipy.optimize import linear_sum_assignment
 from . import _core
 
 Array = np.ndarray
+
+
+@dataclass(frozen=True)
+class Metric:
+    """One metric of a run: a key of summary.json, a sweep row column and a table column."""
+
+    key: str
+    unit: str
+    description: str
+    arrow: str  # the column type of results.parquet: "double" or "int64"
+    column: str | None = None  # header in the `ramf run` table; None: not shown there
+    fmt: str = "{:.3f}"  # its format there
+    report: str | None = None  # label in the `ramf report` tables; None: not shown there
+
+
+METRICS: tuple[Metric, ...] = (
+    Metric("ate_rmse_m", "m", "position RMSE, no alignment (the first pose is known)",
+           "double", "ATE m", report="ATE [m]"),
+    Metric("ate_rmse_aligned_m", "m", "position RMSE after the best SE(2) alignment",
+           "double", "ATE al. m", report="ATE aligned [m]"),
+    Metric("heading_rmse_deg", "deg", "heading RMSE", "double", "head. deg", "{:.2f}",
+           report="heading [°]"),
+    Metric("map_rmse_m", "m", "matched landmarks' position RMSE, no alignment", "double",
+           "map m"),
+    Metric("map_rmse_aligned_m", "m", "matched landmarks' RMSE after the map's best SE(2) "
+           "alignment", "double", "map al. m", report="map aligned [m]"),
+    Metric("landmarks_estimated", "", "landmarks in the final map", "int64", "lm est", "{:d}"),
+    Metric("landmarks_matched", "", "estimated landmarks matched to a true one", "int64",
+           "lm match", "{:d}"),
+    Metric("landmarks_spurious", "", "estimated landmarks matched to no true one", "int64",
+           report="spurious lm"),
+    Metric("association_errors", "", "observations assigned to a wrong landmark", "int64",
+           "assoc err", "{:d}", report="assoc. errors"),
+    Metric("nees_pose_mean", "", "mean pose NEES (3 dof)", "double", "NEES mean", "{:.3g}",
+           report="NEES mean"),
+    Metric("nees_pose_median", "", "median pose NEES (3 dof)", "double", "NEES med", "{:.3g}"),
+    Metric("runtime_s", "s", "wall time of all steps", "double"),
+    Metric("step_mean_us", "µs", "mean wall time of a step", "double", "step µs", "{:.1f}",
+           report="µs/step"),
+)  # fmt: skip
+"""Every metric :func:`evaluate` returns, in the order of the tables: the one list that
+summary.json, the stdout table, the sweep rows and the report read."""
 
 
 def wrap_angle(a: Array) -> Array:
@@ -155,13 +198,8 @@ def evaluate(
     times: Array | None = None,
     reference: Array | None = None,
 ) -> dict[str, Any]:
-    """The metrics of one run, with the keys of summary.json (INTERFACE.md).
-
-    Keys: ``ate_rmse_m``, ``ate_rmse_aligned_m``, ``heading_rmse_deg``, ``map_rmse_m``,
-    ``map_rmse_aligned_m``, ``landmarks_estimated``, ``landmarks_matched``,
-    ``landmarks_spurious`` (estimated but matched to no true landmark),
-    ``association_errors``, ``nees_pose_mean``, ``nees_pose_median``, ``runtime_s``,
-    ``step_mean_us``.
+    """The metrics of one run, with the keys of summary.json (INTERFACE.md): one per
+    entry of :data:`METRICS`, None where it does not apply.
 
     Without true poses, a position ``reference`` (rows t, x, y, e.g. GPS) with the
     estimates' ``times`` gives ``ate_rmse_aligned_m`` (:func:`reference_ate`); the
@@ -170,15 +208,7 @@ def evaluate(
     truth = scenario.true_poses
     poses = result.poses
     has_truth = len(truth) == len(poses)
-    out: dict[str, Any] = dict.fromkeys(
-        [
-            "ate_rmse_m",
-            "ate_rmse_aligned_m",
-            "heading_rmse_deg",
-            "map_rmse_m",
-            "map_rmse_aligned_m",
-        ]
-    )
+    out: dict[str, Any] = dict.fromkeys(m.key for m in METRICS)
     if has_truth:
         out["ate_rmse_m"] = rmse(poses[:, :2], truth[:, :2])
         out["ate_rmse_aligned_m"] = aligned_rmse(poses[:, :2], truth[:, :2])

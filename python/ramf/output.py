@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from . import _core
+from .metrics import METRICS
 
 
 def write_atomic(path: Path, text: str) -> None:
@@ -70,19 +71,7 @@ def map_csv_text(result: _core.RunResult) -> str:
     return "\n".join(rows) + "\n"
 
 
-COLUMNS: list[tuple[str, str, str]] = [
-    ("ate_rmse_m", "ATE m", "{:.3f}"),
-    ("ate_rmse_aligned_m", "ATE al. m", "{:.3f}"),
-    ("heading_rmse_deg", "head. deg", "{:.2f}"),
-    ("map_rmse_m", "map m", "{:.3f}"),
-    ("map_rmse_aligned_m", "map al. m", "{:.3f}"),
-    ("landmarks_estimated", "lm est", "{:d}"),
-    ("landmarks_matched", "lm match", "{:d}"),
-    ("association_errors", "assoc err", "{:d}"),
-    ("nees_pose_mean", "NEES mean", "{:.3g}"),
-    ("nees_pose_median", "NEES med", "{:.3g}"),
-    ("step_mean_us", "step µs", "{:.1f}"),
-]
+COLUMNS: list[tuple[str, str, str]] = [(m.key, m.column, m.fmt) for m in METRICS if m.column]
 """The stdout table: (summary key, column header, format)."""
 
 

@@ -27,18 +27,10 @@ from scipy import stats
 
 from . import _core
 from .errors import InputError
+from .metrics import METRICS
 from .sweep import PARAMETERS, RESULTS, read_rows
 
-COLUMNS: dict[str, str] = {
-    "ate_rmse_m": "ATE [m]",
-    "ate_rmse_aligned_m": "ATE aligned [m]",
-    "heading_rmse_deg": "heading [°]",
-    "map_rmse_aligned_m": "map aligned [m]",
-    "landmarks_spurious": "spurious lm",
-    "association_errors": "assoc. errors",
-    "nees_pose_mean": "NEES mean",
-    "step_mean_us": "µs/step",
-}
+COLUMNS: dict[str, str] = {m.key: m.report for m in METRICS if m.report}
 """The metrics of the per-setting tables (mean ± 95% CI each)."""
 
 PAIRED = ("ate_rmse_m", "map_rmse_aligned_m")

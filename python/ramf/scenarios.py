@@ -37,7 +37,10 @@ type or out of range, and a missing required key are refused with a
 from __future__ import annotations
 
 import math
+import re
 import tomllib
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path as FilePath
 from typing import Any
@@ -148,6 +151,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
 }
 
 
+_DEGREE_KEYS = {"max_turn", "field_of_view", "beam_resolution", "sigma_bearing"}
+"""Core parameters (radians) that scenario files give in degrees, as ``<key>_deg``."""
+
+
 class _Reader:
     """Checks one table of a scenario file against its schema."""
 
@@ -231,11 +238,33 @@ class _Reader:
         s = self.value(f"{name}.spacing", v["spacing"], Key("number", positive=True))
         if x1 < x0 or y1 < y0:
             raise self.fail(name, "each range must be [min, max] with min <= max")
+        # Counted before anything is built: a 1e12 m grid must not allocate first.
+        count = (math.floor((x1 - x0) / s + 1e-9) + 1) * (math.floor((y1 - y0) / s + 1e-9) + 1)
+        if count > 1_000_000:
+            raise self.fail(name, f"{count:.3g} landmarks; at most 1,000,000")
         xs = np.arange(x0, x1 + 1e-9 * s, s)
         ys = np.arange(y0, y1 + 1e-9 * s, s)
-        if xs.size * ys.size > 1_000_000:
-            raise self.fail(name, f"{xs.size * ys.size} landmarks; at most 1,000,000")
         return np.array([[x, y] for x in xs for y in ys], dtype=np.float64)
+
+    @contextmanager
+    def core_checks(self, section: str) -> Iterator[None]:
+        """The core's checks of what is built inside (one place for every cross-field
+        rule: min < max range, a circle's step within its diameter, ...), reported under the
+        file's key: "[section] key", with degrees where the file gives degrees."""
+        try:
+            yield
+        except InputError as e:
+            name, colon, message = str(e).partition(": ")
+            if not colon:
+                raise self.fail(f"[{section}]", str(e)) from None
+            key = name.removeprefix(f"{section} ")
+            if key in _DEGREE_KEYS:
+                key = f"{key}_deg"
+                got = re.search(r"\(got (\S+)\)$", message)
+                if got:
+                    degrees = math.degrees(float(got.group(1)))
+                    message = message[: got.start()] + f"(got {degrees:g})"
+            raise self.fail(f"[{section}] {key}", message) from None
 
     def variant(self, data: Any, section: str, selector: str, kinds: tuple[str, ...]) -> str:
         if not isinstance(data, dict):
@@ -268,19 +297,18 @@ def _world(data: dict[str, Any], source: str, default_name: str) -> _core.World:
 
     kind = r.variant(data["path"], "path", "kind", ("circle", "waypoints", "controls"))
     p = r.table(data["path"], "path", f"path.{kind}")
-    if kind == "circle":
-        if p["step_length"] > 2 * p["radius"]:
-            raise r.fail("[path] step_length", "must be at most the circle's diameter")
-        path = _core.Path.circle(p["center"], p["radius"], p["step_length"], p["laps"], p["dt"])
-    elif kind == "waypoints":
-        if len(p["points"]) < 2:
-            raise r.fail("[path] points", "need at least two waypoints")
-        path = _core.Path.waypoints(
-            p["points"], p["step_length"], math.radians(p["max_turn_deg"]), p["laps"], p["dt"]
-        )
-    else:
-        pose = [p["initial_pose"][0], p["initial_pose"][1], math.radians(p["initial_pose"][2])]
-        path = _core.Path.controls(pose, p["controls"])
+    with r.core_checks("path"):
+        if kind == "circle":
+            path = _core.Path.circle(p["center"], p["radius"], p["step_length"], p["laps"], p["dt"])
+        elif kind == "waypoints":
+            if len(p["points"]) < 2:
+                raise r.fail("[path] points", "need at least two waypoints")
+            path = _core.Path.waypoints(
+                p["points"], p["step_length"], math.radians(p["max_turn_deg"]), p["laps"], p["dt"]
+            )
+        else:
+            x, y, heading = p["initial_pose"]
+            path = _core.Path.controls([x, y, math.radians(heading)], p["controls"])
 
     model = r.variant(
         data["motion"], "motion", "model", ("paper_step", "unicycle", "odometry", "ackermann")
@@ -311,20 +339,17 @@ def _world(data: dict[str, Any], source: str, default_name: str) -> _core.World:
     if not isinstance(data["sensor"], dict):
         raise r.fail("[sensor]", "expected a table")
     s = r.table(data["sensor"], "sensor", "sensor")
-    if s["min_range"] >= s["max_range"]:
-        raise r.fail("[sensor] min_range", "must be below max_range")
-    if s["field_of_view_deg"] > 360:
-        raise r.fail("[sensor] field_of_view_deg", f"must be <= 360, got {s['field_of_view_deg']}")
     offset = s["offset"]
-    sensor = _core.RangeBearingSensor(
-        max_range=s["max_range"],
-        min_range=s["min_range"],
-        field_of_view=math.radians(s["field_of_view_deg"]),
-        beam_resolution=math.radians(s["beam_resolution_deg"]),
-        sigma_range=s["sigma_range"],
-        sigma_bearing=math.radians(s["sigma_bearing_deg"]),
-        offset=[offset[0], offset[1], math.radians(offset[2])],
-    )
+    with r.core_checks("sensor"):
+        sensor = _core.RangeBearingSensor(
+            max_range=s["max_range"],
+            min_range=s["min_range"],
+            field_of_view=math.radians(s["field_of_view_deg"]),
+            beam_resolution=math.radians(s["beam_resolution_deg"]),
+            sigma_range=s["sigma_range"],
+            sigma_bearing=math.radians(s["sigma_bearing_deg"]),
+            offset=[offset[0], offset[1], math.radians(offset[2])],
+        )
     return _core.World(top["name"] or default_name, landmarks, path, motion, sensor, top["steps"])
 
 

@@ -42,7 +42,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from . import __version__, _core
+from . import __version__, _core, metrics
 from .config import read_toml
 from .errors import InputError
 from .metrics import evaluate
@@ -112,21 +112,7 @@ MOTION_PARAMETERS = ("sigma_distance", "sigma_turn_deg")
 SENSOR_PARAMETERS = ("sigma_range", "sigma_bearing_deg", "field_of_view_deg")
 WORLD_PARAMETERS = MOTION_PARAMETERS + SENSOR_PARAMETERS
 
-METRICS: dict[str, str] = {
-    "ate_rmse_m": "double",
-    "ate_rmse_aligned_m": "double",
-    "heading_rmse_deg": "double",
-    "map_rmse_m": "double",
-    "map_rmse_aligned_m": "double",
-    "landmarks_estimated": "int64",
-    "landmarks_matched": "int64",
-    "landmarks_spurious": "int64",
-    "association_errors": "int64",
-    "nees_pose_mean": "double",
-    "nees_pose_median": "double",
-    "runtime_s": "double",
-    "step_mean_us": "double",
-}
+METRICS: dict[str, str] = {m.key: m.arrow for m in metrics.METRICS}
 """The metric columns (the keys of summary.json) and their Arrow types."""
 
 SWEEP_KEYS = ("name", "scenarios", "filters", "seeds", "runs_per_task", "parameters", "ladder")

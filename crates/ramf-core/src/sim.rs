@@ -244,9 +244,26 @@ fn steer_towards(
     (motion.command(distance, turn, dt), reached)
 }
 
+/// The most steps a simulated run may have: a step holds its true pose, control and scan
+/// (about 100 bytes and 24 more a reading), so 10⁷ steps take a gigabyte or more before
+/// any estimator runs, and an estimator's own outputs as much again.
+pub const MAX_STEPS: usize = 10_000_000;
+
+/// Refuses `steps` (NaN included) past [`MAX_STEPS`], naming what gave them.
+fn check_steps(what: &str, steps: f64) -> Result<()> {
+    if steps.is_nan() || steps > MAX_STEPS as f64 {
+        return Err(Error::TooLarge(format!(
+            "{what}: {steps:.3e} steps; at most {MAX_STEPS} (about 1 GB of scenario): shorten \
+             the path or lengthen its steps, or split the run"
+        )));
+    }
+    Ok(())
+}
+
 impl Path {
-    /// The start pose and the commanded controls.
-    pub fn commands(&self, motion: &MotionModel) -> Result<(Pose2, Vec<Control>)> {
+    /// Checks the path's numbers, and that it gives at most [`MAX_STEPS`] steps, before
+    /// anything is allocated.
+    pub fn validate(&self) -> Result<()> {
         match self {
             Path::Circle {
                 center,
@@ -255,6 +272,11 @@ impl Path {
                 laps,
                 dt,
             } => {
+                if !(center[0].is_finite() && center[1].is_finite()) {
+                    return Err(Error::NonFinite {
+                        what: "path center",
+                    });
+                }
                 positive("path radius", *radius)?;
                 positive("path step_length", *step_length)?;
                 positive("path laps", *laps)?;
@@ -267,9 +289,8 @@ impl Path {
                     });
                 }
                 let turn = 2.0 * (0.5 * step_length / radius).asin();
-                let steps = (laps * std::f64::consts::TAU / turn).round() as usize;
-                let start = Pose2::new(center[0], center[1] - radius, 0.5 * turn);
-                Ok((start, vec![motion.command(*step_length, turn, *dt); steps]))
+                let steps = (laps * std::f64::consts::TAU / turn).round();
+                check_steps("path laps", steps)
             }
             Path::Waypoints {
                 points,
@@ -286,6 +307,58 @@ impl Path {
                         "a waypoint path needs at least 2 points and 1 lap".into(),
                     ));
                 }
+                if points
+                    .iter()
+                    .any(|p| !(p[0].is_finite() && p[1].is_finite()))
+                {
+                    return Err(Error::NonFinite {
+                        what: "path points",
+                    });
+                }
+                let lap: f64 = points.windows(2).map(|w| (w[1] - w[0]).norm()).sum();
+                let closing = (points[0] - points[points.len() - 1]).norm();
+                let length = lap + (*laps as f64 - 1.0) * (lap + closing);
+                // Each target costs a step at least; the path's length in steps bounds the rest.
+                let steps = length / step_length + (*laps as f64) * points.len() as f64;
+                check_steps("path (points, laps, step_length)", steps)
+            }
+            Path::Controls {
+                initial_pose,
+                controls,
+            } => {
+                if !initial_pose.to_vector().iter().all(|v| v.is_finite()) {
+                    return Err(Error::NonFinite {
+                        what: "path initial_pose",
+                    });
+                }
+                check_steps("path controls", controls.len() as f64)
+            }
+        }
+    }
+
+    /// The start pose and the commanded controls.
+    pub fn commands(&self, motion: &MotionModel) -> Result<(Pose2, Vec<Control>)> {
+        self.validate()?;
+        match self {
+            Path::Circle {
+                center,
+                radius,
+                step_length,
+                laps,
+                dt,
+            } => {
+                let turn = 2.0 * (0.5 * step_length / radius).asin();
+                let steps = (laps * std::f64::consts::TAU / turn).round() as usize;
+                let start = Pose2::new(center[0], center[1] - radius, 0.5 * turn);
+                Ok((start, vec![motion.command(*step_length, turn, *dt); steps]))
+            }
+            Path::Waypoints {
+                points,
+                step_length,
+                max_turn,
+                laps,
+                dt,
+            } => {
                 let d = points[1] - points[0];
                 let start = Pose2::new(points[0][0], points[0][1], d[1].atan2(d[0]));
                 let targets: Vec<_> = (0..*laps)
@@ -297,7 +370,8 @@ impl Path {
                     .sum::<f64>()
                     + d.norm();
                 // A follower that cannot reach its waypoint must still stop.
-                let limit = 10 * (length / step_length).ceil() as usize + 10 * targets.len();
+                let limit = (10 * (length / step_length).ceil() as usize + 10 * targets.len())
+                    .min(MAX_STEPS);
                 let mut x = start;
                 let mut controls = Vec::new();
                 let mut next = 0;
@@ -328,6 +402,7 @@ impl World {
             if steps == 0 {
                 return Err(Error::InvalidScenario("steps must be at least 1".into()));
             }
+            check_steps("steps", steps as f64)?;
             if commands.is_empty() {
                 return Err(Error::InvalidScenario("the path gives no commands".into()));
             }

@@ -302,14 +302,22 @@ impl PyPath {
     /// Steps of `step_length` [m] on a circle, counter-clockwise from its lowest point.
     #[staticmethod]
     #[pyo3(signature = (center, radius, step_length, laps=1.0, dt=1.0))]
-    fn circle(center: [f64; 2], radius: f64, step_length: f64, laps: f64, dt: f64) -> Self {
-        Self(Path::Circle {
+    fn circle(
+        center: [f64; 2],
+        radius: f64,
+        step_length: f64,
+        laps: f64,
+        dt: f64,
+    ) -> PyResult<Self> {
+        let path = Path::Circle {
             center: Vector2::from(center),
             radius,
             step_length,
             laps,
             dt,
-        })
+        };
+        path.validate().py()?;
+        Ok(Self(path))
     }
 
     /// Steps towards each waypoint (an (n, 2) array) in turn, turning at most `max_turn` [rad].
@@ -323,23 +331,27 @@ impl PyPath {
         dt: f64,
     ) -> PyResult<Self> {
         let points = rows::<2>("waypoints", &points).map_err(scenario_error)?;
-        Ok(Self(Path::Waypoints {
+        let path = Path::Waypoints {
             points: points.into_iter().map(Vector2::from).collect(),
             step_length,
             max_turn,
             laps,
             dt,
-        }))
+        };
+        path.validate().py()?;
+        Ok(Self(path))
     }
 
     /// Explicit commands (a (T, 3) array) from `initial_pose`.
     #[staticmethod]
     fn controls(initial_pose: [f64; 3], controls: PyReadonlyArray2<'_, f64>) -> PyResult<Self> {
         let controls = rows::<3>("controls", &controls).map_err(scenario_error)?;
-        Ok(Self(Path::Controls {
+        let path = Path::Controls {
             initial_pose: pose_of(initial_pose),
             controls: controls.into_iter().map(Vector3::from).collect(),
-        }))
+        };
+        path.validate().py()?;
+        Ok(Self(path))
     }
 
     fn __repr__(&self) -> String {

@@ -142,6 +142,14 @@ impl EstimatorOptions {
                 reason: "must be at least 1",
             });
         }
+        if self.particles > MAX_PARTICLES {
+            return Err(Error::TooLarge(format!(
+                "particles: {}; at most {MAX_PARTICLES}: a FastSLAM particle holds its pose \
+                 and map (a few hundred bytes at the start, more as the map grows), so past \
+                 10⁶ the memory runs out before the first step",
+                self.particles
+            )));
+        }
         let t = self.resample_threshold;
         if !(t > 0.0 && t <= 1.0) {
             return Err(Error::InvalidParameter {
@@ -166,6 +174,9 @@ pub fn ramf_profile(name: &str, known_correspondences: bool) -> Option<RamfOptio
         _ => None,
     }
 }
+
+/// The most particles a particle filter may have (checked before any is allocated).
+pub const MAX_PARTICLES: usize = 1_000_000;
 
 /// The estimator names `build` accepts.
 pub const ESTIMATORS: &[&str] = &[

@@ -76,7 +76,7 @@ impl RangeBearing {
             return Err(Error::InvalidParameter {
                 name: "field_of_view",
                 value: field_of_view,
-                reason: "must be at most 2π",
+                reason: "must be at most 2π (360°)",
             });
         }
         if !(offset.x.is_finite() && offset.y.is_finite() && offset.theta.is_finite()) {
