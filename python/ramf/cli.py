@@ -18,7 +18,7 @@ from typing import Any
 from . import PAPER_COMPARISON, __version__
 from .config import read_toml
 from .errors import InputError, RamfError
-from .runner import estimators, option_defaults
+from .runner import check_options, estimators, option_defaults
 
 EPILOG = """\
 examples:
@@ -199,7 +199,7 @@ def read_run_config(path: Path) -> dict[str, Any]:
 
 
 def command_run(args: argparse.Namespace) -> int:
-    from .experiment import parse_filters, run_experiment
+    from .experiment import failed, parse_filters, run_experiment
     from .output import table
     from .sources import load, scenario_of, stem
 
@@ -211,10 +211,10 @@ def command_run(args: argparse.Namespace) -> int:
 
     seed = option("seed", 1)
     particles = option("particles", option_defaults()["particles"])
-    if seed < 0:
-        raise InputError(f"--seed: must be >= 0, got {seed}")
-    if particles < 1:
-        raise InputError(f"--particles: must be >= 1, got {particles}")
+    try:  # the core's checks, under the flags' names
+        check_options("dr", seed=seed, particles=particles)
+    except InputError as e:
+        raise InputError(f"--{e}") from None
     filters = parse_filters(option("filters", default_filters()))
     name = option("scenario", "paper-sim2")
     source = load(name, seed)
@@ -240,7 +240,9 @@ def command_run(args: argparse.Namespace) -> int:
         )
         print(table(summary["filters"]))
         print(f"written to {out}/")
-    return 0
+    for name, error in failed(summary).items():
+        print(f"ramf: {name} failed: {error}", file=sys.stderr)
+    return 1 if failed(summary) else 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:

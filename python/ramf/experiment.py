@@ -5,7 +5,6 @@ This is what ``ramf run`` does; it is here so that scripts can do the same.
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -14,10 +13,18 @@ import numpy as np
 
 from . import __version__, _core
 from .datasets import Recording
-from .errors import InputError
-from .metrics import evaluate, landmarks_observed
-from .output import map_csv_text, summary_json, tum_text, write_atomic
-from .runner import option_defaults, run
+from .errors import InputError, RamfError
+from .metrics import METRICS, evaluate, landmarks_observed
+from .output import (
+    RUN_MARKER,
+    check_run_folder,
+    map_csv_text,
+    summary_json,
+    tum_text,
+    write_atomic,
+    write_run_folder,
+)
+from .runner import check_options, option_defaults, run
 
 REFERENCE = "gtsam"
 """The smoothing reference's name in filter lists (optional extra ``ramf[gtsam]``)."""
@@ -66,19 +73,27 @@ def run_experiment(
     has_ids = bool((scenario.observations[:, 3] >= 0).any())
     if known_correspondences and not has_ids:
         raise InputError(f"--known-correspondences: {scenario.name} has no landmark ids")
-    results = [
-        _run_one(scenario, name, seed, particles, known_correspondences, progress)
-        for name in filters
-    ]
+    for name in filters:
+        if name != REFERENCE:
+            check_options(name, seed=seed, particles=particles)
+    if out is not None:
+        check_run_folder(out)
     times = recording.times if recording else None
     reference = recording.reference if recording else None
-    metrics = {
-        r.estimator: {
+    results, metrics = [], {}
+    for name in filters:
+        # One filter's failure is recorded, and never costs the others their results.
+        try:
+            r = _run_one(scenario, name, seed, particles, known_correspondences, progress)
+        except Exception as e:  # noqa: BLE001 - stored in summary.json, reported by the CLI
+            metrics[name] = {**dict.fromkeys(m.key for m in METRICS), "error": _message(e)}
+            continue
+        results.append(r)
+        metrics[name] = {
             **evaluate(r, scenario, times=times, reference=reference),
             "diagnostics": r.diagnostics,
+            "error": None,
         }
-        for r in results
-    }
     summary: dict[str, Any] = {
         "ramf_version": __version__,
         "scenario": scenario.name,
@@ -94,19 +109,31 @@ def run_experiment(
         summary["dropped"] = recording.dropped
         summary["reference"] = "gps" if reference is not None else None
     summary["filters"] = metrics
-    if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
+
+    def write(folder: Path) -> None:
         for r in results:
-            write_atomic(out / f"{r.estimator}.tum", tum_text(r, times))
-            write_atomic(out / f"{r.estimator}_map.csv", map_csv_text(r))
-        if plot:
+            write_atomic(folder / f"{r.estimator}.tum", tum_text(r, times))
+            write_atomic(folder / f"{r.estimator}_map.csv", map_csv_text(r))
+        if plot and results:
             from .plot import figure
 
-            tmp = out / ".figure.png.tmp.png"
-            figure(scenario, results, metrics, tmp, reference=reference, times=times)
-            os.replace(tmp, out / "figure.png")
-        write_atomic(out / "summary.json", summary_json(summary))
+            figure(
+                scenario, results, metrics, folder / "figure.png", reference=reference, times=times
+            )
+        write_atomic(folder / RUN_MARKER, summary_json(summary))
+
+    if out is not None:
+        write_run_folder(out, write)
     return summary
+
+
+def failed(summary: dict[str, Any]) -> dict[str, str]:
+    """The filters of a summary that failed, with their errors."""
+    return {n: m["error"] for n, m in summary["filters"].items() if m.get("error")}
+
+
+def _message(e: Exception) -> str:
+    return str(e) if isinstance(e, RamfError) else f"{type(e).__name__}: {e}"
 
 
 def _run_one(

@@ -9,7 +9,8 @@
   minimum-distance assignment (Hungarian, scipy) gated at half the smallest true
   inter-landmark spacing, beyond which a match would be ambiguous.
 - Association errors: associated observations whose landmark's majority id is another one.
-- Pose NEES eᵀ P⁻¹ e with e = (Δx, Δy, wrapped Δθ), over the steps with a non-singular P.
+- Pose NEES eᵀ P⁻¹ e with e = (Δx, Δy, wrapped Δθ), over the steps whose P has full
+  numerical rank (:data:`NEES_CONDITION`); rank-deficient steps are skipped.
 
 Every metric that does not apply (no ground truth, no map, no covariance) is ``None``.
 """
@@ -24,6 +25,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from . import _core
+from .errors import InputError
 
 Array = np.ndarray
 
@@ -100,18 +102,32 @@ def aligned_rmse(estimate: Array, truth: Array) -> float:
     return rmse(estimate @ rotation.T + t, truth)
 
 
+NEES_CONDITION = 1e9
+"""A pose covariance whose eigenvalues span more than this ratio counts as rank-deficient
+for the NEES. An exactly singular P (after a first step from P₀ = 0 with two-channel
+motion noise, or particles collapsed onto two or three distinct poses) comes out of
+float64 arithmetic with a smallest eigenvalue of round-off size, n ε λmax ≈ 7e-16 λmax
+per operation and more after thousands of propagations; e P⁻¹ e then measures the
+round-off (1e8-1e20 was reported). numpy's rank tolerance (n ε, a ratio of 1.5e15) still
+lets such steps through on Sim II's FastSLAM 1.0 (mean 8.7e17); 1e12 and 1e9 give the
+same values there and on MR.CLAM robot 1, and 1e9 leaves six more orders of margin."""
+
+
 def pose_nees(poses: Array, covs: Array, truth: Array) -> Array:
-    """NEES of each pose whose covariance is positive definite (others are skipped)."""
+    """NEES eᵀ P⁻¹ e of each pose whose covariance has full numerical rank (eigenvalues
+    within :data:`NEES_CONDITION` of the largest, all positive, none NaN); other steps are skipped,
+    so a rank-deficient P never yields a huge or negative NEES."""
     e = poses - truth
     e[:, 2] = wrap_angle(e[:, 2])
     out = []
     for ek, pk in zip(e, covs, strict=True):
-        try:
-            chol = np.linalg.cholesky(pk)
-        except np.linalg.LinAlgError:
+        if not np.isfinite(pk).all():
             continue
-        z = np.linalg.solve(chol, ek)
-        out.append(float(z @ z))
+        values, vectors = np.linalg.eigh(0.5 * (pk + pk.T))
+        if not values[-1] > 0 or values[0] <= values[-1] / NEES_CONDITION:
+            continue
+        z = vectors.T @ ek
+        out.append(float(np.sum(z * z / values)))
     return np.asarray(out)
 
 
@@ -207,6 +223,13 @@ def evaluate(
     """
     truth = scenario.true_poses
     poses = result.poses
+    readings, associations = len(scenario.observations), len(result.associations)
+    if len(truth) not in (1, len(poses)) or associations != readings:
+        raise InputError(
+            f"evaluate: the result has {len(poses)} poses and {associations} associations, "
+            f"the scenario {len(truth)} true poses and {readings} observations: evaluate a "
+            "run against the scenario it ran on"
+        )
     has_truth = len(truth) == len(poses)
     out: dict[str, Any] = dict.fromkeys(m.key for m in METRICS)
     if has_truth:

@@ -1,7 +1,9 @@
 """Files a run writes: summary.json, TUM trajectories, map CSVs, the metrics table.
 
 Every file is written to a temporary name and renamed into place, so a killed run never
-leaves a half-written file behind.
+leaves a half-written file behind; a run's folder is written whole beside its target and
+renamed into place (:func:`write_run_folder`), so it never mixes two runs. Files and
+folders get the modes the umask gives.
 """
 
 from __future__ import annotations
@@ -9,8 +11,9 @@ from __future__ import annotations
 import json
 import math
 import os
+import shutil
 import tempfile
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -20,16 +23,68 @@ from . import _core
 from .metrics import METRICS
 
 
+def umask() -> int:
+    """The process's umask (read by setting and restoring it)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def write_atomic(path: Path, text: str) -> None:
-    """Writes ``text`` to ``path`` through a temporary file and an atomic rename."""
+    """Writes ``text`` to ``path`` through a temporary file and an atomic rename; the file
+    gets mode 0666 less the umask, as an ordinary ``open`` would give it."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        os.fchmod(fd, 0o666 & ~umask())
         with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
             f.write(text)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+RUN_MARKER = "summary.json"
+"""The file that makes a folder a ramf run's (one a new run may replace)."""
+
+
+def check_run_folder(out: Path) -> None:
+    """Refuses, before any work, an ``out`` that cannot take a run: a file, a folder of
+    other files (never deleted), or a place that cannot be written. Raises OSError's
+    message as :class:`~ramf.errors.InputError` naming ``out``."""
+    from .errors import InputError
+
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out: {out} exists and is not a folder")
+    if out.is_dir() and any(out.iterdir()) and not (out / RUN_MARKER).is_file():
+        raise InputError(
+            f"--out: {out} holds files that are not a ramf run's; choose an empty or new folder"
+        )
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        os.rmdir(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}."))
+    except OSError as e:
+        raise InputError(f"--out: cannot write {out} ({e.strerror or e})") from None
+
+
+def write_run_folder(out: Path, write: Callable[[Path], None]) -> None:
+    """Calls ``write(folder)`` on a new folder beside ``out`` and renames it into place,
+    replacing a previous run's folder whole: ``out`` holds one run's files or the last
+    complete run's, never a mix or a partial set (a full disk fails before the rename)."""
+    stage = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.new."))
+    try:
+        os.chmod(stage, 0o777 & ~umask())
+        write(stage)
+        old = None
+        if out.exists():
+            old = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.old."))
+            os.replace(out, old / out.name)
+        os.replace(stage, out)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(stage, ignore_errors=True)
         raise
 
 

@@ -30,6 +30,14 @@ def ramf_defaults(profile: str = "ramf", known_correspondences: bool = False) ->
     return dict(_core.ramf_defaults(profile, known_correspondences))
 
 
+def check_options(
+    estimator: str, *, ramf_options: dict[str, object] | None = None, **options: object
+) -> None:
+    """Checks an estimator's name and options as :func:`run` would, without running it:
+    raises :class:`InputError` naming the first bad one."""
+    _core.check_options(estimator, ramf_options=ramf_options, **options)
+
+
 def run(
     scenario: Scenario,
     estimator: str = "dr",

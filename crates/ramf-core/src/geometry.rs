@@ -7,6 +7,11 @@
 use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 use std::f64::consts::{PI, TAU};
 
+/// The largest coordinate a pose may have [m]: a million kilometres, far past any planar
+/// world, and small enough that covariances of such poses (products of squares, 1e36)
+/// stay far from float64 overflow (1e308). A control that leaves it is refused.
+pub const MAX_COORDINATE: f64 = 1e9;
+
 /// Wraps an angle to the half-open interval (-π, π].
 pub fn wrap_angle(angle: f64) -> f64 {
     // Most angles are already wrapped, and most others a turn away (a difference of two
@@ -98,6 +103,16 @@ impl Pose2 {
     /// The vector (x, y, θ).
     pub fn to_vector(&self) -> Vector3<f64> {
         Vector3::new(self.x, self.y, self.theta)
+    }
+
+    /// Whether x, y and θ are all finite.
+    pub fn is_finite(&self) -> bool {
+        self.x.is_finite() && self.y.is_finite() && self.theta.is_finite()
+    }
+
+    /// Whether the pose is finite and within [`MAX_COORDINATE`] of the origin on each axis.
+    pub fn in_world(&self) -> bool {
+        self.is_finite() && self.x.abs() <= MAX_COORDINATE && self.y.abs() <= MAX_COORDINATE
     }
 
     /// The position (x, y).

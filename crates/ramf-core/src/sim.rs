@@ -117,6 +117,26 @@ impl Scenario {
         {
             return Err(Error::NonFinite { what: "controls" });
         }
+        // Finite controls can still overflow the pose (1e308 m): dead reckoning shows it.
+        let mut x = self.initial_pose();
+        if !x.is_finite() {
+            return Err(Error::NonFinite {
+                what: "initial pose",
+            });
+        }
+        for (k, u) in self.controls.iter().enumerate() {
+            x = self.motion.apply(&x, u);
+            if !x.in_world() {
+                return Err(Error::InvalidScenario(format!(
+                    "control {} ({}, {}, {}) takes the odometry path out of the world \
+                     (a coordinate past 1e9 m)",
+                    k + 1,
+                    u[0],
+                    u[1],
+                    u[2]
+                )));
+            }
+        }
         for (k, scan) in self.scans.iter().enumerate() {
             validate_scan(scan)
                 .map_err(|e| Error::InvalidScenario(format!("scan {}: {e}", k + 1)))?;

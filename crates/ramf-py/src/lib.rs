@@ -770,6 +770,17 @@ fn options(
     ramf_core::options::estimator_options(name, &values_of(options)?, ramf.as_deref()).py()
 }
 
+/// Checks estimator `name`'s options as `run` would, without running it.
+#[pyfunction]
+#[pyo3(signature = (name, *, ramf_options=None, **options))]
+fn check_options(
+    name: &str,
+    ramf_options: Option<&Bound<'_, PyDict>>,
+    options: Option<&Bound<'_, PyDict>>,
+) -> PyResult<()> {
+    self::options(name, options, ramf_options).map(drop)
+}
+
 /// Every estimator option's default value, by key (`ramf.run`'s keyword arguments).
 #[pyfunction]
 fn option_defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
@@ -863,7 +874,10 @@ type MeanAndCovariance<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray2<f6
 
 /// One estimator driven step by step: `predict(control)`, `update(observations)`, `estimate()`.
 #[pyclass(name = "Filter", module = "ramf._core")]
-struct PyFilter(Box<dyn Estimator>);
+struct PyFilter {
+    estimator: Box<dyn Estimator>,
+    motion: MotionModel,
+}
 
 #[pymethods]
 impl PyFilter {
@@ -882,15 +896,23 @@ impl PyFilter {
             sensor: sensor.0,
             initial_pose: pose_of(initial_pose),
         };
+        if !setup.initial_pose.is_finite() {
+            return Err(to_py_err(Error::NonFinite {
+                what: "initial_pose",
+            }));
+        }
         guarded(|| {
             let options = self::options(name, options, ramf_options)?;
-            Ok(Self(filters::build(name, &setup, &options).py()?))
+            Ok(Self {
+                estimator: filters::build(name, &setup, &options).py()?,
+                motion: setup.motion,
+            })
         })
     }
 
     #[getter]
     fn name(&self) -> &'static str {
-        self.0.name()
+        self.estimator.name()
     }
 
     /// Time update with one measured control u = (u₀, u₁, u₂).
@@ -899,7 +921,12 @@ impl PyFilter {
         if u.iter().any(|v| !v.is_finite()) {
             return Err(to_py_err(Error::NonFinite { what: "control" }));
         }
-        guarded(|| self.0.predict(&u).py())
+        if !self.motion.apply(&self.estimator.pose().0, &u).in_world() {
+            return Err(argument_error(format!(
+                "control: {control:?} takes the pose out of the world (a coordinate past 1e9 m)"
+            )));
+        }
+        guarded(|| self.estimator.predict(&u).py())
     }
 
     /// Measurement update with one scan: an (m, 2) array of (range, bearing) or (m, 3) with
@@ -942,7 +969,7 @@ impl PyFilter {
                 e => e,
             })
             .py()?;
-        let report = guarded(|| self.0.update(&scan).py())?;
+        let report = guarded(|| self.estimator.update(&scan).py())?;
         Ok(Array1::from_iter(
             report
                 .associations
@@ -954,7 +981,7 @@ impl PyFilter {
 
     /// The pose belief: (mean (3,), covariance (3, 3)).
     fn pose<'py>(&self, py: Python<'py>) -> PyResult<MeanAndCovariance<'py>> {
-        let (x, p) = guarded(|| Ok(self.0.pose()))?;
+        let (x, p) = guarded(|| Ok(self.estimator.pose()))?;
         Ok((
             Array1::from_vec(array_of_pose(&x).to_vec()).into_pyarray(py),
             matrix3(py, &p),
@@ -964,7 +991,7 @@ impl PyFilter {
     /// The belief with its map: a dict of numpy arrays (pose, pose_cov, landmark_ids,
     /// landmark_means, landmark_covs).
     fn estimate<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let e = guarded(|| Ok(self.0.estimate()))?;
+        let e = guarded(|| Ok(self.estimator.estimate()))?;
         let d = PyDict::new(py);
         d.set_item(
             "pose",
@@ -1002,6 +1029,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(run, m)?)?;
     m.add_function(wrap_pyfunction!(estimators, m)?)?;
     m.add_function(wrap_pyfunction!(option_defaults, m)?)?;
+    m.add_function(wrap_pyfunction!(check_options, m)?)?;
     m.add_function(wrap_pyfunction!(ramf_defaults, m)?)?;
     m.add_function(wrap_pyfunction!(option_docs, m)?)?;
     Ok(())
