@@ -271,3 +271,85 @@ def test_report_writes_tables_and_figures(tmp_path, capsys):
     for figure in ("noise.png", "box.png", "runtime.png"):
         assert (out / figure).stat().st_size > 10_000
     assert main(["report", str(tmp_path / "empty")]) == 2
+
+
+@pytest.mark.parametrize(
+    ("text", "key"),
+    [
+        ('name = "../../x"', "name: expected letters"),
+        ('name = "/tmp/x"', "name: expected letters"),
+        ("seeds_ = 1", "seeds_: unknown key"),
+    ],
+)
+def test_names_and_sizes_are_checked_at_load(tmp_path, text, key):
+    body = SMALL.replace('name = "small"', "")
+    with pytest.raises(InputError, match=key.replace("[", r"\[")):
+        S.load_sweep(write(tmp_path, text + "\n" + body))
+
+
+@pytest.mark.parametrize(
+    ("seeds", "message"),
+    [
+        ("100000000", "expected a count in 1..1,000,000"),
+        ("[9223372036854775808]", "seeds in 0..2"),
+        ("300000", "1,200,000 runs; at most"),
+    ],
+)
+def test_seed_counts_and_values_are_bounded(tmp_path, seeds, message):
+    text = SMALL.replace("seeds = 4", f"seeds = {seeds}").replace('"fastslam1"', '"ukf", "ramf"')
+    with pytest.raises(InputError, match=message):
+        S.load_sweep(write(tmp_path, text))
+
+
+def test_a_second_sweep_on_the_same_folder_is_refused(tmp_path):
+    import fcntl
+
+    sweep = S.load_sweep(write(tmp_path, SMALL))
+    out = tmp_path / "out"
+    out.mkdir()
+    with open(out / S.LOCK, "a") as held:  # another sweep's lock
+        fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        with pytest.raises(InputError, match="another sweep is writing"):
+            S.run_sweep(sweep, out, workers=0)
+    assert not (out / S.RESULTS).exists()
+    assert S.run_sweep(sweep, out, workers=0).new == 12  # free again once released
+
+
+def test_a_damaged_results_file_is_named_with_the_way_on(tmp_path, capsys):
+    config = write(tmp_path, SMALL)
+    out = tmp_path / "out"
+    assert main(["sweep", str(config), "--out", str(out), "--workers", "0"]) == 0
+    results = out / S.RESULTS
+    results.write_bytes(results.read_bytes()[:100])
+    for argv in (["sweep", str(config), "--out", str(out), "--resume"], ["report", str(out)]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert str(results) in err and "move it away" in err
+    results.unlink()
+    results.mkdir()
+    assert main(["sweep", str(config), "--out", str(out), "--resume", "--workers", "0"]) == 2
+    assert "not a file" in capsys.readouterr().err
+
+
+def test_a_panicking_run_is_an_error_row_not_a_crash(tmp_path, monkeypatch):
+    def panics(*args, **kwargs):
+        raise ramf.InternalError("internal error: a core panic")
+
+    monkeypatch.setattr(S, "run", panics)
+    rows = S.run_batch(S.load_sweep(write(tmp_path, SMALL)).runs()[:2])
+    assert all("InternalError: internal error: a core panic" in r["error"] for r in rows)
+
+
+def test_the_local_cluster_listens_on_loopback_only():
+    import psutil
+
+    with S.local_cluster(1) as cluster:
+        pids = [os.getpid(), *(p.pid for p in psutil.Process().children(recursive=True))]
+        listening = [
+            c.laddr
+            for pid in pids
+            for c in psutil.Process(pid).net_connections(kind="inet")
+            if c.status == psutil.CONN_LISTEN
+        ]
+        assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
+    assert listening and all(a.ip == "127.0.0.1" for a in listening), listening

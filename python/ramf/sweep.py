@@ -30,10 +30,13 @@ interrupted sweep keeps every finished row and ``--resume`` runs only the missin
 
 from __future__ import annotations
 
+import fcntl
 import itertools
 import json
 import math
 import os
+import re
+import tempfile
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import ExitStack
@@ -46,6 +49,7 @@ from . import __version__, _core, metrics
 from .config import read_toml
 from .errors import InputError
 from .metrics import evaluate
+from .output import umask
 from .runner import option_defaults, run
 from .scenarios import world_by_name
 
@@ -199,8 +203,9 @@ def load_sweep(source: str | Path) -> Sweep:
         if key not in SWEEP_KEYS:
             raise fail(key, f"unknown key (known: {', '.join(SWEEP_KEYS)})")
     name = data.get("name", path.stem)
-    if not isinstance(name, str) or not name:
-        raise fail("name", "expected a non-empty string")
+    if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9._-]*", name):
+        # It names the default output folder sweeps/<name>: no separators, no "..".
+        raise fail("name", f"expected letters, digits, '.', '_' or '-', got {name!r}")
     scenarios = _strings(data.get("scenarios"), "scenarios", fail)
     known = _core.estimators()
     filters = _strings(data.get("filters", list(known)), "filters", fail)
@@ -236,7 +241,11 @@ def load_sweep(source: str | Path) -> Sweep:
                 f"sigma_distance/sigma_turn_deg set the paper-step model, but {s} uses "
                 f"{world.motion.kind}",
             )
-    return Sweep(name, resolved, tuple(filters), seeds, runs_per_task, grid, ladder)
+    sweep = Sweep(name, resolved, tuple(filters), seeds, runs_per_task, grid, ladder)
+    runs = len(sweep.scenarios) * len(sweep.filters) * len(seeds) * len(sweep.parameter_sets())
+    if runs > MAX_RUNS:
+        raise fail("seeds", f"{runs:,} runs; at most {MAX_RUNS:,} a sweep: split it into several")
+    return sweep
 
 
 def _strings(value: Any, key: str, fail: Callable[[str, str], InputError]) -> list[str]:
@@ -247,20 +256,30 @@ def _strings(value: Any, key: str, fail: Callable[[str, str], InputError]) -> li
     return value
 
 
+MAX_RUNS = 1_000_000
+"""The most runs a sweep may have: its rows are held in memory (about 1 kB each) and
+rewritten to results.parquet as they arrive."""
+
+MAX_SEED = 2**63 - 1
+"""Seeds are stored as int64 in results.parquet."""
+
+
 def _seeds(value: Any, fail: Callable[[str, str], InputError]) -> tuple[int, ...]:
     if isinstance(value, int) and not isinstance(value, bool):
-        if value < 1:
-            raise fail("seeds", f"expected a count >= 1, got {value}")
+        if not 1 <= value <= MAX_RUNS:
+            raise fail("seeds", f"expected a count in 1..{MAX_RUNS:,}, got {value}")
         return tuple(range(value))
     if (
         isinstance(value, list)
-        and value
-        and all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in value)
+        and 0 < len(value) <= MAX_RUNS
+        and all(
+            isinstance(s, int) and not isinstance(s, bool) and 0 <= s <= MAX_SEED for s in value
+        )
     ):
         if len(set(value)) != len(value):
             raise fail("seeds", "a seed is listed twice")
         return tuple(value)
-    raise fail("seeds", f"expected a count or a list of seeds >= 0, got {value!r}")
+    raise fail("seeds", f"expected a count or a list of seeds in 0..2^63-1, got {value!r}")
 
 
 def _parameters(table: Any, section: str, where: str) -> dict[str, list[Any]]:
@@ -423,12 +442,22 @@ def schema() -> Any:
 
 
 def read_rows(path: Path) -> list[dict[str, Any]]:
-    """The rows of a results.parquet (none if it does not exist)."""
+    """The rows of a results.parquet (none if it does not exist); a file that cannot be
+    read raises :class:`InputError` naming it and the way on."""
+    import pyarrow as pa
     import pyarrow.parquet as pq
 
     if not path.exists():
         return []
-    return pq.read_table(path).to_pylist()
+    if not path.is_file():
+        raise InputError(f"{path}: not a file; move it away or choose another --out")
+    try:
+        return pq.read_table(path).to_pylist()
+    except (OSError, pa.ArrowException) as e:
+        raise InputError(
+            f"{path}: cannot be read ({e}); it is damaged: move it away to start the sweep "
+            "over (its runs are lost), or restore it"
+        ) from None
 
 
 class ResultStore:
@@ -453,9 +482,15 @@ class ResultStore:
         import pyarrow.parquet as pq
 
         table = pa.Table.from_pylist(list(self.rows.values()), schema=schema())
-        tmp = self.path.with_name(f".{self.path.name}.tmp")
-        pq.write_table(table, tmp)
-        os.replace(tmp, self.path)
+        fd, tmp = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.name}.")
+        try:
+            os.fchmod(fd, 0o666 & ~umask())
+            os.close(fd)
+            pq.write_table(table, tmp)
+            os.replace(tmp, self.path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
         self.dirty = False
         self.last_flush = time.monotonic()
 
@@ -511,8 +546,36 @@ def run_sweep(
         raise InputError("--scheduler and --workers exclude each other")
     if workers is not None and workers < 0:
         raise InputError(f"--workers: must be >= 0, got {workers}")
-    out.mkdir(parents=True, exist_ok=True)
     path = out / RESULTS
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        lock = open(out / LOCK, "a")  # noqa: SIM115 - held for the whole sweep
+    except OSError as e:
+        raise InputError(f"--out: cannot write {out} ({e.strerror or e})") from None
+    with lock:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise InputError(
+                f"--out: another sweep is writing {out} (it holds {out / LOCK}); wait for it "
+                "or choose another --out"
+            ) from None
+        return _run_locked(sweep, path, scheduler, workers, resume, progress, on_rows)
+
+
+LOCK = ".lock"
+"""The lock file of a sweep folder (fcntl.flock: released when its holder exits)."""
+
+
+def _run_locked(
+    sweep: Sweep,
+    path: Path,
+    scheduler: str | None,
+    workers: int | None,
+    resume: bool,
+    progress: bool | None,
+    on_rows: Callable[[list[dict[str, Any]]], None] | None,
+) -> SweepReport:
     if path.exists() and not resume:
         raise InputError(f"{path} exists: pass --resume to complete it, or another --out")
     store = ResultStore(path, read_rows(path) if resume else ())
@@ -552,6 +615,23 @@ def run_sweep(
     )
 
 
+def local_cluster(workers: int, **kwargs: Any) -> Any:
+    """A Dask LocalCluster of ``workers`` one-thread processes with every endpoint on
+    loopback: the scheduler, the workers, and the HTTP servers (dashboard, /health,
+    metrics) that Dask starts even without a dashboard, on ephemeral loopback ports."""
+    from dask.distributed import LocalCluster
+
+    return LocalCluster(
+        n_workers=workers,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address="127.0.0.1:0",
+        worker_dashboard_address="127.0.0.1:0",
+        **kwargs,
+    )
+
+
 def _execute(
     work: list[list[RunSpec]], scheduler: str | None, workers: int | None
 ) -> Iterator[list[dict[str, Any]] | int]:
@@ -564,19 +644,12 @@ def _execute(
         return
     import logging
 
-    from dask.distributed import Client, LocalCluster, as_completed
+    from dask.distributed import Client, as_completed
 
     with ExitStack() as stack:
         if scheduler is None:
             cluster = stack.enter_context(
-                LocalCluster(
-                    n_workers=workers or os.cpu_count() or 1,
-                    threads_per_worker=1,
-                    processes=True,
-                    host="127.0.0.1",
-                    dashboard_address=None,
-                    silence_logs=logging.ERROR,
-                )
+                local_cluster(workers or os.cpu_count() or 1, silence_logs=logging.ERROR)
             )
             client = stack.enter_context(Client(cluster))
         else:
