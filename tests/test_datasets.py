@@ -301,3 +301,32 @@ def test_victoria_dead_reckoning_matches_gtsams_odometry_graph():
     ate = ramf.evaluate(ramf.run(rec.scenario, "dr"), rec.scenario, times=rec.times,
                         reference=rec.reference)["ate_rmse_aligned_m"]  # fmt: skip
     assert ate is not None and ate > 0
+
+
+@pytest.mark.parametrize(
+    ("row", "message"),
+    [
+        ("1 1.0 2.0", "id 1 appears twice"),
+        ("2.5 1.0 2.0", "id 2.5 is not a whole number"),
+        ("1e12 1.0 2.0", r"is not a whole number in 0..2\^31-1"),
+    ],
+)
+def test_bad_landmark_ids_are_refused_not_truncated(tmp_path, row, message):
+    folder = broken_copy(tmp_path, "freiburg")
+    world = folder / "world.dat"
+    world.write_text(world.read_text() + row + "\n")
+    with pytest.raises(ScenarioError, match=message) as e:
+        D.load_freiburg(folder)
+    assert "world.dat" in str(e.value)
+
+
+def test_a_timestamp_with_a_digit_too_many_is_refused_before_allocation(tmp_path):
+    folder = broken_copy(tmp_path, "mrclam")
+    path = folder / "Robot1_Odometry.dat"
+    lines = path.read_text().splitlines()
+    t, *rest = lines[-1].split()
+    lines[-1] = " ".join([t.replace(".", "0.", 1), *rest])  # 1248446190.0 → 12484461900.0
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(ScenarioError, match="a timestamp with a digit too many") as e:
+        D.load_mrclam(folder, 1)
+    assert "Robot1_Odometry.dat" in str(e.value) and "at most 10,000,000" in str(e.value)

@@ -95,6 +95,41 @@ def _numbers(fields: list[str], where: str) -> list[float]:
     return values
 
 
+def integer_ids(values: Array, path: Path, *, unique: bool = False) -> list[int]:
+    """A column of ids as ints: each a whole number in 0..2³¹-1 (and, with ``unique``,
+    none twice), or a ScenarioError naming the file and the data row; never truncated."""
+    ids = []
+    for row, v in enumerate(values, start=1):
+        if v != int(v) or not 0 <= v < 2**31:
+            raise ScenarioError(f"data row {row}: id {v:g} is not a whole number in 0..2^31-1",
+                                source=str(path))  # fmt: skip
+        if unique and int(v) in ids:
+            raise ScenarioError(f"data row {row}: id {int(v)} appears twice", source=str(path))
+        ids.append(int(v))
+    return ids
+
+
+MAX_STEPS = 10_000_000
+"""The most steps a recording may become (the core's limit for a run)."""
+
+
+def check_span(path: Path, times: Array, max_step: float) -> None:
+    """Refuses a record stream whose time span would make more than :data:`MAX_STEPS`
+    steps of ``max_step`` — typically one timestamp with a digit too many — naming the
+    file and the record after the largest gap, before the step grid is allocated."""
+    steps = (times[-1] - times[0]) / max_step
+    if steps <= MAX_STEPS:
+        return
+    gap = int(np.argmax(np.diff(times))) + 1 if len(times) > 1 else 0
+    raise ScenarioError(
+        f"the records span {times[-1] - times[0]:.6g} s, {steps:.3g} steps of {max_step} s "
+        f"(at most {MAX_STEPS:,}); the largest gap is before data row {gap + 1} "
+        f"(t = {times[gap]:.6g} s after {times[max(gap - 1, 0)]:.6g} s): a timestamp with a "
+        "digit too many?",
+        source=str(path),
+    )
+
+
 # --- asynchronous streams → steps --------------------------------------------------------
 
 
@@ -164,11 +199,15 @@ def load_mrclam(directory: str | Path, robot: int = 1, *, max_step: float = 0.1)
     if robot not in range(1, 6):
         raise ScenarioError(f"robot must be 1-5, got {robot}", source=str(d))
     barcodes = read_table(d / "Barcodes.dat", 2, time_column=None)
-    subject_of = {int(b): int(s) for s, b in barcodes}
+    subjects_listed = integer_ids(barcodes[:, 0], d / "Barcodes.dat", unique=True)
+    codes = integer_ids(barcodes[:, 1], d / "Barcodes.dat", unique=True)
+    subject_of = dict(zip(codes, subjects_listed, strict=True))
     survey = read_table(d / "Landmark_Groundtruth.dat", 5, time_column=None)
     survey = survey[np.argsort(survey[:, 0])]
-    index_of = {int(s): i for i, s in enumerate(survey[:, 0])}
+    surveyed = integer_ids(survey[:, 0], d / "Landmark_Groundtruth.dat", unique=True)
+    index_of = {s: i for i, s in enumerate(surveyed)}
     odometry = read_table(d / f"Robot{robot}_Odometry.dat", 3)
+    check_span(d / f"Robot{robot}_Odometry.dat", odometry[:, 0], max_step)
     readings = read_table(d / f"Robot{robot}_Measurement.dat", 4)
     truth_file = d / f"Robot{robot}_Groundtruth.dat"
     truth = read_table(truth_file, 4) if truth_file.exists() else None
@@ -184,7 +223,11 @@ def load_mrclam(directory: str | Path, robot: int = 1, *, max_step: float = 0.1)
     inside = (readings[:, 0] > start) & (readings[:, 0] <= end)
     dropped["measurements_outside_odometry_or_truth"] = int(np.sum(~inside))
     readings = readings[inside]
-    subjects = np.array([subject_of.get(int(b), -1) for b in readings[:, 1]])
+    barcode = readings[:, 1]
+    whole = barcode == np.round(barcode)  # a fractional barcode is no barcode
+    subjects = np.array(
+        [subject_of.get(int(b), -1) if w else -1 for b, w in zip(barcode, whole, strict=True)]
+    )
     dropped["measurements_unknown_barcode"] = int(np.sum(subjects < 0))
     robots = (subjects >= 1) & (subjects <= 5)
     dropped["measurements_of_robots"] = int(np.sum(robots))
@@ -243,6 +286,7 @@ def load_victoria(directory: str | Path, *, max_step: float = 0.2) -> Recording:
     d = Path(directory)
     pre = d / "rfsslam_preprocessed" if (d / "rfsslam_preprocessed").is_dir() else d
     inputs = read_table(pre / "inputs.dat", 3)
+    check_span(pre / "inputs.dat", inputs[:, 0], max_step)
     detections = read_table(pre / "measurements.dat", 4)
     gps = read_table(pre / "gps.dat", 3)
     start, end = inputs[0, 0], inputs[-1, 0]
@@ -299,7 +343,7 @@ def load_freiburg(directory: str | Path, *, variant: str | None = None) -> Recor
     noise realization."""
     d = Path(directory)
     world = read_table(d / "world.dat", 3, time_column=None)
-    index_of = {int(i): k for k, i in enumerate(world[:, 0])}
+    index_of = {i: k for k, i in enumerate(integer_ids(world[:, 0], d / "world.dat", unique=True))}
     path = (d / variant if variant else d) / "sensor_data.dat"
     controls: list[list[float]] = []
     observations: list[list[float]] = []
