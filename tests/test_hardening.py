@@ -147,3 +147,42 @@ def test_evaluate_refuses_another_scenario(paper2, tmp_path):
     other = ramf.load_scenario(write(tmp_path, VALID))
     with pytest.raises(ramf.InputError, match="evaluate a run against the scenario it ran on"):
         ramf.evaluate(ramf.run(paper2, "dr"), other)
+
+
+@pytest.mark.parametrize(
+    "scan",
+    [
+        np.array([[10, 0], [12, 1]], dtype=np.int64),
+        np.array([[10.0, 0.1]], dtype=np.float32),
+        [[10.0, 0.1]],
+        np.array([[10.0, 0.1]], dtype=object),
+        np.empty(0),
+    ],
+    ids=["int64", "float32", "list", "object", "empty-1d"],
+)
+def test_any_numeric_array_is_a_scan(paper2, scan):
+    f = ramf.Filter("ekf", paper2.motion, paper2.sensor, np.array([0, 0, 0], dtype=np.int64))
+    f.predict(np.array([5, 0, 0], dtype=np.int32))
+    assert len(f.update(scan)) == len(np.asarray(scan).reshape(-1, 2) if len(scan) else [])
+
+
+@pytest.mark.parametrize(
+    ("call", "message"),
+    [
+        (lambda f: f.predict([1.0]), "control: expected 3 numbers, got shape [1]"),
+        (lambda f: f.predict(["a", 0, 0]), "control: expected an array of numbers"),
+        (lambda f: f.update(np.array([10.0, 0.1])), "observations: expected a 2-D array"),
+        (lambda f: f.update([["x", 0.1]]), "observations: expected an array of numbers"),
+    ],
+)
+def test_malformed_step_arguments_are_named(paper2, call, message):
+    f = ramf.Filter("ekf", paper2.motion, paper2.sensor, paper2.initial_pose)
+    with pytest.raises(ramf.InputError, match=message.replace("[", r"\[")):
+        call(f)
+
+
+def test_negative_seeds_are_input_errors(paper2):
+    with pytest.raises(ramf.InputError, match="seed"):
+        ramf.paper_world(2).simulate(-1)
+    with pytest.raises(ramf.InputError, match="seed"):
+        ramf.run(paper2, "dr", seed=-1)

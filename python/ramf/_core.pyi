@@ -9,6 +9,7 @@ __version__: str
 
 Array = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
+ArrayLike = npt.ArrayLike  # converted to float64 by numpy
 Vec2 = Sequence[float]
 Vec3 = Sequence[float]
 
@@ -71,16 +72,16 @@ class Path:
     ) -> Path: ...
     @staticmethod
     def waypoints(
-        points: Array, step_length: float, max_turn: float, laps: int = 1, dt: float = 1.0
+        points: ArrayLike, step_length: float, max_turn: float, laps: int = 1, dt: float = 1.0
     ) -> Path: ...
     @staticmethod
-    def controls(initial_pose: Vec3, controls: Array) -> Path: ...
+    def controls(initial_pose: ArrayLike, controls: ArrayLike) -> Path: ...
 
 class World:
     def __init__(
         self,
         name: str,
-        landmarks: Array,
+        landmarks: ArrayLike,
         path: Path,
         motion: MotionModel,
         sensor: RangeBearingSensor,
@@ -107,13 +108,13 @@ class Scenario:
     @staticmethod
     def from_arrays(
         name: str,
-        initial_pose: Vec3,
-        controls: Array,
-        observations: Array,
+        initial_pose: ArrayLike,
+        controls: ArrayLike,
+        observations: ArrayLike,
         motion: MotionModel,
         sensor: RangeBearingSensor,
-        landmarks: Array | None = None,
-        true_poses: Array | None = None,
+        landmarks: ArrayLike | None = None,
+        true_poses: ArrayLike | None = None,
     ) -> Scenario: ...
     @property
     def name(self) -> str: ...
@@ -176,14 +177,14 @@ class Filter:
         name: str,
         motion: MotionModel,
         sensor: RangeBearingSensor,
-        initial_pose: Vec3,
+        initial_pose: ArrayLike,
         *,
         ramf_options: dict[str, object] | None = None,
         **options: object,
     ) -> None: ...
     @property
     def name(self) -> str: ...
-    def predict(self, control: Vec3) -> None: ...
-    def update(self, observations: Array) -> IntArray: ...
+    def predict(self, control: ArrayLike) -> None: ...
+    def update(self, observations: ArrayLike) -> IntArray: ...
     def pose(self) -> tuple[Array, Array]: ...
     def estimate(self) -> dict[str, Array]: ...

@@ -5,7 +5,7 @@
 
 use nalgebra::{Matrix3, Vector2, Vector3};
 use numpy::ndarray::{Array1, Array2, Array3};
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray2};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyArrayMethods, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use ramf_core::filters::{self, Estimator, EstimatorOptions, RunResult, Setup};
@@ -83,6 +83,50 @@ fn pose_of(v: [f64; 3]) -> Pose2 {
 
 fn array_of_pose(x: &Pose2) -> [f64; 3] {
     [x.x, x.y, x.theta]
+}
+
+/// Any array-like of numbers (ints, float32, lists, object arrays of numbers) as a float64
+/// numpy array, converted by numpy; anything else an `InputError` naming `what`.
+fn float_array<'py>(what: &str, obj: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+    let np = obj.py().import("numpy")?;
+    np.call_method1("asarray", (obj, "float64"))
+        .map_err(|e| argument_error(format!("{what}: expected an array of numbers ({e})")))
+}
+
+/// A 2-D float64 array from an array-like; an empty sequence is a (0, k) array, k the
+/// number of `columns` (the first k of them when trailing ones are optional).
+fn matrix<'py>(
+    what: &str,
+    obj: &Bound<'py, PyAny>,
+    columns: &[&str],
+) -> PyResult<PyReadonlyArray2<'py, f64>> {
+    let a = float_array(what, obj)?;
+    let shape: Vec<usize> = a.getattr("shape")?.extract()?;
+    let a = if shape == [0] {
+        a.call_method1("reshape", (0, columns.len()))?
+    } else {
+        a
+    };
+    let a = a.cast_into::<PyArray2<f64>>().map_err(|_| {
+        argument_error(format!(
+            "{what}: expected a 2-D array of rows ({}), got shape {shape:?}",
+            columns.join(", ")
+        ))
+    })?;
+    Ok(a.readonly())
+}
+
+/// Three numbers (a pose or a control) from an array-like.
+fn triple(what: &str, obj: &Bound<'_, PyAny>) -> PyResult<[f64; 3]> {
+    let a = float_array(what, obj)?;
+    let shape: Vec<usize> = a.getattr("shape")?.extract()?;
+    if shape != [3] {
+        return Err(argument_error(format!(
+            "{what}: expected 3 numbers, got shape {shape:?}"
+        )));
+    }
+    let v: Vec<f64> = a.call_method0("tolist")?.extract()?;
+    Ok([v[0], v[1], v[2]])
 }
 
 /// Reads an (n, k) float array, checking the column count and that every value is finite.
@@ -324,13 +368,14 @@ impl PyPath {
     #[staticmethod]
     #[pyo3(signature = (points, step_length, max_turn, laps=1, dt=1.0))]
     fn waypoints(
-        points: PyReadonlyArray2<'_, f64>,
+        points: &Bound<'_, PyAny>,
         step_length: f64,
         max_turn: f64,
         laps: usize,
         dt: f64,
     ) -> PyResult<Self> {
-        let points = rows::<2>("waypoints", &points).map_err(scenario_error)?;
+        let points = matrix("points", points, &["x", "y"])?;
+        let points = rows::<2>("points", &points).map_err(scenario_error)?;
         let path = Path::Waypoints {
             points: points.into_iter().map(Vector2::from).collect(),
             step_length,
@@ -344,7 +389,9 @@ impl PyPath {
 
     /// Explicit commands (a (T, 3) array) from `initial_pose`.
     #[staticmethod]
-    fn controls(initial_pose: [f64; 3], controls: PyReadonlyArray2<'_, f64>) -> PyResult<Self> {
+    fn controls(initial_pose: &Bound<'_, PyAny>, controls: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let initial_pose = triple("initial_pose", initial_pose)?;
+        let controls = matrix("controls", controls, &["u0", "u1", "u2"])?;
         let controls = rows::<3>("controls", &controls).map_err(scenario_error)?;
         let path = Path::Controls {
             initial_pose: pose_of(initial_pose),
@@ -372,12 +419,13 @@ impl PyWorld {
     #[pyo3(signature = (name, landmarks, path, motion, sensor, steps=None))]
     fn new(
         name: String,
-        landmarks: PyReadonlyArray2<'_, f64>,
+        landmarks: &Bound<'_, PyAny>,
         path: &PyPath,
         motion: &PyMotionModel,
         sensor: &PySensor,
         steps: Option<usize>,
     ) -> PyResult<Self> {
+        let landmarks = matrix("landmarks", landmarks, &["x", "y"])?;
         let landmarks = rows::<2>("landmarks", &landmarks).map_err(scenario_error)?;
         Ok(Self(World {
             name,
@@ -390,7 +438,12 @@ impl PyWorld {
     }
 
     /// Simulates the world: true path, noisy odometry, scans.
-    fn simulate(&self, py: Python<'_>, seed: u64) -> PyResult<PyScenario> {
+    fn simulate(&self, py: Python<'_>, seed: i128) -> PyResult<PyScenario> {
+        let seed = u64::try_from(seed).map_err(|_| {
+            argument_error(format!(
+                "seed: expected an integer in 0..2^64-1, got {seed}"
+            ))
+        })?;
         let scenario = py.detach(|| self.0.simulate(seed)).py()?;
         Ok(PyScenario(Arc::new(scenario)))
     }
@@ -463,14 +516,27 @@ impl PyScenario {
     #[allow(clippy::too_many_arguments)]
     fn from_arrays(
         name: String,
-        initial_pose: [f64; 3],
-        controls: PyReadonlyArray2<'_, f64>,
-        observations: PyReadonlyArray2<'_, f64>,
+        initial_pose: &Bound<'_, PyAny>,
+        controls: &Bound<'_, PyAny>,
+        observations: &Bound<'_, PyAny>,
         motion: &PyMotionModel,
         sensor: &PySensor,
-        landmarks: Option<PyReadonlyArray2<'_, f64>>,
-        true_poses: Option<PyReadonlyArray2<'_, f64>>,
+        landmarks: Option<&Bound<'_, PyAny>>,
+        true_poses: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
+        let initial_pose = triple("initial_pose", initial_pose)?;
+        let controls = matrix("controls", controls, &["u0", "u1", "u2"])?;
+        let observations = matrix(
+            "observations",
+            observations,
+            &["step", "range", "bearing", "id"],
+        )?;
+        let landmarks = landmarks
+            .map(|l| matrix("landmarks", l, &["x", "y"]))
+            .transpose()?;
+        let true_poses = true_poses
+            .map(|t| matrix("true_poses", t, &["x", "y", "theta"]))
+            .transpose()?;
         let controls: Vec<Vector3<f64>> = rows::<3>("controls", &controls)
             .map_err(scenario_error)?
             .into_iter()
@@ -887,10 +953,11 @@ impl PyFilter {
         name: &str,
         motion: &PyMotionModel,
         sensor: &PySensor,
-        initial_pose: [f64; 3],
+        initial_pose: &Bound<'_, PyAny>,
         ramf_options: Option<&Bound<'_, PyDict>>,
         options: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
+        let initial_pose = triple("initial_pose", initial_pose)?;
         let setup = Setup {
             motion: motion.0,
             sensor: sensor.0,
@@ -916,7 +983,8 @@ impl PyFilter {
     }
 
     /// Time update with one measured control u = (u₀, u₁, u₂).
-    fn predict(&mut self, control: [f64; 3]) -> PyResult<()> {
+    fn predict(&mut self, control: &Bound<'_, PyAny>) -> PyResult<()> {
+        let control = triple("control", control)?;
         let u = Vector3::from(control);
         if u.iter().any(|v| !v.is_finite()) {
             return Err(to_py_err(Error::NonFinite { what: "control" }));
@@ -934,8 +1002,9 @@ impl PyFilter {
     fn update<'py>(
         &mut self,
         py: Python<'py>,
-        observations: PyReadonlyArray2<'py, f64>,
+        observations: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<i64>>> {
+        let observations = matrix("observations", observations, &["range", "bearing"])?;
         let a = observations.as_array();
         let scan: Vec<Observation> = match a.ncols() {
             2 => rows::<2>("observations", &observations)
