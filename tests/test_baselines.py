@@ -5,6 +5,7 @@ what SLAM must beat, and 20 m landmark spacing leaves no room for association er
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -104,3 +105,20 @@ def test_bad_options_are_refused(kwargs, message):
     s = ramf.paper_scenario(1, 1)
     with pytest.raises(ramf.InputError, match=message):
         ramf.run(s, "ukf", **kwargs)
+
+
+def test_ekf_with_known_ids_holds_where_readings_have_no_direction():
+    # tests/data/dense-close-grid.toml (from shared/worlds): the robot starts on a
+    # landmark with a min_range 0 sensor, so the first scans read it at 2-36 mm, far
+    # inside σ_r = 5 cm. EKF-SLAM with known ids linearized those bearings (Jacobian
+    # ∝ 1/r ≈ 500) and ended 4 m and 28° off on seed 0, while UKF-SLAM (which sees the
+    # spread) and ML association (which gates them out) stayed within 0.1 m. Readings
+    # within 2σ_r of zero range are now discarded by every filter (Frontend::directionless);
+    # the EKF then agrees with the UKF, an independent linearization, on every seed.
+    world = ramf.load_world(Path(__file__).parent / "data" / "dense-close-grid.toml")
+    assert (world.simulate(0).observations[:, 1] < 0.05).sum() >= 3
+    for seed in range(5):
+        s = world.simulate(seed)
+        ekf = ramf.evaluate(ramf.run(s, "ekf", known_correspondences=True), s)
+        ukf = ramf.evaluate(ramf.run(s, "ukf", known_correspondences=True), s)
+        assert ekf["ate_rmse_m"] <= 1.5 * ukf["ate_rmse_m"], (seed, ekf, ukf)

@@ -286,15 +286,41 @@ impl Frontend {
             .collect()
     }
 
+    /// Whether a reading is too close to have a direction: its range is within 2σ_r of
+    /// zero, so the range cannot exclude (at 97.7%) a landmark at the sensor itself, where
+    /// the bearing is undefined. The range-bearing model assumes r ≫ σ_r; below this its
+    /// bearing Jacobian (∝ 1/r) sends a linearized update anywhere (a 2 mm reading turned
+    /// EKF-SLAM's heading 28° on shared/worlds/dense-close-grid.toml).
+    pub fn directionless(&self, obs: &Observation) -> bool {
+        obs.range < 2.0 * self.sensor.sigma_range
+    }
+
     /// Step 2, the decisions: by the true ids with known correspondences, otherwise
     /// [`maximum_likelihood`] over the candidates `near` (from [`Frontend::search`]) scored
-    /// by `innovation(landmark, z) = (ν, S)`.
+    /// by `innovation(landmark, z) = (ν, S)`. A [`Frontend::directionless`] reading is
+    /// discarded either way.
     pub fn decide(
         &self,
         scan: &[Observation],
         truth: &impl TruthIndex,
         near: &[Vec<usize>],
         mut innovation: impl FnMut(usize, &Vector2<f64>) -> Result<(Vector2<f64>, Matrix2<f64>)>,
+    ) -> Result<Vec<Decision>> {
+        let mut decisions = self.decide_all(scan, truth, near, &mut innovation)?;
+        for (d, obs) in decisions.iter_mut().zip(scan) {
+            if self.directionless(obs) {
+                *d = Decision::Discard;
+            }
+        }
+        Ok(decisions)
+    }
+
+    fn decide_all(
+        &self,
+        scan: &[Observation],
+        truth: &impl TruthIndex,
+        near: &[Vec<usize>],
+        innovation: &mut impl FnMut(usize, &Vector2<f64>) -> Result<(Vector2<f64>, Matrix2<f64>)>,
     ) -> Result<Vec<Decision>> {
         if self.known_correspondences() {
             let ids: Vec<Option<usize>> = scan.iter().map(|z| z.landmark).collect();
@@ -304,6 +330,10 @@ impl Frontend {
         for (obs, ids) in scan.iter().zip(near) {
             let z = obs.z();
             let mut cs = Vec::with_capacity(ids.len());
+            if self.directionless(obs) {
+                candidates.push(cs); // discarded below, and it takes no landmark here
+                continue;
+            }
             for &id in ids {
                 let (nu, s) = innovation(id, &z)?;
                 cs.extend(Candidate::new(id, &nu, &s));
