@@ -115,8 +115,10 @@ def test_bad_config_key(tmp_path, capsys):
 
 def test_installed_entry_point_help_version_and_bad_file(tmp_path):
     exe = [sys.executable, "-m", "ramf.cli"]
-    help_text = subprocess.run([*exe, "run", "--help"], capture_output=True, text=True)
+    help_text = subprocess.run([*exe, "--help"], capture_output=True, text=True)
     assert help_text.returncode == 0 and "examples:" in help_text.stdout
+    for command in ("ramf run", "ramf sweep", "ramf report"):  # an example of each
+        assert command in help_text.stdout
     version = subprocess.run([*exe, "--version"], capture_output=True, text=True)
     assert version.stdout.strip() == f"ramf {ramf.__version__}"
     bad = tmp_path / "bad.toml"

@@ -19,6 +19,7 @@ from . import PAPER_COMPARISON, __version__
 from .config import read_toml
 from .errors import InputError, RamfError
 from .runner import check_options, estimators, option_defaults
+from .sweep import BUILTIN
 
 EPILOG = """\
 examples:
@@ -38,7 +39,7 @@ examples:
 scenarios: paper-sim1, paper-sim2 (default), paper-noiseless, a scenario file *.toml
 (its format: python -c "import ramf.scenarios; help(ramf.scenarios)"), or a dataset:
 mrclam:DIR[:robotN], victoria:DIR, freiburg:DIR (python -c "import ramf.datasets;
-help(ramf.datasets)"). gtsam, the smoothing reference, needs pip install 'ramf[gtsam]'.
+help(ramf.datasets)"). gtsam, the smoothing reference, needs pip install 'gtsam>=4.2'.
 sweep files: the built-ins paper, noise-ladder, or a file *.toml
 (its format: python -c "import ramf.sweep; help(ramf.sweep)").
 """
@@ -72,8 +73,6 @@ def parser() -> argparse.ArgumentParser:
     r = sub.add_parser(
         "run",
         help="run filters on one scenario; write summary.json, figure.png, trajectories, maps",
-        epilog=EPILOG,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     r.add_argument(
         "scenario",
@@ -85,7 +84,8 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument(
         "--filters",
         default=None,
-        help=f"comma list of {', '.join(estimators())} (default: {','.join(default_filters())})",
+        help=f"comma list of {', '.join([*estimators(), 'gtsam'])} (gtsam: the smoothing "
+        f"reference, pip install 'gtsam>=4.2'; default: {','.join(default_filters())})",
     )
     r.add_argument(
         "--seed", type=int, default=None, help="seeds the simulation and every filter (default 1)"
@@ -117,10 +117,8 @@ def parser() -> argparse.ArgumentParser:
     w = sub.add_parser(
         "sweep",
         help="run a grid of scenarios × filters × parameters × seeds on Dask",
-        epilog=EPILOG,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    w.add_argument("config", help="a sweep file (*.toml) or a built-in: paper, noise-ladder")
+    w.add_argument("config", help=f"a sweep file (*.toml) or a built-in: {', '.join(BUILTIN)}")
     w.add_argument("--out", type=Path, default=None, help="output folder (default sweeps/<name>/)")
     where = w.add_mutually_exclusive_group()
     where.add_argument(
@@ -140,8 +138,6 @@ def parser() -> argparse.ArgumentParser:
     rp = sub.add_parser(
         "report",
         help="tables and plots of a sweep's results",
-        epilog=EPILOG,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     rp.add_argument("directory", type=Path, help="the sweep's output folder")
     return p
@@ -181,8 +177,9 @@ def command_sweep(args: argparse.Namespace) -> int:
 def command_report(args: argparse.Namespace) -> int:
     from .report import report
 
-    print(report(args.directory))
-    print(f"written to {args.directory / 'report.md'}")
+    text = report(args.directory)
+    tables = sum(line.startswith("## ") for line in text.splitlines())
+    print(f"{args.directory}: {tables} tables written to {args.directory / 'report.md'}")
     return 0
 
 
@@ -259,8 +256,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"ramf: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("ramf: interrupted", file=sys.stderr)
+        hint = " (ramf sweep ... --resume completes a sweep)" if args.command == "sweep" else ""
+        print(f"ramf: interrupted{hint}", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # `ramf run --json | head`: the reader left; say nothing
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except Exception as e:  # an internal error: one line unless debugging
         if os.environ.get("RAMF_DEBUG"):
             raise

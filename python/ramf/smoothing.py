@@ -39,7 +39,7 @@ added (isotropically in x, y), so that the channels a model leaves noise-free st
 well-conditioned: a lateral σ 3% of the step's positional σ (1e-2 let LM stop in a
 local minimum on one of six paper seeds; 1e-3 converged on all six)."""
 
-INSTALL_HINT = "the gtsam reference needs GTSAM: pip install 'ramf[gtsam]'"
+INSTALL_HINT = "the gtsam reference needs GTSAM: pip install 'gtsam>=4.2' (the extra ramf[gtsam])"
 
 
 def available() -> bool:

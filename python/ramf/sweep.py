@@ -192,6 +192,10 @@ def load_sweep(source: str | Path) -> Sweep:
     Checks everything a run needs (estimators, scenario files, parameter bounds, that motion
     parameters meet a paper-step world) before any work starts.
     """
+    if str(source) not in BUILTIN and not str(source).endswith(".toml"):
+        raise InputError(
+            f"unknown sweep '{source}' (built-ins: {', '.join(BUILTIN)}, or a sweep file *.toml)"
+        )
     path = builtin_path(str(source)) if str(source) in BUILTIN else Path(source)
     where = str(source)
     data = read_toml(path, where)

@@ -1,0 +1,49 @@
+"""What a user sees (#16): quiet pipes, one install hint, helpful messages, short help."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from ramf.cli import main
+from ramf.smoothing import INSTALL_HINT
+
+
+def test_a_closed_pipe_ends_quietly():
+    # `ramf run --json | head -1`: the reader leaves after one line.
+    cmd = f"{sys.executable} -m ramf.cli run paper-sim1 --filters dr --no-plot --json"
+    for _ in range(3):
+        p = subprocess.run(
+            f"{cmd} --out {{out}} | head -c 10".replace("{out}", "/tmp/ramf-pipe-test"),
+            shell=True,
+            capture_output=True,
+            text=True,
+        )
+        assert p.stderr == "" and len(p.stdout) == 10, p.stderr
+
+
+def test_examples_once_and_every_estimator_in_help(capsys):
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    top = capsys.readouterr().out
+    assert "examples:" in top
+    with pytest.raises(SystemExit):
+        main(["run", "--help"])
+    run_help = capsys.readouterr().out
+    assert "examples:" not in run_help
+    for name in ("dr", "ekf", "ukf", "fastslam1", "fastslam2", "ramf", "ramf-paper", "gtsam"):
+        assert name in run_help
+
+
+def test_unknown_sweep_lists_the_builtins(capsys):
+    assert main(["sweep", "nosuch"]) == 2
+    assert "built-ins: paper, noise-ladder" in capsys.readouterr().err
+
+
+def test_one_install_hint_everywhere(capsys):
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    assert "pip install 'gtsam>=4.2'" in capsys.readouterr().out
+    assert "pip install 'gtsam>=4.2'" in INSTALL_HINT
