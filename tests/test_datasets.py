@@ -206,7 +206,7 @@ def test_the_reference_needs_gtsam(monkeypatch, capsys):
 
     monkeypatch.setattr(ramf.smoothing, "available", lambda: False)
     assert main(["run", "paper-sim1", "--filters", "dr,gtsam", "--no-plot"]) == 2
-    assert "pip install 'ramf[gtsam]'" in capsys.readouterr().err
+    assert "pip install 'gtsam>=4.2'" in capsys.readouterr().err
 
 
 # --- the smoothing reference ----------------------------------------------------------------
@@ -285,6 +285,8 @@ def test_freiburg_known_ids_map_within_the_sensor_bound():
 def test_victoria_dead_reckoning_matches_gtsams_odometry_graph():
     # GTSAM's Victoria Park graph chains the same odometry through its own vehicle model;
     # over the 4 km drive the two dead-reckoned end poses must agree to 0.1% of the path.
+    # Its poses are of a point 0.95 m ahead of the rear axle, ours of the laser, 3.78 m
+    # ahead (car.bmp): the two paths differ by that lever arm, R(θ_T) l - R(θ_0) l.
     rec = D.load_victoria(FULL / "victoria-park")
     ours = ramf.run(rec.scenario, "dr").poses
     x = np.zeros(3)
@@ -296,7 +298,8 @@ def test_victoria_dead_reckoning_matches_gtsams_odometry_graph():
             c, s = math.cos(x[2]), math.sin(x[2])
             x = np.array([x[0] + c * dx - s * dy, x[1] + s * dx + c * dy, x[2] + dth])
             length += math.hypot(dx, dy)
-    assert np.linalg.norm(ours[-1, :2] - x[:2]) < 1e-3 * length
+    lever = (3.78 - 0.95) * np.array([[math.cos(x[2]), math.sin(x[2])], [1.0, 0.0]])
+    assert np.linalg.norm(ours[-1, :2] - (x[:2] + lever[0] - lever[1])) < 1e-3 * length
     assert abs(math.remainder(ours[-1, 2] - x[2], 2 * math.pi)) < math.radians(1)
     ate = ramf.evaluate(ramf.run(rec.scenario, "dr"), rec.scenario, times=rec.times,
                         reference=rec.reference)["ate_rmse_aligned_m"]  # fmt: skip

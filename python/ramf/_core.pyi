@@ -24,10 +24,10 @@ class MotionModel:
     def ackermann(
         sigma_speed: float,
         sigma_steering: float,
-        wheelbase: float = 2.83,
-        encoder_offset: float = 0.76,
-        laser_forward: float = 0.95,
-        laser_left: float = 0.5,
+        wheelbase: float | None = None,
+        encoder_offset: float | None = None,
+        laser_forward: float | None = None,
+        laser_left: float | None = None,
     ) -> MotionModel: ...
     @property
     def kind(self) -> str: ...

@@ -199,18 +199,22 @@ impl PyMotionModel {
         )))
     }
 
-    /// Ackermann vehicle with laser offset, u = (v_e [m/s], steering [rad], Δt [s]);
-    /// the defaults are the Victoria Park car.
+    /// Ackermann vehicle with laser offset, u = (v_e [m/s], steering [rad], Δt [s]); a
+    /// geometry argument left out is the Victoria Park car's (L 2.83, H 0.76, laser 3.78
+    /// ahead of the rear axle and 0.5 left [m]).
     #[staticmethod]
-    #[pyo3(signature = (sigma_speed, sigma_steering, wheelbase=2.83, encoder_offset=0.76, laser_forward=0.95, laser_left=0.5))]
+    #[pyo3(signature = (sigma_speed, sigma_steering, wheelbase=None, encoder_offset=None, laser_forward=None, laser_left=None))]
     fn ackermann(
         sigma_speed: f64,
         sigma_steering: f64,
-        wheelbase: f64,
-        encoder_offset: f64,
-        laser_forward: f64,
-        laser_left: f64,
+        wheelbase: Option<f64>,
+        encoder_offset: Option<f64>,
+        laser_forward: Option<f64>,
+        laser_left: Option<f64>,
     ) -> PyResult<Self> {
+        let [l, h, a, b] = Ackermann::VICTORIA_PARK;
+        let (wheelbase, encoder_offset) = (wheelbase.unwrap_or(l), encoder_offset.unwrap_or(h));
+        let (laser_forward, laser_left) = (laser_forward.unwrap_or(a), laser_left.unwrap_or(b));
         Ok(Self(MotionModel::Ackermann(
             Ackermann::new(
                 wheelbase,

@@ -118,9 +118,17 @@ impl Odometry {
 }
 
 impl Ackermann {
-    /// The Victoria Park utility car: L = 2.83 m, H = 0.76 m, a = 0.95 m, b = 0.5 m.
+    /// The Victoria Park utility car's (L, H, a, b) [m] (Guivant & Nebot 2001, `info.txt`
+    /// and `car.bmp`): wheel base 2.83, encoder 0.76 off the centre line, and the laser
+    /// a = 2.83 + 0.95 = 3.78 ahead of the rear axle (`car.bmp` gives 0.95 from the FRONT
+    /// axle; 0.95 from the rear put every sighting 2.83 m behind the laser: EKF-SLAM 49.7 m
+    /// against GPS and 409 landmarks, 16.3 m and 203 with 3.78), b = 0.5 left of the centre.
+    pub const VICTORIA_PARK: [f64; 4] = [2.83, 0.76, 3.78, 0.5];
+
+    /// The Victoria Park utility car ([`Ackermann::VICTORIA_PARK`]) with the given noise.
     pub fn victoria_park(sigma_speed: f64, sigma_steering: f64) -> Result<Self> {
-        Self::new(2.83, 0.76, 0.95, 0.5, sigma_speed, sigma_steering)
+        let [l, h, a, b] = Self::VICTORIA_PARK;
+        Self::new(l, h, a, b, sigma_speed, sigma_steering)
     }
 
     pub fn new(
