@@ -1,5 +1,6 @@
-"""Figures in the paper's style: true landmarks ``o``, estimated landmarks ``+`` with 2σ
-ellipses, estimated path ``•``, true path as a line. The only module importing matplotlib.
+"""Figures in the paper's style: true landmarks ``o``, estimated landmarks ``+`` with 95%
+ellipses, estimated path ``•``, true path as a line; panels lettered (a), (b), ... and one
+legend for the whole figure. The only module importing matplotlib.
 """
 
 from __future__ import annotations
@@ -57,10 +58,12 @@ def figure(
     n = max(len(results), 1)
     cols = 1 if n == 1 else 2
     rows = (n + cols - 1) // cols
-    fig, axes = plt.subplots(rows, cols, figsize=(5.2 * cols, 5.0 * rows), squeeze=False)
+    fig, axes = plt.subplots(
+        rows, cols, figsize=(5.2 * cols, 5.0 * rows + 0.8), squeeze=False, layout="constrained"
+    )
     truth = scenario.true_poses
     landmarks = scenario.landmarks
-    for ax, result in zip(axes.flat, results, strict=False):
+    for index, (ax, result) in enumerate(zip(axes.flat, results, strict=False)):
         if len(landmarks):
             ax.plot(
                 landmarks[:, 0],
@@ -81,30 +84,36 @@ def figure(
         ax.plot(poses[:, 0], poses[:, 1], ".", color="tab:blue", ms=dot, label="estimated path")
         means = result.landmark_means
         if len(means):
+            label = "95% ellipses (χ²₂ = 5.99)"
             for m, c in zip(means, result.landmark_covs, strict=True):
                 if not np.all(np.isfinite(c)):
                     continue
                 e = ellipse_points(m, c)
-                ax.plot(e[:, 0], e[:, 1], "-", color="tab:red", lw=0.6)
+                ax.plot(e[:, 0], e[:, 1], "-", color="tab:red", lw=0.6, label=label)
+                label = None
             ax.plot(
                 means[:, 0], means[:, 1], "+", color="tab:red", ms=7, label="estimated landmarks"
             )
-        title = TITLES.get(result.estimator, result.estimator)
+        title = f"({chr(ord('a') + index)}) {TITLES.get(result.estimator, result.estimator)}"
         m = (metrics or {}).get(result.estimator, {})
         if m.get("ate_rmse_m") is not None:
-            title += f"  (ATE {m['ate_rmse_m']:.2f} m)"
+            title += f"\nATE (unaligned) {m['ate_rmse_m']:.2f} m"
         elif m.get("ate_rmse_aligned_m") is not None:
-            title += f"  (aligned ATE {m['ate_rmse_aligned_m']:.1f} m)"
-        ax.set_title(title)
+            title += f"\nATE (aligned to GPS) {m['ate_rmse_aligned_m']:.1f} m"
+        ax.set_title(title, fontsize=10)
         ax.set_aspect("equal", adjustable="datalim")
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
         ax.grid(True, lw=0.3)
     for ax in list(axes.flat)[len(results) :]:
         ax.set_visible(False)
-    axes.flat[0].legend(loc="upper right", fontsize=7)
+    marks: dict[str, object] = {}
+    for ax in list(axes.flat)[: len(results)]:
+        for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
+            marks.setdefault(label, handle)
+    if marks:
+        fig.legend(marks.values(), marks.keys(), loc="outside lower center", ncols=3, fontsize=8)
     fig.suptitle(scenario.name)
-    fig.tight_layout()
     if path is not None:
         fig.savefig(path, dpi=110)
         plt.close(fig)
