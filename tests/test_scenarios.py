@@ -107,3 +107,11 @@ def test_unreadable_and_malformed_files(tmp_path):
     both = VALID.replace("grid =", "points = [[0, 0]]\ngrid =")
     with pytest.raises(ScenarioError, match="exactly one of 'points' or 'grid'"):
         ramf.load_scenario(write(tmp_path, both))
+
+
+def test_the_key_reference_is_current():
+    # docs/scenarios.md is generated from the schema; regenerate it with the command it names.
+    page = (Path(__file__).resolve().parent.parent / "docs" / "scenarios.md").read_text()
+    assert page == ramf.scenarios.reference()
+    for key in ("sigma_velocity", "wheelbase", "max_turn_deg", "dt", "offset"):
+        assert f"| `{key}` |" in page

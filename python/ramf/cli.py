@@ -37,7 +37,7 @@ examples:
   ramf report sweeps/paper                 tables (mean ± 95% CI, paired) and plots
 
 scenarios: paper-sim1, paper-sim2 (default), paper-noiseless, a scenario file *.toml
-(its format: python -c "import ramf.scenarios; help(ramf.scenarios)"), or a dataset:
+(every key: docs/scenarios.md), or a dataset:
 mrclam:DIR[:robotN], victoria:DIR, freiburg:DIR (python -c "import ramf.datasets;
 help(ramf.datasets)"). gtsam, the smoothing reference, needs pip install 'gtsam>=4.2'.
 sweep files: the built-ins paper, noise-ladder, or a file *.toml

@@ -29,9 +29,14 @@ ending in ``_deg`` is in degrees, every other angle in radians. Example::
     sigma_range = 0.2
     sigma_bearing_deg = 1
 
-The keys of each table are listed in :data:`SCHEMA`; an unknown key, a value of the wrong
-type or out of range, and a missing required key are refused with a
-:class:`~ramf.errors.ScenarioError` naming the file and the key.
+Every key of every table, with its type, unit, default and bounds: docs/scenarios.md,
+generated from :data:`SCHEMA` by :func:`reference` (``python -c "import ramf.scenarios as
+s; print(s.reference(), end='')" > docs/scenarios.md``; a test keeps it current). An
+unknown key, a value of the wrong type or out of range, and a missing required key are
+refused with a
+:class:`~ramf.errors.ScenarioError` naming the file and the key; cross-field rules
+(min_range < max_range, a circle's step within its diameter, at most 10,000,000 steps)
+are the core's, reported under the file's key.
 """
 
 from __future__ import annotations
@@ -430,3 +435,49 @@ def grid_world(
     paper = _core.paper_world(sim)
     path = _core.Path.waypoints(np.array(waypoints), step_length, math.radians(30), laps=laps)
     return _core.World(f"grid-{landmarks}", points, path, paper.motion, paper.sensor)
+
+
+_KINDS = {
+    "number": "number",
+    "int": "integer",
+    "str": "string",
+    "point": "[x, y]",
+    "pose": "[x, y, θ_deg]",
+    "points": "[[x, y], ...]",
+    "rows3": "[[u0, u1, u2], ...]",
+    "grid": "table",
+}
+
+
+def reference() -> str:
+    """docs/scenarios.md: every key of every table of :data:`SCHEMA` (type, default or
+    "required", bounds, meaning), as Markdown."""
+    lines = [
+        "# Scenario files: every key",
+        "",
+        'Generated from `ramf.scenarios.SCHEMA` by `python -c "import ramf.scenarios as s; '
+        "print(s.reference(), end='')\" > docs/scenarios.md`; a test fails when this page and "
+        "the schema differ. Units are "
+        "SI; keys ending in `_deg` are degrees. `[path]` and `[motion]` take the keys of "
+        "their `kind` / `model`. An example: `examples/square.toml`.",
+    ]
+    for table, keys in SCHEMA.items():
+        title = f"[{table.split('.')[0]}]" if table else "top level"
+        if "." in table:
+            selector = "kind" if table.startswith("path") else "model"
+            title += f' with {selector} = "{table.split(".")[1]}"'
+        lines += ["", f"## {title}", "", "| key | type | default | bounds | meaning |"]
+        lines.append("| --- | --- | --- | --- | --- |")
+        for key, spec in keys.items():
+            if key in ("kind", "model"):
+                continue
+            default = "required" if spec.required else f"`{spec.default}`"
+            if spec.default is None and not spec.required:
+                default = "–"
+            bounds = (
+                "> 0"
+                if spec.positive
+                else (f">= {spec.minimum:g}" if spec.minimum is not None else "")
+            )
+            lines.append(f"| `{key}` | {_KINDS[spec.kind]} | {default} | {bounds} | {spec.doc} |")
+    return "\n".join(lines) + "\n"
