@@ -112,6 +112,14 @@ def parser() -> argparse.ArgumentParser:
         "--out", type=Path, default=None, help="output folder (default runs/<scenario>-seed<N>/)"
     )
     r.add_argument("--json", action="store_true", help="print summary.json instead of the table")
+    r.add_argument(
+        "--rerun",
+        type=Path,
+        default=None,
+        metavar="FILE.rrd",
+        help="also write a Rerun recording (open it with: rerun FILE.rrd; needs "
+        "pip install 'rerun-sdk>=0.24')",
+    )
     r.add_argument("--no-plot", action="store_true", help="do not draw figure.png")
 
     w = sub.add_parser(
@@ -227,6 +235,7 @@ def command_run(args: argparse.Namespace) -> int:
         out=out,
         plot=not args.no_plot and config.get("plot", True),
         progress=not args.json and sys.stderr.isatty(),
+        rerun=args.rerun,
     )
     if args.json:
         print(json.dumps(summary, indent=2))

@@ -5,6 +5,7 @@ This is what ``ramf run`` does; it is here so that scripts can do the same.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -59,9 +60,11 @@ def run_experiment(
     out: Path | None = None,
     plot: bool = True,
     progress: bool = False,
+    rerun: Path | None = None,
 ) -> dict[str, Any]:
     """Runs each filter on a scenario or a recorded dataset; writes the output files to
-    ``out`` if given. ``progress`` shows a bar per filter on runs of 10,000 steps or more.
+    ``out`` if given, and a Rerun recording to ``rerun`` (:mod:`ramf.recording`).
+    ``progress`` shows a bar per filter on runs of 10,000 steps or more.
 
     ``particles`` None takes the core's default. Returns the summary (the content of
     summary.json).
@@ -78,6 +81,10 @@ def run_experiment(
             check_options(name, seed=seed, particles=particles)
     if out is not None:
         check_run_folder(out)
+    if rerun is not None:
+        from . import recording as rerun_recording
+
+        rerun_recording.check(rerun)
     times = recording.times if recording else None
     reference = recording.reference if recording else None
     results, metrics = [], {}
@@ -124,6 +131,10 @@ def run_experiment(
 
     if out is not None:
         write_run_folder(out, write)
+    if rerun is not None:
+        tmp = rerun.with_name(f".{rerun.name}.tmp")
+        rerun_recording.record(tmp, scenario, results)
+        os.replace(tmp, rerun)
     return summary
 
 
