@@ -138,3 +138,34 @@ def test_dead_reckoning_has_null_map_metrics(paper2):
     assert m["association_errors"] is None
     assert m["landmarks_estimated"] == 0
     assert m["ate_rmse_m"] > 0 and m["nees_pose_mean"] > 0
+
+
+def test_association_precision_recall_and_duplicates_by_hand():
+    from ramf.metrics import association_quality
+
+    from conftest import FakeResult, FakeScenario
+
+    # Six readings of true landmarks 0, 0, 1, 1, 2 and one without an id. Estimates: map
+    # landmark 10 takes both readings of 0, 11 and 12 split landmark 1 (a duplicate), and
+    # the reading of 2 goes to 10 (wrong: 10's majority is 0); the id-less reading is unused.
+    obs = np.array(
+        [[1, 5, 0, 0], [2, 5, 0, 0], [1, 6, 0, 1], [2, 6, 0, 1], [3, 7, 0, 2], [3, 8, 0, -1]], float
+    )
+    result = FakeResult(
+        poses=np.zeros((4, 3)),
+        pose_covs=np.tile(np.eye(3), (4, 1, 1)),
+        landmark_ids=np.array([10, 11, 12]),
+        landmark_means=np.zeros((3, 2)),
+        landmark_covs=np.tile(np.eye(2), (3, 1, 1)),
+        associations=np.array([10, 10, 11, 12, 10, -1]),
+    )
+    scenario = FakeScenario(
+        true_poses=np.zeros((4, 3)), landmarks=np.zeros((3, 2)), observations=obs
+    )
+    precision, recall, duplicates = association_quality(result, scenario)
+    assert precision == pytest.approx(4 / 5)  # 5 associated readings with ids, 4 right
+    assert recall == pytest.approx(4 / 5)  # 5 readings with ids
+    assert duplicates == 1  # 11 and 12 are both landmark 1
+    unlabelled = FakeScenario(true_poses=scenario.true_poses, landmarks=scenario.landmarks,
+                              observations=np.column_stack([obs[:, :3], -np.ones(6)]))  # fmt: skip
+    assert association_quality(result, unlabelled) == (None, None, None)

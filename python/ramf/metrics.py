@@ -61,6 +61,12 @@ METRICS: tuple[Metric, ...] = (
            report="spurious lm"),
     Metric("association_errors", "", "observations assigned to a wrong landmark", "int64",
            "assoc err", "{:d}", report="assoc. errors"),
+    Metric("association_precision", "", "readings associated rightly / readings associated",
+           "double", report="assoc. precision"),
+    Metric("association_recall", "", "readings associated rightly / readings with a true id",
+           "double", report="assoc. recall"),
+    Metric("landmarks_duplicate", "", "final-map landmarks beyond the first of one true "
+           "landmark", "int64", report="duplicate lm"),
     Metric("nees_pose_mean", "", "mean pose NEES (3 dof)", "double", "NEES mean", "{:.3g}",
            report="NEES mean"),
     Metric("nees_pose_median", "", "median pose NEES (3 dof)", "double", "NEES med", "{:.3g}"),
@@ -190,6 +196,30 @@ def association_errors(result: _core.RunResult, scenario: _core.Scenario) -> int
     )
 
 
+def association_quality(
+    result: _core.RunResult, scenario: _core.Scenario
+) -> tuple[float | None, float | None, int | None]:
+    """Per reading, against the true ids (None without them): precision = the readings
+    associated to a landmark whose majority id is theirs, over the readings associated;
+    recall = the same, over the readings with a true id; and the duplicates, the final
+    map's landmarks beyond the first that share a majority id (two estimates of one true
+    landmark)."""
+    truth_ids = scenario.observations[:, 3].astype(np.int64)
+    labelled = truth_ids >= 0
+    if not labelled.any():
+        return None, None, None
+    majority = majority_ids(result, scenario)
+    used = (result.associations >= 0) & labelled
+    correct = sum(
+        majority[int(est)] == int(true)
+        for est, true in zip(result.associations[used], truth_ids[used], strict=True)
+    )
+    precision = correct / int(used.sum()) if used.any() else None
+    owners = Counter(majority[int(i)] for i in result.landmark_ids if int(i) in majority)
+    duplicates = sum(n - 1 for n in owners.values())
+    return precision, correct / int(labelled.sum()), duplicates
+
+
 def _finite_or_none(x: float | None) -> float | None:
     return None if x is None or not np.isfinite(x) else float(x)
 
@@ -253,6 +283,11 @@ def evaluate(
         estimated - out["landmarks_matched"] if len(scenario.landmarks) else None
     )
     out["association_errors"] = association_errors(result, scenario)
+    (
+        out["association_precision"],
+        out["association_recall"],
+        out["landmarks_duplicate"],
+    ) = association_quality(result, scenario)
 
     nees = pose_nees(poses, result.pose_covs, truth) if has_truth else np.empty(0)
     out["nees_pose_mean"] = _finite_or_none(float(nees.mean())) if nees.size else None
