@@ -115,3 +115,23 @@ def test_the_key_reference_is_current():
     assert page == ramf.scenarios.reference()
     for key in ("sigma_velocity", "wheelbase", "max_turn_deg", "dt", "offset"):
         assert f"| `{key}` |" in page
+
+
+def test_missed_detections_and_clutter_from_the_file(tmp_path):
+    text = VALID.replace(
+        "sigma_bearing_deg = 1",
+        "sigma_bearing_deg = 1\ndetection_probability = 0.8\nclutter_rate = 2",
+    )
+    s = ramf.load_scenario(write(tmp_path, text), seed=1)
+    assert s.sensor.detection_probability == 0.8 and s.sensor.clutter_rate == 2
+    ids = s.observations[:, 3]
+    assert (ids < 0).sum() > 0 and (ids >= 0).sum() > 0
+    clean = ramf.load_scenario(write(tmp_path, VALID), seed=1)
+    assert (clean.observations[:, 3] >= 0).all()
+    for edit, message in [("detection_probability = 1.5", "(0, 1]"), ("clutter_rate = -1", ">= 0")]:
+        bad = VALID.replace("sigma_bearing_deg = 1", f"sigma_bearing_deg = 1\n{edit}")
+        with pytest.raises(
+            ScenarioError, match=message.replace("(", r"\(").replace("]", r"\]")
+        ) as e:
+            ramf.load_scenario(write(tmp_path, bad))
+        assert e.value.key == f"[sensor] {edit.split()[0]}"

@@ -47,7 +47,13 @@ class RangeBearingSensor:
         field_of_view: float = ...,
         beam_resolution: float = 0.0,
         offset: Vec3 = (0.0, 0.0, 0.0),
+        detection_probability: float = 1.0,
+        clutter_rate: float = 0.0,
     ) -> None: ...
+    @property
+    def detection_probability(self) -> float: ...
+    @property
+    def clutter_rate(self) -> float: ...
     @property
     def max_range(self) -> float: ...
     @property

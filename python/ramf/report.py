@@ -41,6 +41,8 @@ LABELS = {
     "sigma_range": ("σ_r", " m"),
     "sigma_bearing_deg": ("σ_b", "°"),
     "field_of_view_deg": ("FOV", "°"),
+    "detection_probability": ("P_D", ""),
+    "clutter_rate": ("clutter", "/scan"),
     "particles": ("N", ""),
     "known_correspondences": ("known ids", ""),
     "gate_probability": ("gate", ""),

@@ -152,6 +152,12 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "sigma_range": _num("σ_r [m]"),
         "sigma_bearing_deg": _num("σ_b [deg]"),
         "offset": Key("pose", default=[0.0, 0.0, 0.0], doc="mounting [x, y, θ_deg]"),
+        "detection_probability": _num(
+            "P_D, the chance a landmark in view is detected at a scan (0 < P_D <= 1)",
+            1.0,
+            positive=True,
+        ),
+        "clutter_rate": _num("false detections per scan (Poisson mean, uniform in view)", 0.0),
     },
 }
 
@@ -354,6 +360,8 @@ def _world(data: dict[str, Any], source: str, default_name: str) -> _core.World:
             sigma_range=s["sigma_range"],
             sigma_bearing=math.radians(s["sigma_bearing_deg"]),
             offset=[offset[0], offset[1], math.radians(offset[2])],
+            detection_probability=s["detection_probability"],
+            clutter_rate=s["clutter_rate"],
         )
     return _core.World(top["name"] or default_name, landmarks, path, motion, sensor, top["steps"])
 

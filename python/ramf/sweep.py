@@ -19,8 +19,9 @@ in ``OUT/results.parquet``. Example (the built-in ``noise-ladder``)::
 Parameters (:data:`PARAMETERS`): ``particles``, ``known_correspondences``,
 ``gate_probability``, ``resample_threshold`` (passed to :func:`ramf.run`);
 ``sigma_distance`` [m] and ``sigma_turn_deg`` (the paper-step motion noise, simulated and
-assumed by the filters); ``sigma_range`` [m], ``sigma_bearing_deg`` and
-``field_of_view_deg`` (the sensor). A value given once (not as a list) is fixed.
+assumed by the filters); ``sigma_range`` [m], ``sigma_bearing_deg``,
+``field_of_view_deg``, ``detection_probability`` and ``clutter_rate`` (the sensor). A value
+given once (not as a list) is fixed.
 
 The seed seeds the simulation and every estimator, as in ``ramf run``. A run that raises
 is stored with its error message in the ``error`` column and the sweep goes on. Rows are
@@ -103,6 +104,10 @@ PARAMETERS: dict[str, Parameter] = {
     "sigma_turn_deg": Parameter(float, "σ of the turn per step [deg] (paper-step)", minimum=0),
     "sigma_range": Parameter(float, "σ_r of the sensor [m]", positive=True),
     "sigma_bearing_deg": Parameter(float, "σ_b of the sensor [deg]", positive=True),
+    "detection_probability": Parameter(
+        float, "the chance a landmark in view is detected", positive=True, maximum=1
+    ),
+    "clutter_rate": Parameter(float, "false detections per scan", minimum=0, maximum=1e4),
     "field_of_view_deg": Parameter(
         float, "the sensor's field of view [deg]", positive=True, maximum=360
     ),
@@ -113,7 +118,13 @@ RUN_PARAMETERS = ("particles", "known_correspondences", "gate_probability", "res
 RUN_DEFAULTS = {n: option_defaults()[n] for n in RUN_PARAMETERS}
 """What ramf.run uses for a parameter the sweep leaves alone (stored in its row)."""
 MOTION_PARAMETERS = ("sigma_distance", "sigma_turn_deg")
-SENSOR_PARAMETERS = ("sigma_range", "sigma_bearing_deg", "field_of_view_deg")
+SENSOR_PARAMETERS = (
+    "sigma_range",
+    "sigma_bearing_deg",
+    "field_of_view_deg",
+    "detection_probability",
+    "clutter_rate",
+)
 WORLD_PARAMETERS = MOTION_PARAMETERS + SENSOR_PARAMETERS
 
 METRICS: dict[str, str] = {m.key: m.arrow for m in metrics.METRICS}
@@ -329,6 +340,8 @@ def world_for(spec: RunSpec) -> _core.World:
             else s.field_of_view,
             beam_resolution=s.beam_resolution,
             offset=s.offset,
+            detection_probability=p.get("detection_probability", s.detection_probability),
+            clutter_rate=p.get("clutter_rate", s.clutter_rate),
         )
     return world.replace(motion=motion, sensor=sensor)
 
@@ -344,6 +357,8 @@ def _effective_noise(world: _core.World) -> dict[str, float | None]:
     out["sigma_range"] = s.sigma_range
     out["sigma_bearing_deg"] = _degrees(s.sigma_bearing)
     out["field_of_view_deg"] = _degrees(s.field_of_view)
+    out["detection_probability"] = s.detection_probability
+    out["clutter_rate"] = s.clutter_rate
     return out
 
 

@@ -16,6 +16,8 @@ pub enum Stream {
     Sensor = 1,
     /// An estimator's own draws (particles, resampling).
     Estimator = 2,
+    /// The simulator's false detections (clutter), apart from the sensor noise.
+    Clutter = 3,
 }
 
 /// The generator for `stream` of `seed`.

@@ -235,6 +235,8 @@ pub fn paper_world(sim: PaperSim) -> World {
             sigma_range: 0.2,
             sigma_bearing: 1f64.to_radians(),
             offset: Pose2::default(),
+            detection_probability: 1.0,
+            clutter_rate: 0.0,
         },
         steps: None,
     }
@@ -434,6 +436,7 @@ impl World {
         }
         let mut motion_rng = generator(seed, Stream::Motion);
         let mut sensor_rng = generator(seed, Stream::Sensor);
+        let mut clutter_rng = generator(seed, Stream::Clutter);
         let sigmas = self.motion.control_sigmas();
         let mut true_poses = Vec::with_capacity(commands.len() + 1);
         let mut controls = Vec::with_capacity(commands.len());
@@ -452,7 +455,7 @@ impl World {
             true_poses.push(x);
             let noise = sigmas.map(|s| s * motion_rng.sample::<f64, _>(StandardNormal));
             controls.push(u + noise);
-            let scan = index
+            let mut scan: Vec<Observation> = index
                 .near(&x.position(), reach)
                 .into_iter()
                 .filter_map(|id| {
@@ -465,6 +468,16 @@ impl World {
                         })
                 })
                 .collect();
+            scan.extend(
+                self.sensor
+                    .clutter(&mut clutter_rng)
+                    .into_iter()
+                    .map(|z| Observation {
+                        range: z[0],
+                        bearing: z[1],
+                        landmark: None,
+                    }),
+            );
             scans.push(scan);
         }
         Ok(Scenario {

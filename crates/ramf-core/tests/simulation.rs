@@ -184,3 +184,71 @@ fn dead_reckoning_covariance_is_consistent() {
     let mean = total / n as f64;
     assert!((2.66..=3.36).contains(&mean), "mean NEES {mean}");
 }
+
+#[test]
+fn missed_detections_and_clutter_follow_their_rates() {
+    // P_D = 0.7: of n landmarks in view, Binomial(n, 0.7) are read; λ = 3: Poisson(3) false
+    // readings a scan, without ids, in view, their range density ∝ r (uniform in area), so
+    // half of them fall inside r_½ = √((r₀² + r₁²) / 2). Bounds: 4σ of each count.
+    let base = paper_world(PaperSim::One);
+    let mut w = base.clone();
+    w.sensor = w.sensor.with_detection(0.7, 3.0).unwrap();
+    w.steps = Some(2000);
+    let mut full = base.clone();
+    full.steps = Some(2000);
+    let (s, all) = (w.simulate(5).unwrap(), full.simulate(5).unwrap());
+    let in_view: usize = all.scans.iter().map(|scan| scan.len()).sum();
+    let detected: usize = s
+        .scans
+        .iter()
+        .flatten()
+        .filter(|z| z.landmark.is_some())
+        .count();
+    let n = in_view as f64;
+    let sd = (n * 0.7 * 0.3).sqrt();
+    assert!(
+        (detected as f64 - 0.7 * n).abs() < 4.0 * sd,
+        "{detected} of {in_view}"
+    );
+    let clutter: Vec<_> = s
+        .scans
+        .iter()
+        .flatten()
+        .filter(|z| z.landmark.is_none())
+        .collect();
+    let scans = s.scans.len() as f64;
+    let mean = clutter.len() as f64 / scans;
+    assert!(
+        (mean - 3.0).abs() < 4.0 * (3.0 / scans).sqrt(),
+        "clutter {mean} a scan"
+    );
+    let sensor = s.sensor;
+    assert!(clutter.iter().all(|z| sensor.in_view(&z.z())));
+    let half = ((sensor.min_range.powi(2) + sensor.max_range.powi(2)) / 2.0).sqrt();
+    let inner = clutter.iter().filter(|z| z.range <= half).count() as f64;
+    let m = clutter.len() as f64;
+    assert!(
+        (inner - 0.5 * m).abs() < 4.0 * (0.25 * m).sqrt(),
+        "{inner} of {m} inside"
+    );
+}
+
+#[test]
+fn a_perfect_detector_leaves_the_simulation_as_it_was() {
+    let w = paper_world(PaperSim::Two);
+    let mut same = w.clone();
+    same.sensor = same.sensor.with_detection(1.0, 0.0).unwrap();
+    assert_eq!(w.simulate(9).unwrap(), same.simulate(9).unwrap());
+    for (p, c) in [
+        (0.0, 0.0),
+        (1.5, 0.0),
+        (f64::NAN, 0.0),
+        (0.5, -1.0),
+        (0.5, 1e5),
+    ] {
+        assert!(
+            w.sensor.with_detection(p, c).is_err(),
+            "P_D {p}, clutter {c}"
+        );
+    }
+}

@@ -269,7 +269,7 @@ struct PySensor(RangeBearing);
 #[pymethods]
 impl PySensor {
     #[new]
-    #[pyo3(signature = (*, max_range, sigma_range, sigma_bearing, min_range=0.0, field_of_view=std::f64::consts::TAU, beam_resolution=0.0, offset=[0.0, 0.0, 0.0]))]
+    #[pyo3(signature = (*, max_range, sigma_range, sigma_bearing, min_range=0.0, field_of_view=std::f64::consts::TAU, beam_resolution=0.0, offset=[0.0, 0.0, 0.0], detection_probability=1.0, clutter_rate=0.0))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         max_range: f64,
@@ -279,6 +279,8 @@ impl PySensor {
         field_of_view: f64,
         beam_resolution: f64,
         offset: [f64; 3],
+        detection_probability: f64,
+        clutter_rate: f64,
     ) -> PyResult<Self> {
         Ok(Self(
             RangeBearing::new(
@@ -290,8 +292,20 @@ impl PySensor {
                 sigma_bearing,
                 pose_of(offset),
             )
+            .and_then(|s| s.with_detection(detection_probability, clutter_rate))
             .py()?,
         ))
+    }
+
+    /// P_D: the probability that a landmark in view is detected at a scan.
+    #[getter]
+    fn detection_probability(&self) -> f64 {
+        self.0.detection_probability
+    }
+    /// False detections per scan (Poisson mean), uniform over the field of view.
+    #[getter]
+    fn clutter_rate(&self) -> f64 {
+        self.0.clutter_rate
     }
 
     #[getter]

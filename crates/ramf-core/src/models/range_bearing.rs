@@ -10,7 +10,7 @@ use crate::error::{non_negative, positive, Error, Result};
 use crate::geometry::{wrap_angle, Pose2};
 use nalgebra::{Matrix2, Matrix2x3, Vector2};
 use rand::Rng;
-use rand_distr::StandardNormal;
+use rand_distr::{Poisson, StandardNormal};
 use std::f64::consts::TAU;
 
 /// One range-bearing observation, with the true landmark index when it is known.
@@ -32,6 +32,9 @@ impl Observation {
     }
 }
 
+/// The most false detections a scan may average (a bound on what a scan allocates).
+pub const MAX_CLUTTER_RATE: f64 = 1e4;
+
 /// A range-bearing sensor: geometry, noise and beam quantization.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RangeBearing {
@@ -49,6 +52,10 @@ pub struct RangeBearing {
     pub sigma_bearing: f64,
     /// Mounting pose o of the sensor in the robot frame.
     pub offset: Pose2,
+    /// P_D: the probability that a landmark in view is detected at a scan (1: always).
+    pub detection_probability: f64,
+    /// λ: false detections per scan, Poisson, uniform over the field of view's area.
+    pub clutter_rate: f64,
 }
 
 impl RangeBearing {
@@ -92,7 +99,55 @@ impl RangeBearing {
             sigma_range: non_negative("sigma_range", sigma_range)?,
             sigma_bearing: non_negative("sigma_bearing", sigma_bearing)?,
             offset,
+            detection_probability: 1.0,
+            clutter_rate: 0.0,
         })
+    }
+
+    /// This sensor with missed detections (P_D) and clutter (λ per scan), checked:
+    /// 0 < P_D ≤ 1, 0 ≤ λ ≤ [`MAX_CLUTTER_RATE`].
+    pub fn with_detection(self, detection_probability: f64, clutter_rate: f64) -> Result<Self> {
+        let p = detection_probability;
+        if !(p > 0.0 && p <= 1.0) {
+            return Err(Error::InvalidParameter {
+                name: "detection_probability",
+                value: p,
+                reason: "must be in (0, 1]",
+            });
+        }
+        non_negative("clutter_rate", clutter_rate)?;
+        if clutter_rate > MAX_CLUTTER_RATE {
+            return Err(Error::InvalidParameter {
+                name: "clutter_rate",
+                value: clutter_rate,
+                reason: "must be at most 10,000 false detections a scan",
+            });
+        }
+        Ok(Self {
+            detection_probability: p,
+            clutter_rate,
+            ..self
+        })
+    }
+
+    /// A scan's false detections: N ~ Poisson(λ) readings uniform over the field of view's
+    /// area (range density ∝ r between min and max range, bearing uniform), quantized to
+    /// the beams; none when λ = 0 (no draw is made).
+    pub fn clutter<R: Rng + ?Sized>(&self, rng: &mut R) -> Vec<Vector2<f64>> {
+        if self.clutter_rate == 0.0 {
+            return Vec::new();
+        }
+        let n = Poisson::new(self.clutter_rate).map_or(0, |d| rng.sample(d) as usize);
+        let (r0, r1) = (self.min_range.powi(2), self.max_range.powi(2));
+        (0..n)
+            .map(|_| {
+                let u: f64 = rng.random();
+                let v: f64 = rng.random();
+                let range = (r0 + u * (r1 - r0)).sqrt();
+                let bearing = self.quantize_bearing((v - 0.5) * self.field_of_view);
+                Vector2::new(range.max(f64::MIN_POSITIVE), bearing)
+            })
+            .collect()
     }
 
     /// The sensor pose s = x ⊕ o and ∂t_s/∂θ.
@@ -202,6 +257,10 @@ impl RangeBearing {
     ) -> Option<Vector2<f64>> {
         let z = self.expected(x, f);
         if !self.in_view(&z) {
+            return None;
+        }
+        // A miss is drawn only where misses happen, so P_D = 1 keeps every draw as it was.
+        if self.detection_probability < 1.0 && rng.random::<f64>() >= self.detection_probability {
             return None;
         }
         let n_r: f64 = rng.sample(StandardNormal);
