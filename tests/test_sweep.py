@@ -50,9 +50,9 @@ def serial_rows(sweep: S.Sweep) -> list[dict]:
     [
         ('filters = ["ekf", "nope"]', "filters: unknown estimator 'nope'"),
         ('filters = ["ekf", "ekf"]', "filters: an estimator is listed twice"),
-        ("[parameters]\nparticles = [0]", "parameters.particles: must be >= 1"),
+        ("[parameters]\nparticles = [0]", "parameters.particles: must be at least 1"),
         ("[parameters]\nsigma_turn_deg = [-1.0]", "parameters.sigma_turn_deg: must be >= 0"),
-        ("[parameters]\ngate_probability = 1.0", "parameters.gate_probability: must be < 1"),
+        ("[parameters]\ngate_probability = 1.0", "parameters.gate_probability: must be in"),
         ("[parameters]\nparticles = [1.5]", "parameters.particles: expected an integer"),
         ("[parameters]\nbogus = [1]", "parameters.bogus: unknown parameter"),
         ("[ladder]\nsigma_distance = [0.1, 0.2]\nsigma_turn_deg = [1.0]", "ladder: every list"),

@@ -51,7 +51,7 @@ from .config import read_toml
 from .errors import InputError
 from .metrics import evaluate
 from .output import umask
-from .runner import option_defaults, run
+from .runner import check_options, option_defaults, run
 from .scenarios import world_by_name
 
 RESULTS = "results.parquet"
@@ -92,14 +92,11 @@ class Parameter:
 
 
 PARAMETERS: dict[str, Parameter] = {
-    "particles": Parameter(int, "particles of the particle filters", minimum=1),
+    # Estimator options: their ranges are the core's (checked by check_options at load).
+    "particles": Parameter(int, "particles of the particle filters"),
     "known_correspondences": Parameter(bool, "give the filters the true landmark ids"),
-    "gate_probability": Parameter(
-        float, "χ² gate mass of the association", positive=True, below_one=True
-    ),
-    "resample_threshold": Parameter(
-        float, "resample below this N_eff fraction", minimum=0, maximum=1
-    ),
+    "gate_probability": Parameter(float, "χ² gate mass of the association"),
+    "resample_threshold": Parameter(float, "resample below this N_eff fraction"),
     "sigma_distance": Parameter(float, "σ of the distance per step [m] (paper-step)", minimum=0),
     "sigma_turn_deg": Parameter(float, "σ of the turn per step [deg] (paper-step)", minimum=0),
     "sigma_range": Parameter(float, "σ_r of the sensor [m]", positive=True),
@@ -309,6 +306,12 @@ def _parameters(table: Any, section: str, where: str) -> dict[str, list[Any]]:
         if not values:
             raise InputError(f"{label}: empty list")
         out[name] = [PARAMETERS[name].check(label, v) for v in values]
+        if name in RUN_PARAMETERS:
+            for v in out[name]:
+                try:
+                    check_options("dr", **{name: v})
+                except InputError as e:
+                    raise InputError(f"{where}: {section}.{e}") from None
     return out
 
 
