@@ -186,3 +186,9 @@ def test_negative_seeds_are_input_errors(paper2):
         ramf.paper_world(2).simulate(-1)
     with pytest.raises(ramf.InputError, match="seed"):
         ramf.run(paper2, "dr", seed=-1)
+
+
+def test_an_out_path_too_long_is_refused_before_any_work(tmp_path, capsys):
+    out = tmp_path / ("x" * 300)
+    assert main(["run", "--filters", "dr", "--out", str(out)]) == 2
+    assert "--out: cannot write" in capsys.readouterr().err

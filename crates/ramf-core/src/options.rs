@@ -187,7 +187,7 @@ pub const ESTIMATOR_FIELDS: &[Field<EstimatorOptions>] = &[
     field!(
         "particles",
         "Particle count of the particle filters (FastSLAM, RAMF's UGPF); ignored by the \
-         others. 200 as in the paper.",
+         others. The default is the paper's.",
         particles
     ),
     field!(
@@ -199,21 +199,21 @@ pub const ESTIMATOR_FIELDS: &[Field<EstimatorOptions>] = &[
     field!(
         "gate_probability",
         "Probability mass of the chi-square gate (2 dof) inside which a landmark may take \
-         an observation; 0.99 rejects one true match in a hundred.",
+         an observation (0.99 rejects one true match in a hundred).",
         association.gate_probability
     ),
     field!(
         "new_landmark_probability",
         "An observation starts a new landmark only if every landmark lies beyond this gate \
-         (>= gate_probability); between the gates it is discarded as ambiguous. 0.9999: \
-         without the band, the 1% of true matches outside the gate each start a duplicate \
-         landmark. Equal to gate_probability: no band.",
+         (>= gate_probability); between the gates it is discarded as ambiguous: without \
+         the band, the true matches outside the gate each start a duplicate landmark. \
+         Equal to gate_probability: no band.",
         association.new_landmark_probability
     ),
     field!(
         "confirm_after",
-        "Sightings after which a landmark enters the output map (2: one spurious reading \
-         never does).",
+        "Sightings after which a landmark enters the output map (from 2, one spurious \
+         reading never does).",
         tracks.confirm_after
     ),
     field!(
@@ -224,14 +224,14 @@ pub const ESTIMATOR_FIELDS: &[Field<EstimatorOptions>] = &[
     field!(
         "resample_threshold",
         "Particle filters resample when the effective sample size falls below this \
-         fraction of the particles (Doucet et al. 2000's usual 0.5); 1 resamples at every \
-         update.",
+         fraction of the particles (the default is Doucet et al. 2000's usual choice); 1 \
+         resamples at every update.",
         resample_threshold
     ),
     field!(
         "unscented",
         "(alpha, beta, kappa) of UKF-SLAM's unscented transforms, each over at most six \
-         states; (1, 2, 0) puts the sigma points at +-sqrt(n) sigma.",
+         states; alpha = 1, kappa = 0 puts the sigma points at +-sqrt(n) sigma.",
         unscented
     ),
     field!(
