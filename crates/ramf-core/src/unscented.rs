@@ -11,7 +11,7 @@ use crate::error::{positive, Error, Result};
 use crate::gaussian::check_covariance;
 use crate::geometry::wrap_angle;
 use nalgebra::allocator::Allocator;
-use nalgebra::{DMatrix, DefaultAllocator, Dim, OMatrix, OVector, U1};
+use nalgebra::{DMatrix, DVector, DefaultAllocator, Dim, OMatrix, OVector, U1};
 
 /// The scaling parameters (α, β, κ) of the scaled unscented transform.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -329,13 +329,31 @@ fn symmetric_eigen(
         return Err(Error::NonFinite { what });
     }
     let sym = 0.5 * (cov + cov.transpose());
-    let eig = nalgebra::SymmetricEigen::new(sym.clone());
-    // nalgebra#1109: the solver may pair eigenvalues with the wrong eigenvectors; refuse a
-    // decomposition that does not reproduce the matrix rather than use it.
-    let back =
-        &eig.eigenvectors * DMatrix::from_diagonal(&eig.eigenvalues) * eig.eigenvectors.transpose();
-    if (&back - &sym).amax() > 1e-8 * sym.amax().max(f64::MIN_POSITIVE) {
-        return Err(Error::NotPositiveDefinite { what });
+    let reproduces = |eig: &nalgebra::SymmetricEigen<f64, nalgebra::Dyn>| {
+        let back = &eig.eigenvectors
+            * DMatrix::from_diagonal(&eig.eigenvalues)
+            * eig.eigenvectors.transpose();
+        (&back - &sym).amax() <= 1e-8 * sym.amax().max(f64::MIN_POSITIVE)
+    };
+    // nalgebra#1109: the solver may pair eigenvalues with the wrong eigenvectors (seen on a
+    // badly scaled rank-2 3 × 3, FastSLAM 2.0's proposal on Victoria Park). The SVD, another
+    // algorithm, gives them then: for a symmetric matrix U's columns are eigenvectors and
+    // λᵢ = sᵢ sign(uᵢ · vᵢ). A decomposition that reproduces the matrix neither way is refused.
+    let mut eig = nalgebra::SymmetricEigen::new(sym.clone());
+    if !reproduces(&eig) {
+        let svd = sym.clone().svd(true, true);
+        let (u, v_t) = (svd.u.expect("asked for U"), svd.v_t.expect("asked for Vᵀ"));
+        let signs = (0..u.ncols()).map(|i| u.column(i).dot(&v_t.row(i).transpose()).signum());
+        eig = nalgebra::SymmetricEigen {
+            eigenvalues: DVector::from_iterator(
+                u.ncols(),
+                svd.singular_values.iter().zip(signs).map(|(s, g)| s * g),
+            ),
+            eigenvectors: u,
+        };
+        if !reproduces(&eig) {
+            return Err(Error::NotPositiveDefinite { what });
+        }
     }
     let largest = eig.eigenvalues.iter().fold(0.0f64, |a, &b| a.max(b.abs()));
     // Long joint-filter runs accumulate round-off in P (P - Cᵀ C, hundreds of states, many
