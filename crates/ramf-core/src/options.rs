@@ -245,6 +245,13 @@ pub const ESTIMATOR_FIELDS: &[Field<EstimatorOptions>] = &[
          1 s a step and 800 MB of covariance past 5,000).",
         joint_max_landmarks
     ),
+    field!(
+        "joint_max_scan_readings",
+        "EKF/UKF-SLAM refuse a scan of more readings: each reading costs O(K^2) on the \
+         joint covariance, so a scan of m new landmarks costs O(m^3) (2,000 took over \
+         100 s).",
+        joint_max_scan_readings
+    ),
 ];
 
 /// RAMF's own settings ([`RamfOptions`]); each profile sets its defaults.

@@ -231,3 +231,38 @@ fn joint_filters_refuse_maps_past_their_limit() {
     let mut fastslam = build("fastslam1", &Setup::of(&scenario), &options).unwrap();
     assert!(run(fastslam.as_mut(), &scenario).is_ok());
 }
+
+#[test]
+fn joint_filters_refuse_scans_past_their_limit() {
+    // 2,000 new readings in one scan cost EKF-SLAM over 100 s (O(m³)): refused at once,
+    // naming the option; a particle filter takes the same scan.
+    use ramf_core::models::Observation;
+    let scenario = paper_world(PaperSim::One).simulate(1).unwrap();
+    let scan: Vec<Observation> = (0..2000)
+        .map(|m| Observation {
+            range: 3.0 + 0.01 * m as f64,
+            bearing: -3.0 + 0.003 * m as f64,
+            landmark: None,
+        })
+        .collect();
+    for name in ["ekf", "ukf"] {
+        let mut estimator =
+            build(name, &Setup::of(&scenario), &EstimatorOptions::default()).unwrap();
+        let start = std::time::Instant::now();
+        let err = estimator.update(&scan).unwrap_err();
+        assert!(
+            start.elapsed().as_secs_f64() < 1.0,
+            "{name}: refused only after the work"
+        );
+        assert!(
+            err.to_string().contains("joint_max_scan_readings"),
+            "{name}: {err}"
+        );
+    }
+    let options = EstimatorOptions {
+        particles: 10,
+        ..EstimatorOptions::default()
+    };
+    let mut fastslam = build("fastslam1", &Setup::of(&scenario), &options).unwrap();
+    assert!(fastslam.update(&scan).is_ok());
+}

@@ -30,6 +30,8 @@ fn invalid_estimator_values() -> Vec<(&'static str, Value)> {
         ("unscented", Value::Float(1.0)),
         ("bearing_quantization", Value::Int(1)),
         ("known_correspondences", Value::Text("yes".into())),
+        ("joint_max_landmarks", Value::Int(0)),
+        ("joint_max_scan_readings", Value::Int(0)),
     ]
 }
 

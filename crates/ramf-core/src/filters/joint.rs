@@ -254,6 +254,15 @@ impl<L: Linearization> Estimator for JointSlam<L> {
     }
 
     fn update(&mut self, scan: &[Observation]) -> Result<UpdateReport> {
+        let limit = self.options.joint_max_scan_readings;
+        if scan.len() > limit {
+            return Err(Error::TooLarge(format!(
+                "EKF/UKF-SLAM: a scan of {} readings; at most {limit} (joint_max_scan_readings: \
+                 each reading costs O(K²) on the joint covariance, so such a scan costs O(m³)): \
+                 raise it if you mean it, or use fastslam1, fastslam2 or ramf",
+                scan.len()
+            )));
+        }
         let decisions = self.decide(scan)?;
         let mut associations = vec![None; scan.len()];
         let mut seen = vec![false; self.state.slots.len()];

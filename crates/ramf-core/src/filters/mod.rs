@@ -110,6 +110,10 @@ pub struct EstimatorOptions {
     /// K = 1,000 with four sightings a scan, docs/performance.md), so past 5,000 a step
     /// takes about a second and the joint covariance 800 MB.
     pub joint_max_landmarks: usize,
+    /// EKF/UKF-SLAM refuse a scan of more readings: each reading's update (or new
+    /// landmark) costs O(K²) on the joint covariance, so a scan of m new readings costs
+    /// O(m³) (2,000 took over 100 s); 1,000 keeps a scan within about 15 s.
+    pub joint_max_scan_readings: usize,
 }
 
 impl Default for EstimatorOptions {
@@ -128,6 +132,7 @@ impl Default for EstimatorOptions {
             bearing_quantization: true,
             ramf: None,
             joint_max_landmarks: 5_000,
+            joint_max_scan_readings: 1_000,
         }
     }
 }
@@ -149,6 +154,18 @@ impl EstimatorOptions {
                  10⁶ the memory runs out before the first step",
                 self.particles
             )));
+        }
+        for (name, v) in [
+            ("joint_max_landmarks", self.joint_max_landmarks),
+            ("joint_max_scan_readings", self.joint_max_scan_readings),
+        ] {
+            if v == 0 {
+                return Err(Error::InvalidParameter {
+                    name,
+                    value: 0.0,
+                    reason: "must be at least 1",
+                });
+            }
         }
         let t = self.resample_threshold;
         if !(t > 0.0 && t <= 1.0) {
