@@ -353,3 +353,12 @@ def test_the_local_cluster_listens_on_loopback_only():
         ]
         assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
     assert listening and all(a.ip == "127.0.0.1" for a in listening), listening
+
+
+def test_a_run_that_crashes_its_worker_is_stored_as_an_error_row(tmp_path):
+    # What _execute stores for a batch whose task killed its worker at every retry
+    # (KilledWorker), so that --resume does not crash the workers again.
+    spec = S.load_sweep(write(tmp_path, SMALL)).runs()[0]
+    row = S.crashed_row(spec, RuntimeError("Attempted to run task batch on 3 different workers"))
+    assert row["run_key"] == spec.key and row["ate_rmse_m"] is None
+    assert row["error"].startswith("WorkerCrash: its task crashed the worker process")

@@ -60,8 +60,7 @@ def check_run_folder(out: Path) -> None:
             raise InputError(f"--out: {out} exists and is not a folder")
         if out.is_dir() and any(out.iterdir()) and not (out / RUN_MARKER).is_file():
             raise InputError(
-                f"--out: {out} holds files that are not a ramf run's; choose an empty or new "
-                "folder"
+                f"--out: {out} holds files that are not a ramf run's; choose an empty or new folder"
             )
         out.parent.mkdir(parents=True, exist_ok=True)
         os.rmdir(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}."))

@@ -657,7 +657,12 @@ def local_cluster(workers: int, **kwargs: Any) -> Any:
 def _execute(
     work: list[list[RunSpec]], scheduler: str | None, workers: int | None
 ) -> Iterator[list[dict[str, Any]] | int]:
-    """Each finished batch's rows, in completion order; an int counts a lost batch's runs."""
+    """Each finished batch's rows, in completion order; an int counts a lost batch's runs.
+
+    A batch whose task killed its worker every time Dask retried it (``KilledWorker``: a
+    crash of the process, not an exception) is stored as error rows, so that ``--resume``
+    does not crash the workers again; its runs can be retried alone with ``--workers 0``.
+    """
     if workers == 0:
         for batch in work:
             yield run_batch(batch)
@@ -667,7 +672,10 @@ def _execute(
     import logging
 
     from dask.distributed import Client, as_completed
+    from distributed.scheduler import KilledWorker
 
+    # A lost worker makes the client log a traceback per task; the count is reported.
+    logging.getLogger("distributed").setLevel(logging.CRITICAL)
     with ExitStack() as stack:
         if scheduler is None:
             cluster = stack.enter_context(
@@ -679,9 +687,21 @@ def _execute(
                 client = stack.enter_context(Client(scheduler, timeout=10))
             except OSError as e:
                 raise InputError(f"--scheduler: cannot reach {scheduler} ({e})") from None
-        futures = {client.submit(run_batch_on_worker, b, pure=False): len(b) for b in work}
+        futures = {client.submit(run_batch_on_worker, b, pure=False): b for b in work}
         for future in as_completed(futures):
             try:
                 yield future.result()
+            except KilledWorker as e:
+                yield [crashed_row(spec, e) for spec in futures[future]]
             except Exception:  # the task itself never raises: a worker was lost for good
-                yield futures[future]
+                yield len(futures[future])
+
+
+def crashed_row(spec: RunSpec, error: BaseException) -> dict[str, Any]:
+    """The error row of a run whose task crashed its worker process."""
+    message = f"its task crashed the worker process each time it ran ({error})"
+    return run_one(spec, WorkerCrash(message), world_for(spec))
+
+
+class WorkerCrash(Exception):
+    """A run's task took its worker process down (an abort or a kill, not an exception)."""
