@@ -675,8 +675,10 @@ def _execute(
     from distributed.scheduler import KilledWorker
 
     # A lost worker makes the client log a traceback per task; the count is reported.
-    logging.getLogger("distributed").setLevel(logging.CRITICAL)
+    dask_log = logging.getLogger("distributed")
     with ExitStack() as stack:
+        stack.callback(dask_log.setLevel, dask_log.level)
+        dask_log.setLevel(logging.CRITICAL)
         if scheduler is None:
             cluster = stack.enter_context(
                 local_cluster(workers or os.cpu_count() or 1, silence_logs=logging.ERROR)
