@@ -175,3 +175,18 @@ def test_models_are_reachable_from_python():
     assert np.allclose(sensor.inverse([1, 1, math.pi / 2], z), [1, 4])
     assert "dr" in ramf.estimators()
     assert _core.__version__ == ramf.__version__
+
+
+def test_every_array_valued_result_is_numpy(paper2):
+    # INTERFACE.md: "ramf.Filter.pose() and every array-valued result are numpy arrays".
+    m, s = paper2.motion, paper2.sensor
+    x0 = paper2.initial_pose
+    values = [m.control_sigmas, m.apply(x0, [5.0, 0.1, 0.0]), *m.jacobians(x0, [5.0, 0.1, 0.0])]
+    values += [s.offset, s.predict(x0, [10.0, 5.0]), s.inverse(x0, [10.0, 0.3]), x0]
+    values += [paper2.landmarks, paper2.true_poses, paper2.controls, paper2.observations]
+    f = ramf.Filter("ukf", m, s, x0)
+    values += [*f.pose(), *f.estimate().values(), f.update(np.array([[10.0, 0.3]]))]
+    r = ramf.run(paper2, "ukf")
+    values += [r.poses, r.pose_covs, r.landmark_ids, r.landmark_means, r.landmark_covs]
+    values += [r.associations, r.step_seconds]
+    assert all(isinstance(v, np.ndarray) for v in values), [type(v) for v in values]

@@ -81,6 +81,11 @@ fn pose_of(v: [f64; 3]) -> Pose2 {
     Pose2::new(v[0], v[1], v[2])
 }
 
+/// A small vector as a numpy array (every array-valued result is numpy).
+fn vector<'py, const N: usize>(py: Python<'py>, v: [f64; N]) -> Bound<'py, PyArray1<f64>> {
+    Array1::from_vec(v.to_vec()).into_pyarray(py)
+}
+
 fn array_of_pose(x: &Pose2) -> [f64; 3] {
     [x.x, x.y, x.theta]
 }
@@ -236,13 +241,21 @@ impl PyMotionModel {
 
     /// σ of each control component (0 for a time step).
     #[getter]
-    fn control_sigmas(&self) -> [f64; 3] {
-        self.0.control_sigmas().into()
+    fn control_sigmas<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        vector(py, self.0.control_sigmas().into())
     }
 
     /// x' = f(x, u).
-    fn apply(&self, pose: [f64; 3], control: [f64; 3]) -> [f64; 3] {
-        array_of_pose(&self.0.apply(&pose_of(pose), &Vector3::from(control)))
+    fn apply<'py>(
+        &self,
+        py: Python<'py>,
+        pose: [f64; 3],
+        control: [f64; 3],
+    ) -> Bound<'py, PyArray1<f64>> {
+        vector(
+            py,
+            array_of_pose(&self.0.apply(&pose_of(pose), &Vector3::from(control))),
+        )
     }
 
     /// (J_f_x, J_f_u) at (x, u), each 3 × 3.
@@ -333,20 +346,33 @@ impl PySensor {
         self.0.sigma_bearing
     }
     #[getter]
-    fn offset(&self) -> [f64; 3] {
-        array_of_pose(&self.0.offset)
+    fn offset<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        vector(py, array_of_pose(&self.0.offset))
     }
 
     /// ẑ = h(x, f) = (range, bearing).
-    fn predict(&self, pose: [f64; 3], landmark: [f64; 2]) -> [f64; 2] {
-        self.0
-            .expected(&pose_of(pose), &Vector2::from(landmark))
-            .into()
+    fn predict<'py>(
+        &self,
+        py: Python<'py>,
+        pose: [f64; 3],
+        landmark: [f64; 2],
+    ) -> Bound<'py, PyArray1<f64>> {
+        vector(
+            py,
+            self.0
+                .expected(&pose_of(pose), &Vector2::from(landmark))
+                .into(),
+        )
     }
 
     /// f = g(x, z): the landmark that would produce z = (range, bearing) from x.
-    fn inverse(&self, pose: [f64; 3], z: [f64; 2]) -> [f64; 2] {
-        self.0.inverse(&pose_of(pose), &Vector2::from(z)).into()
+    fn inverse<'py>(
+        &self,
+        py: Python<'py>,
+        pose: [f64; 3],
+        z: [f64; 2],
+    ) -> Bound<'py, PyArray1<f64>> {
+        vector(py, self.0.inverse(&pose_of(pose), &Vector2::from(z)).into())
     }
 
     fn __repr__(&self) -> String {
@@ -641,8 +667,8 @@ impl PyScenario {
 
     /// The known start pose x₀.
     #[getter]
-    fn initial_pose(&self) -> [f64; 3] {
-        array_of_pose(&self.0.initial_pose())
+    fn initial_pose<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        vector(py, array_of_pose(&self.0.initial_pose()))
     }
 
     /// Measured controls u₁ … u_T, (T, 3).
