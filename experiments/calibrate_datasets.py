@@ -11,6 +11,7 @@ landmark. Prints the standard deviation and the robust (1.4826 MAD) one per robo
 from __future__ import annotations
 
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -50,5 +51,7 @@ def main(directory: str) -> None:
 
 
 if __name__ == "__main__":
-    default = Path(__file__).parents[1].parent / "shared" / "datasets" / "mrclam-dataset7"
-    main(sys.argv[1] if len(sys.argv) > 1 else str(default))
+    data = os.environ.get("RAMF_DATA")
+    if len(sys.argv) < 2 and not data:
+        sys.exit("usage: calibrate_datasets.py MRCLAM_DIR (or set RAMF_DATA)")
+    main(sys.argv[1] if len(sys.argv) > 1 else str(Path(data) / "mrclam-dataset7"))

@@ -1,12 +1,12 @@
 """Bit-level fingerprints of every estimator's output, to show a refactoring changed nothing.
 
-    python experiments/fingerprints.py --write experiments/fingerprints.json   # before
+    RAMF_DATA=DIR python experiments/fingerprints.py --write experiments/fingerprints.json   # before
     python experiments/fingerprints.py --check experiments/fingerprints.json   # after
 
 Each fingerprint is the SHA-256 of a run's poses, pose covariances, final map (ids, means,
 covariances) and associations, as raw float64/int64 bytes: equal hashes mean equal bits.
 Runs: paper-sim1 and paper-sim2 (seed 1, known ids and ML association), MR.CLAM dataset 7
-robot 1 and Freiburg (known ids and ML, where RAMF_DATA or ../shared/datasets has them).
+robot 1 and Freiburg (known ids and ML, where $RAMF_DATA has them).
 A change that is meant to alter results rewrites the file, and its commit says so.
 """
 
@@ -40,10 +40,8 @@ def fingerprint(result: ramf.RunResult) -> str:
 
 
 def data_folder() -> Path | None:
-    for d in (os.environ.get("RAMF_DATA"), Path(__file__).parents[2] / "shared" / "datasets"):
-        if d and Path(d).is_dir():
-            return Path(d)
-    return None
+    data = os.environ.get("RAMF_DATA")
+    return Path(data) if data and Path(data).is_dir() else None
 
 
 def sources() -> dict[str, ramf.Scenario]:
