@@ -1,7 +1,7 @@
 """Bit-level fingerprints of every estimator's output, to show a refactoring changed nothing.
 
-    RAMF_DATA=DIR python experiments/fingerprints.py --write experiments/fingerprints.json   # before
-    python experiments/fingerprints.py --check experiments/fingerprints.json   # after
+    RAMF_DATA=DIR python experiments/fingerprints.py --write experiments/fingerprints.json  # before
+    RAMF_DATA=DIR python experiments/fingerprints.py --check experiments/fingerprints.json  # after
 
 Each fingerprint is the SHA-256 of a run's poses, pose covariances, final map (ids, means,
 covariances) and associations, as raw float64/int64 bytes: equal hashes mean equal bits.
