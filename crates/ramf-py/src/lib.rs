@@ -488,7 +488,7 @@ impl PyWorld {
                 "seed: expected an integer in 0..2^64-1, got {seed}"
             ))
         })?;
-        let scenario = py.detach(|| self.0.simulate(seed)).py()?;
+        let scenario = py.detach(|| guarded(|| self.0.simulate(seed).py()))?;
         Ok(PyScenario(Arc::new(scenario)))
     }
 
@@ -636,7 +636,7 @@ impl PyScenario {
             motion: motion.0,
             sensor: sensor.0,
         };
-        scenario.validate().py()?;
+        guarded(|| scenario.validate().py())?;
         Ok(Self(Arc::new(scenario)))
     }
 
