@@ -70,6 +70,19 @@ pub fn non_negative(name: &'static str, value: f64) -> Result<f64> {
     Ok(value)
 }
 
+/// Checks that a count is at least 1: the rule for particles, steps between fusions, track
+/// counts and size limits.
+pub fn at_least_one(name: &'static str, value: u64) -> Result<()> {
+    if value == 0 {
+        return Err(Error::InvalidParameter {
+            name,
+            value: 0.0,
+            reason: "must be at least 1",
+        });
+    }
+    Ok(())
+}
+
 /// Checks that `value` is finite and > 0.
 pub fn positive(name: &'static str, value: f64) -> Result<f64> {
     if !value.is_finite() || value <= 0.0 {

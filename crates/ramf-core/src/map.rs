@@ -2,7 +2,7 @@
 //! sightings; a tentative one that is predicted in view but missed `drop_after` times is
 //! removed as spurious. Known correspondences need none of this: every landmark is real.
 
-use crate::error::{Error, Result};
+use crate::error::{at_least_one, Result};
 
 /// When landmarks are confirmed and dropped.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -27,19 +27,8 @@ impl Default for TrackPolicy {
 impl TrackPolicy {
     /// Checks confirm_after ≥ 1 and drop_after ≥ 1.
     pub fn validate(&self) -> Result<()> {
-        for (name, v) in [
-            ("confirm_after", self.confirm_after),
-            ("drop_after", self.drop_after),
-        ] {
-            if v == 0 {
-                return Err(Error::InvalidParameter {
-                    name,
-                    value: 0.0,
-                    reason: "must be at least 1",
-                });
-            }
-        }
-        Ok(())
+        at_least_one("confirm_after", self.confirm_after.into())?;
+        at_least_one("drop_after", self.drop_after.into())
     }
 }
 

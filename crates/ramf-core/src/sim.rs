@@ -282,6 +282,13 @@ fn check_steps(what: &str, steps: f64) -> Result<()> {
     Ok(())
 }
 
+/// A circle's turn per chord of `step_length` and its number of chords:
+/// 2 asin(step / 2r) and round(laps 2π / turn).
+fn circle_steps(radius: f64, step_length: f64, laps: f64) -> (f64, f64) {
+    let turn = 2.0 * (0.5 * step_length / radius).asin();
+    (turn, (laps * std::f64::consts::TAU / turn).round())
+}
+
 impl Path {
     /// Checks the path's numbers, and that it gives at most [`MAX_STEPS`] steps, before
     /// anything is allocated.
@@ -310,9 +317,7 @@ impl Path {
                         reason: "must be at most the circle's diameter",
                     });
                 }
-                let turn = 2.0 * (0.5 * step_length / radius).asin();
-                let steps = (laps * std::f64::consts::TAU / turn).round();
-                check_steps("path laps", steps)
+                check_steps("path laps", circle_steps(*radius, *step_length, *laps).1)
             }
             Path::Waypoints {
                 points,
@@ -369,8 +374,8 @@ impl Path {
                 laps,
                 dt,
             } => {
-                let turn = 2.0 * (0.5 * step_length / radius).asin();
-                let steps = (laps * std::f64::consts::TAU / turn).round() as usize;
+                let (turn, steps) = circle_steps(*radius, *step_length, *laps);
+                let steps = steps as usize; // validated: at most MAX_STEPS
                 let start = Pose2::new(center[0], center[1] - radius, 0.5 * turn);
                 Ok((start, vec![motion.command(*step_length, turn, *dt); steps]))
             }

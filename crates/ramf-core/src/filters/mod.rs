@@ -23,7 +23,7 @@ pub use fastslam::{FastSlam, Proposal};
 pub use ramf::{Ramf, RamfOptions};
 
 use crate::association::AssociationOptions;
-use crate::error::{Error, Result};
+use crate::error::{at_least_one, Error, Result};
 use crate::geometry::Pose2;
 use crate::map::TrackPolicy;
 use crate::models::{Control, MotionModel, Observation, RangeBearing};
@@ -112,7 +112,8 @@ pub struct EstimatorOptions {
     pub joint_max_landmarks: usize,
     /// EKF/UKF-SLAM refuse a scan of more readings: each reading's update (or new
     /// landmark) costs O(K²) on the joint covariance, so a scan of m new readings costs
-    /// O(m³) (2,000 took over 100 s); 1,000 keeps a scan within about 15 s.
+    /// O(m³) (2,000 took over 100 s; 1,000 new readings on an empty map take 7.6 s for
+    /// EKF-SLAM and 2.0 s for UKF-SLAM, measured through `ramf.Filter.update`).
     pub joint_max_scan_readings: usize,
 }
 
@@ -140,13 +141,7 @@ impl Default for EstimatorOptions {
 impl EstimatorOptions {
     /// Checks every option's range.
     pub fn validate(&self) -> Result<()> {
-        if self.particles == 0 {
-            return Err(Error::InvalidParameter {
-                name: "particles",
-                value: 0.0,
-                reason: "must be at least 1",
-            });
-        }
+        at_least_one("particles", self.particles as u64)?;
         if self.particles > MAX_PARTICLES {
             return Err(Error::TooLarge(format!(
                 "particles: {}; at most {MAX_PARTICLES}: a FastSLAM particle holds its pose \
@@ -155,18 +150,11 @@ impl EstimatorOptions {
                 self.particles
             )));
         }
-        for (name, v) in [
-            ("joint_max_landmarks", self.joint_max_landmarks),
-            ("joint_max_scan_readings", self.joint_max_scan_readings),
-        ] {
-            if v == 0 {
-                return Err(Error::InvalidParameter {
-                    name,
-                    value: 0.0,
-                    reason: "must be at least 1",
-                });
-            }
-        }
+        at_least_one("joint_max_landmarks", self.joint_max_landmarks as u64)?;
+        at_least_one(
+            "joint_max_scan_readings",
+            self.joint_max_scan_readings as u64,
+        )?;
         let t = self.resample_threshold;
         if !(t > 0.0 && t <= 1.0) {
             return Err(Error::InvalidParameter {

@@ -146,20 +146,8 @@ impl RamfOptions {
     /// Checks the ranges of the numeric settings.
     pub fn validate(&self) -> Result<()> {
         use crate::error::Error;
-        if self.fusion_every == 0 {
-            return Err(Error::InvalidParameter {
-                name: "fusion_every",
-                value: 0.0,
-                reason: "must be at least 1",
-            });
-        }
-        if self.scans_per_landmark == 0 {
-            return Err(Error::InvalidParameter {
-                name: "scans_per_landmark",
-                value: 0.0,
-                reason: "must be at least 1",
-            });
-        }
+        crate::error::at_least_one("fusion_every", self.fusion_every)?;
+        crate::error::at_least_one("scans_per_landmark", self.scans_per_landmark as u64)?;
         if let Some(f) = self.redraw_below {
             if !(f > 0.0 && f <= 1.0) {
                 return Err(Error::InvalidParameter {
