@@ -5,7 +5,6 @@ This is what ``ramf run`` does; it is here so that scripts can do the same.
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -20,6 +19,7 @@ from .output import (
     RUN_MARKER,
     check_run_folder,
     map_csv_text,
+    replacing,
     summary_json,
     tum_text,
     write_atomic,
@@ -132,9 +132,8 @@ def run_experiment(
     if out is not None:
         write_run_folder(out, write)
     if rerun is not None:
-        tmp = rerun.with_name(f".{rerun.name}.tmp")
-        rerun_recording.record(tmp, scenario, results)
-        os.replace(tmp, rerun)
+        with replacing(rerun) as tmp:
+            rerun_recording.record(tmp, scenario, results)
     return summary
 
 

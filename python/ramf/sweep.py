@@ -37,7 +37,6 @@ import json
 import math
 import os
 import re
-import tempfile
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import ExitStack
@@ -50,7 +49,7 @@ from . import __version__, _core, metrics
 from .config import read_toml
 from .errors import InputError
 from .metrics import evaluate
-from .output import umask
+from .output import replacing
 from .runner import check_options, option_defaults, run
 from .scenarios import world_by_name
 
@@ -504,15 +503,8 @@ class ResultStore:
         import pyarrow.parquet as pq
 
         table = pa.Table.from_pylist(list(self.rows.values()), schema=schema())
-        fd, tmp = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.name}.")
-        try:
-            os.fchmod(fd, 0o666 & ~umask())
-            os.close(fd)
+        with replacing(self.path) as tmp:
             pq.write_table(table, tmp)
-            os.replace(tmp, self.path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
         self.dirty = False
         self.last_flush = time.monotonic()
 
