@@ -5,8 +5,8 @@
 
 Each fingerprint is the SHA-256 of a run's poses, pose covariances, final map (ids, means,
 covariances) and associations, as raw float64/int64 bytes: equal hashes mean equal bits.
-Runs: paper-sim1 and paper-sim2 (seed 1, known ids and ML association), MR.CLAM dataset 7
-robot 1 and Freiburg (known ids and ML, where $RAMF_DATA has them).
+Runs: paper-sim1 and paper-sim2 (seed 1; known ids, ML and JCBB association), MR.CLAM
+dataset 7 robot 1 and Freiburg (the same three, where $RAMF_DATA has them).
 A change that is meant to alter results rewrites the file, and its commit says so.
 """
 
@@ -56,10 +56,11 @@ def sources() -> dict[str, ramf.Scenario]:
 def fingerprints() -> dict[str, str]:
     prints = {}
     for name, scenario in sources().items():
-        for known in (True, False):
+        for mode in ("known", "ml", "jcbb"):
+            options = {"known_correspondences": True} if mode == "known" else {"association": mode}
             for estimator in ramf.estimators():
-                key = f"{name}/{'known' if known else 'ml'}/{estimator}"
-                result = ramf.run(scenario, estimator, seed=1, known_correspondences=known)
+                key = f"{name}/{mode}/{estimator}"
+                result = ramf.run(scenario, estimator, seed=1, **options)
                 prints[key] = fingerprint(result)
                 print(key, prints[key], flush=True)
     return prints

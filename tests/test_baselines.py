@@ -55,7 +55,8 @@ def test_unknown_association_on_sim1(name):
     assert used > 0.9 * len(s.observations)
     assert m["association_errors"] is not None
     assert m["association_errors"] <= 0.01 * used
-    assert m["landmarks_spurious"] == m["landmarks_estimated"] - m["landmarks_matched"] >= 0
+    unmatched = m["landmarks_estimated"] - m["landmarks_matched"]
+    assert m["landmarks_spurious"] == unmatched - m["landmarks_duplicate"] >= 0
     assert m["landmarks_matched"] >= 0.9 * ramf.metrics.landmarks_observed(s)
 
 

@@ -97,6 +97,7 @@ def test_scenario_file_runs(tmp_path, capsys):
         (["run", "--filters", "dr,dr"], "listed twice"),
         (["run", "--particles", "0"], "--particles"),
         (["run", "--seed", "-1"], "--seed"),
+        (["run", "--association", "nn"], "--association: 'nn' is not one of ml, jcbb"),
         (["run", "missing.toml"], "missing.toml: cannot read file"),
     ],
 )

@@ -169,3 +169,17 @@ def test_association_precision_recall_and_duplicates_by_hand():
     unlabelled = FakeScenario(true_poses=scenario.true_poses, landmarks=scenario.landmarks,
                               observations=np.column_stack([obs[:, :3], -np.ones(6)]))  # fmt: skip
     assert association_quality(result, unlabelled) == (None, None, None)
+
+
+def test_a_duplicate_is_not_also_spurious_and_clutter_is():
+    scenario, ids = world()
+    # Row 12: a second estimate of landmark 2 (a duplicate); row 13: a landmark started by
+    # readings without an id (clutter: spurious).
+    lms = np.vstack([scenario.landmarks, scenario.landmarks[2] + 0.5, [[500.0, 500.0]]])
+    assoc = ids.copy()
+    assoc[8] = 12
+    scenario.observations[35, 3] = -1  # a reading of nothing
+    assoc[35] = 13
+    m = evaluate(result_from(scenario.true_poses, lms, assoc), scenario)
+    assert (m["landmarks_estimated"], m["landmarks_matched"]) == (14, 12)
+    assert (m["landmarks_duplicate"], m["landmarks_spurious"]) == (1, 1)

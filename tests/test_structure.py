@@ -22,11 +22,21 @@ def test_option_defaults_come_from_the_core(capsys):
     # The façade repeats no default: its signature takes **options, its help lists the core's.
     assert "particles" not in inspect.signature(ramf.run).parameters
     for key, value in defaults.items():
-        assert f"{key} (default {value!r})" in ramf.run.__doc__
+        if key != "association":  # the one default that depends on the estimator
+            assert f"{key} (default {value!r})" in ramf.run.__doc__
+    assert "association (default per estimator: ekf 'jcbb'" in ramf.run.__doc__
+    assert "ramf 'ml'" in " ".join(ramf.run.__doc__.split())
     with pytest.raises(SystemExit):
         main(["run", "--help"])
     assert f"(default {defaults['particles']})" in capsys.readouterr().out
-    assert sweep.RUN_DEFAULTS == {k: defaults[k] for k in sweep.RUN_PARAMETERS}
+    for name in ramf.estimators():
+        own = ramf.option_defaults(name)
+        assert sweep.run_defaults(name) == {k: own[k] for k in sweep.RUN_PARAMETERS}
+        assert {k: v for k, v in own.items() if k != "association"} == {
+            k: v for k, v in defaults.items() if k != "association"
+        }
+    assert ramf.option_defaults("ekf")["association"] == "jcbb"
+    assert ramf.option_defaults("ramf")["association"] == "ml"
 
 
 def test_ramf_profiles_read_back_and_reject_unknown_profiles():

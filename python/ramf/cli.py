@@ -26,6 +26,7 @@ examples:
   ramf                                     the paper's Sim II with the default filters
   ramf run paper-sim1 --filters dr --seed 3
   ramf run paper-sim2 --filters ukf,ramf-paper,ramf --known-correspondences
+  ramf run paper-sim2 --association jcbb   joint compatibility instead of ML
   ramf run my_world.toml --out runs/mine --no-plot
   ramf run paper-sim2 --json               print summary.json instead of the table
   ramf run mrclam:DATA/mrclam-dataset7:1 --filters dr,ekf,fastslam1,ramf,gtsam
@@ -33,6 +34,7 @@ examples:
   ramf run freiburg:DATA/freiburg-course --known-correspondences
   ramf sweep paper --out sweeps/paper      100 seeds × Sim I, Sim II × every filter (Dask)
   ramf sweep noise-ladder --workers 2      motion noise from none to 1.5 × Sim II
+  ramf sweep suite --out sweeps/suite      six association worlds × every filter × ML, JCBB, ids
   ramf sweep my.toml --scheduler tcp://10.0.0.5:8786 --resume
   ramf report sweeps/paper                 tables (mean ± 95% CI, paired) and plots
 
@@ -40,7 +42,7 @@ scenarios: paper-sim1, paper-sim2 (default), paper-noiseless, a scenario file *.
 (every key: docs/scenarios.md), or a dataset:
 mrclam:DIR[:robotN], victoria:DIR, freiburg:DIR (python -c "import ramf.datasets;
 help(ramf.datasets)"). gtsam, the smoothing reference, needs pip install 'gtsam>=4.2'.
-sweep files: the built-ins paper, noise-ladder, or a file *.toml
+sweep files: the built-ins paper, noise-ladder, suite (the association suite), or a file *.toml
 (its format: python -c "import ramf.sweep; help(ramf.sweep)").
 """
 
@@ -50,6 +52,7 @@ RUN_CONFIG_KEYS = {
     "seed": int,
     "particles": int,
     "known_correspondences": bool,
+    "association": str,
     "out": str,
     "plot": bool,
 }
@@ -101,6 +104,15 @@ def parser() -> argparse.ArgumentParser:
         action="store_true",
         default=None,
         help="give the filters the true landmark ids (no data association)",
+    )
+    r.add_argument(
+        "--association",
+        default=None,
+        metavar="{ml,jcbb}",
+        help="how the filters match readings to landmarks without ids: ml (individual "
+        "compatibility) or jcbb (joint compatibility branch and bound over each scan); "
+        "default: each filter's own (jcbb for ekf, ukf, fastslam2, ramf-paper; ml for "
+        "fastslam1, ramf)",
     )
     r.add_argument(
         "--config",
@@ -216,8 +228,10 @@ def command_run(args: argparse.Namespace) -> int:
 
     seed = option("seed", 1)
     particles = option("particles", option_defaults()["particles"])
+    association = option("association", None)
     try:  # the core's checks, under the flags' names
-        check_options("dr", seed=seed, particles=particles)
+        given = {"association": association} if association is not None else {}
+        check_options("dr", seed=seed, particles=particles, **given)
     except InputError as e:
         raise InputError(f"--{e}") from None
     filters = parse_filters(option("filters", default_filters()))
@@ -232,6 +246,7 @@ def command_run(args: argparse.Namespace) -> int:
         seed=seed,
         particles=particles,
         known_correspondences=bool(option("known_correspondences", False)),
+        association=association,
         out=out,
         plot=not args.no_plot and config.get("plot", True),
         progress=not args.json and sys.stderr.isatty(),

@@ -57,6 +57,7 @@ def run_experiment(
     seed: int,
     particles: int | None = None,
     known_correspondences: bool = False,
+    association: str | None = None,
     out: Path | None = None,
     plot: bool = True,
     progress: bool = False,
@@ -66,8 +67,9 @@ def run_experiment(
     ``out`` if given, and a Rerun recording to ``rerun`` (:mod:`ramf.recording`).
     ``progress`` shows a bar per filter on runs of 10,000 steps or more.
 
-    ``particles`` None takes the core's default. Returns the summary (the content of
-    summary.json).
+    ``particles`` None takes the core's default, ``association`` (``"ml"`` or ``"jcbb"``)
+    None each filter's own; each filter's entry in the summary says which it used.
+    Returns the summary (the content of summary.json).
     """
     if particles is None:
         particles = int(option_defaults()["particles"])  # type: ignore[call-overload]
@@ -78,7 +80,7 @@ def run_experiment(
         raise InputError(f"--known-correspondences: {scenario.name} has no landmark ids")
     for name in filters:
         if name != REFERENCE:
-            check_options(name, seed=seed, particles=particles)
+            check_options(name, seed=seed, particles=particles, **_association(association))
     if out is not None:
         check_run_folder(out)
     if rerun is not None:
@@ -91,13 +93,19 @@ def run_experiment(
     for name in filters:
         # One filter's failure is recorded, and never costs the others their results.
         try:
-            r = _run_one(scenario, name, seed, particles, known_correspondences, progress)
+            options = {
+                "particles": particles,
+                "known_correspondences": known_correspondences,
+                **_association(association),
+            }
+            r = _run_one(scenario, name, seed, options, progress)
         except Exception as e:  # noqa: BLE001 - stored in summary.json, reported by the CLI
             metrics[name] = {**dict.fromkeys(m.key for m in METRICS), "error": _message(e)}
             continue
         results.append(r)
         metrics[name] = {
             **evaluate(r, scenario, times=times, reference=reference),
+            "association": _method(name, association, known_correspondences),
             "diagnostics": r.diagnostics,
             "error": None,
         }
@@ -137,6 +145,21 @@ def run_experiment(
     return summary
 
 
+def _association(method: str | None) -> dict[str, str]:
+    """The association keyword: none (each filter's default) when not chosen."""
+    return {} if method is None else {"association": method}
+
+
+def _method(name: str, method: str | None, known_correspondences: bool) -> str | None:
+    """What filter ``name`` associated with: "known" ids, the chosen or its default
+    method, or None for the ones that associate nothing (dr) or smooth (gtsam)."""
+    if name in ("dr", REFERENCE):
+        return None
+    if known_correspondences:
+        return "known"
+    return method or str(option_defaults(name)["association"])
+
+
 def failed(summary: dict[str, Any]) -> dict[str, str]:
     """The filters of a summary that failed, with their errors."""
     return {n: m["error"] for n, m in summary["filters"].items() if m.get("error")}
@@ -150,11 +173,11 @@ def _run_one(
     scenario: _core.Scenario,
     name: str,
     seed: int,
-    particles: int,
-    known_correspondences: bool,
+    options: dict[str, Any],
     progress: bool,
 ) -> Any:
-    """One estimator's run (the smoothing reference included), with a progress bar."""
+    """One estimator's run with ``options`` (the smoothing reference included), with a
+    progress bar."""
     if name == REFERENCE:
         from .smoothing import smooth
 
@@ -162,7 +185,7 @@ def _run_one(
             return smooth(scenario)
         # No true ids: the reference takes EKF-SLAM's associations to the landmarks of its
         # final map (not the tentative ones it dropped) and starts from its path.
-        ekf = run(scenario, "ekf", seed=seed)
+        ekf = run(scenario, "ekf", seed=seed, **_association(options.get("association")))
         labels = np.where(np.isin(ekf.associations, ekf.landmark_ids), ekf.associations, -1)
         return smooth(scenario, associations=labels, initial_poses=ekf.poses)
     bar = None
@@ -174,9 +197,8 @@ def _run_one(
         return run(
             scenario,
             name,
-            particles=particles,
             seed=seed,
-            known_correspondences=known_correspondences,
+            **options,
             progress=(lambda k: bar.update(k - bar.n)) if bar is not None else None,
         )
     finally:

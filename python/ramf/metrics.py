@@ -57,7 +57,8 @@ METRICS: tuple[Metric, ...] = (
     Metric("landmarks_estimated", "", "landmarks in the final map", "int64", "lm est", "{:d}"),
     Metric("landmarks_matched", "", "estimated landmarks matched to a true one", "int64",
            "lm match", "{:d}"),
-    Metric("landmarks_spurious", "", "estimated landmarks matched to no true one", "int64",
+    Metric("landmarks_spurious", "", "estimated landmarks with no true one behind them "
+           "(neither matched nor a duplicate)", "int64",
            report="spurious lm"),
     Metric("association_errors", "", "observations assigned to a wrong landmark", "int64",
            "assoc err", "{:d}", report="assoc. errors"),
@@ -279,15 +280,17 @@ def evaluate(
         out["map_rmse_aligned_m"] = aligned_rmse(est, true) if len(pairs) >= 2 else None
     out["landmarks_estimated"] = estimated
     out["landmarks_matched"] = len(pairs) if estimated else 0
-    out["landmarks_spurious"] = (
-        estimated - out["landmarks_matched"] if len(scenario.landmarks) else None
-    )
     out["association_errors"] = association_errors(result, scenario)
     (
         out["association_precision"],
         out["association_recall"],
         out["landmarks_duplicate"],
     ) = association_quality(result, scenario)
+    # Spurious: no true landmark behind it; a duplicate has one, so it is not counted twice.
+    unmatched = estimated - out["landmarks_matched"]
+    out["landmarks_spurious"] = (
+        unmatched - (out["landmarks_duplicate"] or 0) if len(scenario.landmarks) else None
+    )
 
     nees = pose_nees(poses, result.pose_covs, truth) if has_truth else np.empty(0)
     out["nees_pose_mean"] = _finite_or_none(float(nees.mean())) if nees.size else None

@@ -45,6 +45,7 @@ LABELS = {
     "clutter_rate": ("clutter", "/scan"),
     "particles": ("N", ""),
     "known_correspondences": ("known ids", ""),
+    "association": ("association", ""),
     "gate_probability": ("gate", ""),
     "resample_threshold": ("resample", ""),
 }
@@ -70,8 +71,12 @@ def fmt(mean: float, half: float) -> str:
 
 
 def varying(rows: Sequence[dict[str, Any]]) -> list[str]:
-    """The parameters that take more than one value in the sweep."""
-    return [p for p in PARAMETERS if len({r[p] for r in rows}) > 1]
+    """The parameters that take more than one value for one estimator (a default that
+    differs between estimators, such as ``association``, is not a setting of the sweep)."""
+    estimators = {r["estimator"] for r in rows}
+    return [
+        p for p in PARAMETERS if len({(r["estimator"], r.get(p)) for r in rows}) > len(estimators)
+    ]
 
 
 def stepped_together(rows: Sequence[dict[str, Any]], params: Sequence[str]) -> bool:

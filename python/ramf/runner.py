@@ -19,9 +19,11 @@ def estimators() -> list[str]:
     return list(_core.estimators())
 
 
-def option_defaults() -> dict[str, object]:
-    """Every estimator option (a keyword of :func:`run` and :class:`Filter`) with its default."""
-    return dict(_core.option_defaults())
+def option_defaults(estimator: str | None = None) -> dict[str, object]:
+    """Every estimator option (a keyword of :func:`run` and :class:`Filter`) with its
+    default for ``estimator``; without one, the defaults all estimators share (where one
+    differs, such as ``association``, the value shown is the common base)."""
+    return dict(_core.option_defaults(estimator))
 
 
 def ramf_defaults(profile: str = "ramf", known_correspondences: bool = False) -> dict[str, object]:
@@ -63,9 +65,15 @@ def run(
 
 
 def _option_list(defaults: dict[str, object], docs: dict[str, str]) -> str:
+    """One paragraph per option; a default that is a dict (by estimator) is listed so."""
     items = []
     for key, text in docs.items():
-        head = f"{key} (default {defaults[key]!r}): "
+        value = defaults[key]
+        if isinstance(value, dict):
+            by = ", ".join(f"{e} {v!r}" for e, v in value.items())
+            head = f"{key} (default per estimator: {by}): "
+        else:
+            head = f"{key} (default {value!r}): "
         items.append(
             textwrap.fill(head + text, 88, initial_indent="    ", subsequent_indent="        ")
         )
@@ -76,9 +84,16 @@ def options_help() -> str:
     """The documentation of every option, with the core's defaults (appended to the help
     of :func:`run`)."""
     docs = _core.option_docs()
+    shared = option_defaults()
+    slam = [e for e in estimators() if e != "dr"]
+    per = {e: option_defaults(e) for e in slam}
+    defaults = {
+        k: {e: per[e][k] for e in slam} if len({repr(per[e][k]) for e in slam}) > 1 else v
+        for k, v in shared.items()
+    }
     return (
         "Estimator options:\n"
-        + _option_list(option_defaults(), docs["estimator"])
+        + _option_list(defaults, docs["estimator"])
         + "\n\nRAMF settings (ramf_options; defaults of the 'ramf' profile, without ids;"
         + " ramf_defaults() gives the others):\n"
         + _option_list(ramf_defaults("ramf"), docs["ramf"])

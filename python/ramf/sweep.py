@@ -17,7 +17,8 @@ in ``OUT/results.parquet``. Example (the built-in ``noise-ladder``)::
     sigma_distance = [0, 0.75, 1.5]
 
 Parameters (:data:`PARAMETERS`): ``particles``, ``known_correspondences``,
-``gate_probability``, ``resample_threshold`` (passed to :func:`ramf.run`);
+``association`` (``"ml"`` or ``"jcbb"``), ``gate_probability``, ``resample_threshold``
+(passed to :func:`ramf.run`);
 ``sigma_distance`` [m] and ``sigma_turn_deg`` (the paper-step motion noise, simulated and
 assumed by the filters); ``sigma_range`` [m], ``sigma_bearing_deg``,
 ``field_of_view_deg``, ``detection_probability`` and ``clutter_rate`` (the sensor). A value
@@ -69,6 +70,10 @@ class Parameter:
     below_one: bool = False  # strictly < 1
 
     def check(self, name: str, value: Any) -> Any:
+        if self.kind is str:  # a named choice: the core checks the name
+            if not isinstance(value, str):
+                raise InputError(f"{name}: expected a name, got {value!r}")
+            return value
         if self.kind is bool:
             if not isinstance(value, bool):
                 raise InputError(f"{name}: expected true or false, got {value!r}")
@@ -94,6 +99,7 @@ PARAMETERS: dict[str, Parameter] = {
     # Estimator options: their ranges are the core's (checked by check_options at load).
     "particles": Parameter(int, "particles of the particle filters"),
     "known_correspondences": Parameter(bool, "give the filters the true landmark ids"),
+    "association": Parameter(str, "ml or jcbb: how readings are matched without ids"),
     "gate_probability": Parameter(float, "χ² gate mass of the association"),
     "resample_threshold": Parameter(float, "resample below this N_eff fraction"),
     "sigma_distance": Parameter(float, "σ of the distance per step [m] (paper-step)", minimum=0),
@@ -110,9 +116,21 @@ PARAMETERS: dict[str, Parameter] = {
 }
 """Every parameter a sweep may vary."""
 
-RUN_PARAMETERS = ("particles", "known_correspondences", "gate_probability", "resample_threshold")
-RUN_DEFAULTS = {n: option_defaults()[n] for n in RUN_PARAMETERS}
-"""What ramf.run uses for a parameter the sweep leaves alone (stored in its row)."""
+RUN_PARAMETERS = (
+    "particles",
+    "known_correspondences",
+    "association",
+    "gate_probability",
+    "resample_threshold",
+)
+
+
+def run_defaults(estimator: str) -> dict[str, Any]:
+    """What ramf.run uses for a parameter the sweep leaves alone (stored in its row)."""
+    defaults = option_defaults(estimator)
+    return {n: defaults[n] for n in RUN_PARAMETERS}
+
+
 MOTION_PARAMETERS = ("sigma_distance", "sigma_turn_deg")
 SENSOR_PARAMETERS = (
     "sigma_range",
@@ -127,7 +145,7 @@ METRICS: dict[str, str] = {m.key: m.arrow for m in metrics.METRICS}
 """The metric columns (the keys of summary.json) and their Arrow types."""
 
 SWEEP_KEYS = ("name", "scenarios", "filters", "seeds", "runs_per_task", "parameters", "ladder")
-BUILTIN = ("paper", "noise-ladder")
+BUILTIN = ("paper", "noise-ladder", "suite")
 
 
 @dataclass(frozen=True)
@@ -189,7 +207,7 @@ class Sweep:
 
 
 def builtin_path(name: str) -> Path:
-    """The file of a built-in sweep (``paper``, ``noise-ladder``)."""
+    """The file of a built-in sweep (``paper``, ``noise-ladder``, ``suite``)."""
     return Path(str(resources.files("ramf") / "sweeps" / f"{name}.toml"))
 
 
@@ -383,7 +401,7 @@ def run_one(
         "scenario": spec.scenario,
         "estimator": spec.estimator,
         "seed": spec.seed,
-        **{n: p.get(n, RUN_DEFAULTS[n]) for n in RUN_PARAMETERS},
+        **{n: p.get(n, d) for n, d in run_defaults(spec.estimator).items()},
         **_effective_noise(world),
         **dict.fromkeys(METRICS),
         "error": None,
@@ -450,6 +468,7 @@ def schema() -> Any:
         ("seed", pa.int64()),
         ("particles", pa.int64()),
         ("known_correspondences", pa.bool_()),
+        ("association", pa.string()),
         ("gate_probability", pa.float64()),
         ("resample_threshold", pa.float64()),
         *((n, pa.float64()) for n in WORLD_PARAMETERS),

@@ -1,7 +1,7 @@
-//! Data association (RAMF.md §5): χ² gating, maximum likelihood, one observation per
-//! landmark per scan, new-landmark creation, an optional band that discards ambiguous
-//! observations, a known-correspondence mode, and the [`Frontend`] that puts them together
-//! for every SLAM filter.
+//! Data association (RAMF.md §5): χ² gating, maximum likelihood or joint compatibility
+//! ([`crate::jcbb`]), one observation per landmark per scan, new-landmark creation, an
+//! optional band that discards ambiguous observations, a known-correspondence mode, and the
+//! [`Frontend`] that puts them together for every SLAM filter.
 //!
 //! For observation m and candidate landmark j with innovation ν and covariance S,
 //! d² = νᵀ S⁻¹ ν and log L = -½ d² - ½ ln det(2π S). A pair is admissible when
@@ -10,21 +10,44 @@
 //! candidate lies beyond χ²₂(p_new) (p_new ≥ p_gate), and is discarded otherwise: it is
 //! too close to a known landmark to be new, and that landmark is taken or out of the gate.
 
-use crate::error::{Error, Result};
+use crate::error::{at_least_one, Error, Result};
 use crate::geometry::Pose2;
+use crate::jcbb::{joint_compatibility, Correlations, Pairing};
 use crate::map::{Track, TrackPolicy};
 use crate::models::{Observation, RangeBearing};
 use nalgebra::{Matrix2, Matrix3, Vector2};
+use statrs::distribution::{ChiSquared, ContinuousCDF};
 use std::cmp::Ordering;
+use std::sync::atomic::{AtomicU64, Ordering::Relaxed};
 
 /// The χ² quantile with 2 degrees of freedom: P(d² ≤ q) = p ⇔ q = -2 ln(1 - p).
 pub fn chi2_2dof_quantile(p: f64) -> f64 {
     -2.0 * (1.0 - p).ln()
 }
 
+/// How a scan's readings are matched to the map when the ids are not known.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Method {
+    /// Individual compatibility: the most likely gated pairs first, exclusive on both
+    /// sides ([`maximum_likelihood`]).
+    Ml,
+    /// Joint compatibility branch and bound over the whole scan ([`crate::jcbb`]).
+    Jcbb,
+}
+
+/// The most readings with candidates a scan may have for JCBB: its nodes cost O(k²) and
+/// its first descent O(k³), so a larger scan is associated by maximum likelihood
+/// (counted as `jcbb_fallbacks`).
+pub const JCBB_MAX_READINGS: usize = 100;
+
 /// How observations are matched to landmarks.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AssociationOptions {
+    /// Individual (`ml`) or joint (`jcbb`) compatibility.
+    pub method: Method,
+    /// JCBB's nodes per scan; past it, the best hypothesis found so far is taken (at least
+    /// the greedy first descent), counted as `jcbb_budget_exhausted`.
+    pub jcbb_max_nodes: u64,
     /// Probability mass of the χ² gate (2 dof) inside which a landmark may take an
     /// observation. 0.99 (d² ≤ 9.21): a true match is rejected once in a hundred.
     pub gate_probability: f64,
@@ -42,6 +65,8 @@ pub struct AssociationOptions {
 impl Default for AssociationOptions {
     fn default() -> Self {
         Self {
+            method: Method::Ml,
+            jcbb_max_nodes: 10_000,
             gate_probability: 0.99,
             new_landmark_probability: 0.9999,
             known_correspondences: false,
@@ -50,8 +75,9 @@ impl Default for AssociationOptions {
 }
 
 impl AssociationOptions {
-    /// Checks 0 < p_gate ≤ p_new < 1.
+    /// Checks 0 < p_gate ≤ p_new < 1 and a positive node budget.
     pub fn validate(&self) -> Result<()> {
+        at_least_one("jcbb_max_nodes", self.jcbb_max_nodes)?;
         let p = self.gate_probability;
         if !(p > 0.0 && p < 1.0) {
             return Err(Error::InvalidParameter {
@@ -238,21 +264,78 @@ impl TruthIndex for imbl::OrdMap<usize, usize> {
     }
 }
 
+/// A reading's innovation against a landmark: (ν, S).
+pub type Innovation = (Vector2<f64>, Matrix2<f64>);
+
+/// What the association did over a run (JCBB's work; nothing is counted for ML).
+#[derive(Debug, Default)]
+pub struct AssociationCounters {
+    /// Scans associated by JCBB.
+    pub jcbb_scans: AtomicU64,
+    /// Nodes JCBB visited, over all scans.
+    pub jcbb_nodes: AtomicU64,
+    /// Scans on which the node budget ran out.
+    pub jcbb_budget_exhausted: AtomicU64,
+    /// Scans of more than [`JCBB_MAX_READINGS`] readings with candidates, associated by ML.
+    pub jcbb_fallbacks: AtomicU64,
+}
+
 /// The association and track front end every SLAM filter calls (RAMF.md §3, §5): the
-/// candidate search, the decisions (known ids or maximum likelihood), and the tentative
-/// landmarks a scan should have seen. A filter supplies only its map's spatial index and
-/// its innovation (ν, S) of a reading against a landmark.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// candidate search, the decisions (known ids, maximum likelihood or JCBB), and the
+/// tentative landmarks a scan should have seen. A filter supplies only its map's spatial
+/// index, its innovation (ν, S) of a reading against a landmark and, for JCBB, its
+/// [`Correlations`].
+#[derive(Debug)]
 pub struct Frontend {
     pub options: AssociationOptions,
     pub sensor: RangeBearing,
     /// R as the estimator assumes it.
     pub noise: Matrix2<f64>,
+    /// χ²_{2k}(p_gate) for k = 1, …, [`JCBB_MAX_READINGS`] (JCBB's joint gates).
+    joint_gates: Vec<f64>,
+    pub counters: AssociationCounters,
 }
 
 impl Frontend {
+    pub fn new(options: AssociationOptions, sensor: RangeBearing, noise: Matrix2<f64>) -> Self {
+        let joint_gates = match options.method {
+            Method::Ml => Vec::new(),
+            Method::Jcbb => (1..=JCBB_MAX_READINGS)
+                .map(|k| {
+                    ChiSquared::new(2.0 * k as f64)
+                        .expect("2k > 0 degrees of freedom")
+                        .inverse_cdf(options.gate_probability)
+                })
+                .collect(),
+        };
+        Self {
+            options,
+            sensor,
+            noise,
+            joint_gates,
+            counters: AssociationCounters::default(),
+        }
+    }
+
     pub fn known_correspondences(&self) -> bool {
         self.options.known_correspondences
+    }
+
+    /// The counters as diagnostics (none with ML or known ids, where nothing is counted).
+    pub fn diagnostics(&self) -> Vec<(&'static str, f64)> {
+        if self.options.method != Method::Jcbb || self.known_correspondences() {
+            return Vec::new();
+        }
+        let c = &self.counters;
+        [
+            ("jcbb_scans", &c.jcbb_scans),
+            ("jcbb_nodes", &c.jcbb_nodes),
+            ("jcbb_budget_exhausted", &c.jcbb_budget_exhausted),
+            ("jcbb_fallbacks", &c.jcbb_fallbacks),
+        ]
+        .into_iter()
+        .map(|(k, v)| (k, v.load(Relaxed) as f64))
+        .collect()
     }
 
     /// Step 1, the search: for each reading, the landmarks inside its [`search_disc`] from
@@ -296,17 +379,19 @@ impl Frontend {
     }
 
     /// Step 2, the decisions: by the true ids with known correspondences, otherwise
-    /// [`maximum_likelihood`] over the candidates `near` (from [`Frontend::search`]) scored
-    /// by `innovation(landmark, z) = (ν, S)`. A [`Frontend::directionless`] reading is
-    /// discarded either way.
+    /// [`maximum_likelihood`] or JCBB over the candidates `near` (from
+    /// [`Frontend::search`]) scored by `innovation(landmark, z) = (ν, S)`, JCBB with the
+    /// filter's `correlations`. A [`Frontend::directionless`] reading is discarded either
+    /// way.
     pub fn decide(
         &self,
         scan: &[Observation],
         truth: &impl TruthIndex,
         near: &[Vec<usize>],
-        mut innovation: impl FnMut(usize, &Vector2<f64>) -> Result<(Vector2<f64>, Matrix2<f64>)>,
+        correlations: &impl Correlations,
+        mut innovation: impl FnMut(usize, &Vector2<f64>) -> Result<Innovation>,
     ) -> Result<Vec<Decision>> {
-        let mut decisions = self.decide_all(scan, truth, near, &mut innovation)?;
+        let mut decisions = self.decide_all(scan, truth, near, correlations, &mut innovation)?;
         for (d, obs) in decisions.iter_mut().zip(scan) {
             if self.directionless(obs) {
                 *d = Decision::Discard;
@@ -320,43 +405,118 @@ impl Frontend {
         scan: &[Observation],
         truth: &impl TruthIndex,
         near: &[Vec<usize>],
-        innovation: &mut impl FnMut(usize, &Vector2<f64>) -> Result<(Vector2<f64>, Matrix2<f64>)>,
+        correlations: &impl Correlations,
+        innovation: &mut impl FnMut(usize, &Vector2<f64>) -> Result<Innovation>,
     ) -> Result<Vec<Decision>> {
         if self.known_correspondences() {
             let ids: Vec<Option<usize>> = scan.iter().map(|z| z.landmark).collect();
             return Ok(known(&ids, |t| truth.landmark_of(t)));
         }
         let mut candidates = Vec::with_capacity(scan.len());
+        let mut innovations = Vec::with_capacity(scan.len());
         for (obs, ids) in scan.iter().zip(near) {
             let z = obs.z();
             let mut cs = Vec::with_capacity(ids.len());
-            if self.directionless(obs) {
-                candidates.push(cs); // discarded below, and it takes no landmark here
-                continue;
-            }
-            for &id in ids {
-                let (nu, s) = innovation(id, &z)?;
-                cs.extend(Candidate::new(id, &nu, &s));
+            let mut nus = Vec::with_capacity(ids.len());
+            if !self.directionless(obs) {
+                // A directionless reading is discarded below and takes no landmark here.
+                for &id in ids {
+                    let (nu, s) = innovation(id, &z)?;
+                    if let Some(c) = Candidate::new(id, &nu, &s) {
+                        cs.push(c);
+                        nus.push((nu, s));
+                    }
+                }
             }
             candidates.push(cs);
+            innovations.push(nus);
         }
-        Ok(maximum_likelihood(&self.options, &candidates))
+        Ok(match self.options.method {
+            Method::Ml => maximum_likelihood(&self.options, &candidates),
+            Method::Jcbb => self.jcbb(&candidates, &innovations, correlations),
+        })
     }
 
-    /// Both steps: [`Frontend::search`] then [`Frontend::decide`].
-    #[allow(clippy::too_many_arguments)]
+    /// JCBB over the readings with a gated candidate; the others, and those it leaves
+    /// unpaired, are new or discarded by the same band as [`maximum_likelihood`].
+    fn jcbb(
+        &self,
+        candidates: &[Vec<Candidate>],
+        innovations: &[Vec<Innovation>],
+        correlations: &impl Correlations,
+    ) -> Vec<Decision> {
+        let gate = self.options.gate();
+        let mut readings = Vec::new();
+        let mut pairings: Vec<Vec<Pairing>> = Vec::new();
+        for (m, (cs, nus)) in candidates.iter().zip(innovations).enumerate() {
+            let mut gated: Vec<(&Candidate, &Innovation)> =
+                cs.iter().zip(nus).filter(|(c, _)| c.d2 <= gate).collect();
+            if gated.is_empty() {
+                continue;
+            }
+            gated.sort_by(|(a, _), (b, _)| {
+                b.log_likelihood
+                    .partial_cmp(&a.log_likelihood)
+                    .unwrap_or(Ordering::Equal)
+                    .then(a.landmark.cmp(&b.landmark))
+            });
+            readings.push(m);
+            pairings.push(
+                gated
+                    .into_iter()
+                    .map(|(c, (nu, s))| {
+                        Pairing::new(c.landmark, *nu, *s, correlations, |x, f| {
+                            self.sensor.jacobians(x, f)
+                        })
+                    })
+                    .collect(),
+            );
+        }
+        if readings.len() > JCBB_MAX_READINGS {
+            self.counters.jcbb_fallbacks.fetch_add(1, Relaxed);
+            return maximum_likelihood(&self.options, candidates);
+        }
+        let found = joint_compatibility(
+            &pairings,
+            correlations,
+            &self.joint_gates,
+            self.options.jcbb_max_nodes,
+        );
+        let c = &self.counters;
+        c.jcbb_scans.fetch_add(1, Relaxed);
+        c.jcbb_nodes.fetch_add(found.nodes, Relaxed);
+        c.jcbb_budget_exhausted
+            .fetch_add(u64::from(found.exhausted), Relaxed);
+        let mut paired = vec![None; candidates.len()];
+        for ((m, choice), ps) in readings.iter().zip(&found.pairing).zip(&pairings) {
+            paired[*m] = choice.map(|k| ps[k].landmark);
+        }
+        let new_gate = self.options.new_landmark_gate();
+        paired
+            .into_iter()
+            .zip(candidates)
+            .map(|(p, cs)| match p {
+                Some(id) => Decision::Landmark(id),
+                None if cs.iter().any(|c| c.d2 <= new_gate) => Decision::Discard,
+                None => Decision::New,
+            })
+            .collect()
+    }
+
+    /// Both steps: [`Frontend::search`] then [`Frontend::decide`], from the pose belief of
+    /// `correlations`.
     pub fn associate(
         &self,
         scan: &[Observation],
         truth: &impl TruthIndex,
-        x: &Pose2,
-        p_x: &Matrix3<f64>,
+        correlations: &impl Correlations,
         max_landmark_trace: f64,
         near: impl Fn(&Vector2<f64>, f64) -> Vec<usize>,
-        innovation: impl FnMut(usize, &Vector2<f64>) -> Result<(Vector2<f64>, Matrix2<f64>)>,
+        innovation: impl FnMut(usize, &Vector2<f64>) -> Result<Innovation>,
     ) -> Result<Vec<Decision>> {
-        let near = self.search(scan, x, p_x, max_landmark_trace, near);
-        self.decide(scan, truth, &near, innovation)
+        let (x, p_x) = correlations.pose();
+        let near = self.search(scan, &x, &p_x, max_landmark_trace, near);
+        self.decide(scan, truth, &near, correlations, innovation)
     }
 
     /// Records that reading `obs` started landmark `id` (with known correspondences, the

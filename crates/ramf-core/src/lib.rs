@@ -11,6 +11,7 @@ pub mod error;
 pub mod filters;
 pub mod gaussian;
 pub mod geometry;
+pub mod jcbb;
 pub mod linalg;
 pub mod map;
 pub mod models;

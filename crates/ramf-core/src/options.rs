@@ -3,6 +3,7 @@
 //! bindings, the CLI and the docs take keys, defaults and texts from here; the checks of
 //! the values live in the options types' `validate`, which every builder calls.
 
+use crate::association::Method;
 use crate::error::{Error, Result};
 use crate::filters::amf::MapUpdate;
 use crate::filters::ramf::{Feedback, FusionModel, FusionSchedule, RamfOptions, ScanSplit};
@@ -151,6 +152,7 @@ choices!(FusionSchedule {
     "never" => FusionSchedule::Never,
 });
 choices!(FusionModel { "distances" => FusionModel::Distances, "scans" => FusionModel::Scans });
+choices!(Method { "ml" => Method::Ml, "jcbb" => Method::Jcbb });
 choices!(Feedback { "retain" => Feedback::Retain, "replace" => Feedback::Replace });
 
 /// One option of the options type `T`.
@@ -195,6 +197,25 @@ pub const ESTIMATOR_FIELDS: &[Field<EstimatorOptions>] = &[
         "Give the estimator the observations' true landmark ids instead of letting it \
          associate them.",
         association.known_correspondences
+    ),
+    field!(
+        "association",
+        "How readings are matched to landmarks without known ids: 'ml' (individual \
+         compatibility, the most likely gated pairs first, each landmark once a scan) or \
+         'jcbb' (joint compatibility branch and bound over the whole scan with the \
+         filter's pose-landmark correlations, Neira & Tardos 2001). Default per \
+         estimator: 'jcbb' for ekf, ukf, fastslam2 and ramf-paper, 'ml' for fastslam1 \
+         and ramf (chosen on the association suite and paper Sim I/II, \
+         docs/results.md).",
+        association.method
+    ),
+    field!(
+        "jcbb_max_nodes",
+        "Search nodes JCBB may visit per scan (per particle for FastSLAM); past it the \
+         best hypothesis found so far is taken (at least the greedy first descent), \
+         counted in the diagnostics as jcbb_budget_exhausted. A scan of more than 100 \
+         readings with candidates is associated by 'ml' instead (jcbb_fallbacks).",
+        association.jcbb_max_nodes
     ),
     field!(
         "gate_probability",
@@ -385,7 +406,7 @@ pub fn estimator_options(
     if !estimators.contains(&name) {
         return Err(Error::UnknownEstimator(name.into(), estimators.join(", ")));
     }
-    let mut options = EstimatorOptions::default();
+    let mut options = EstimatorOptions::of(name);
     for (key, v) in values {
         set(&mut options, ESTIMATOR_FIELDS, "", key, v)?;
     }

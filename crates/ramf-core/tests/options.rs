@@ -32,6 +32,10 @@ fn invalid_estimator_values() -> Vec<(&'static str, Value)> {
         ("known_correspondences", Value::Text("yes".into())),
         ("joint_max_landmarks", Value::Int(0)),
         ("joint_max_scan_readings", Value::Int(0)),
+        ("association", Value::Text("nn".into())),
+        ("association", Value::Bool(true)),
+        ("jcbb_max_nodes", Value::Int(0)),
+        ("jcbb_max_nodes", Value::Float(1e3)),
     ]
 }
 

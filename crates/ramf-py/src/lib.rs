@@ -891,10 +891,23 @@ fn check_options(
     self::options(name, options, ramf_options).map(drop)
 }
 
-/// Every estimator option's default value, by key (`ramf.run`'s keyword arguments).
+/// Every estimator option's default value, by key (`ramf.run`'s keyword arguments): those
+/// of `estimator`, or with None the ones every estimator shares (the association method
+/// then reads ML, the common base that estimators override).
 #[pyfunction]
-fn option_defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
-    let values = ramf_core::options::values(&EstimatorOptions::default(), ESTIMATOR_FIELDS);
+#[pyo3(signature = (estimator=None))]
+fn option_defaults<'py>(py: Python<'py>, estimator: Option<&str>) -> PyResult<Bound<'py, PyDict>> {
+    let options = match estimator {
+        Some(name) if !filters::ESTIMATORS.contains(&name) => {
+            return Err(to_py_err(Error::UnknownEstimator(
+                name.into(),
+                filters::ESTIMATORS.join(", "),
+            )))
+        }
+        Some(name) => EstimatorOptions::of(name),
+        None => EstimatorOptions::default(),
+    };
+    let values = ramf_core::options::values(&options, ESTIMATOR_FIELDS);
     dict_of(py, &values)
 }
 
@@ -1124,6 +1137,16 @@ impl PyFilter {
             })
             .into_pyarray(py),
         )?;
+        Ok(d)
+    }
+
+    /// Named counters of the run so far (as `RunResult.diagnostics`).
+    fn diagnostics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let values = guarded(|| Ok(self.estimator.diagnostics()))?;
+        let d = PyDict::new(py);
+        for (k, v) in values {
+            d.set_item(k, v)?;
+        }
         Ok(d)
     }
 }

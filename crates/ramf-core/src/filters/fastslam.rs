@@ -20,6 +20,7 @@ use super::{Estimate, Estimator, EstimatorOptions, LandmarkEstimate, Setup, Upda
 use crate::association::{Candidate, Decision, Frontend};
 use crate::error::{Error, Result};
 use crate::geometry::Pose2;
+use crate::jcbb::Correlations;
 use crate::map::Track;
 use crate::models::{Control, Observation, RangeBearing};
 use crate::random::{generator, particle_generator, Stream};
@@ -64,6 +65,23 @@ pub struct Particle {
     truth: OrdMap<usize, usize>,
     /// The landmark each observation so far was given (None: not used).
     history: PVector<Option<usize>>,
+}
+
+/// A particle as JCBB reads it: its pose is a point (1.0) or the motion prior (2.0), and
+/// its landmarks are independent of the pose and of each other given the path.
+struct ParticleCorrelations<'a> {
+    pose: Pose2,
+    prior: Matrix3<f64>,
+    landmarks: &'a OrdMap<usize, Landmark>,
+}
+
+impl Correlations for ParticleCorrelations<'_> {
+    fn pose(&self) -> (Pose2, Matrix3<f64>) {
+        (self.pose, self.prior)
+    }
+    fn landmark_mean(&self, id: usize) -> Vector2<f64> {
+        self.landmarks[&id].mean
+    }
 }
 
 /// FastSLAM 1.0 (`Proposal::Motion`) or 2.0 (`Proposal::Measurement`).
@@ -131,11 +149,7 @@ impl FastSlam {
         let gate = options.association.new_landmark_gate();
         let det_2r = (2.0 * noise).determinant();
         Ok(Self {
-            frontend: Frontend {
-                options: options.association,
-                sensor: setup.sensor,
-                noise,
-            },
+            frontend: Frontend::new(options.association, setup.sensor, noise),
             proposal,
             log_new_landmark: -0.5 * gate - TAU.ln() - 0.5 * det_2r.ln(),
             max_landmark_trace: noise[(0, 0)] + setup.sensor.max_range.powi(2) * noise[(1, 1)],
@@ -253,11 +267,15 @@ impl FastSlam {
     ) -> Result<Vec<Decision>> {
         let sensor = &self.setup.sensor;
         let predicted = p.pose;
+        let correlations = ParticleCorrelations {
+            pose: predicted,
+            prior: *prior,
+            landmarks: &p.landmarks,
+        };
         self.frontend.associate(
             scan,
             &p.truth,
-            &predicted,
-            prior,
+            &correlations,
             self.max_landmark_trace,
             |centre, radius| p.grid.near(centre, radius),
             |id, z| {
@@ -502,5 +520,8 @@ impl Estimator for FastSlam {
             ("resamplings", self.resamplings as f64),
             ("weight_resets", self.weight_resets as f64),
         ]
+        .into_iter()
+        .chain(self.frontend.diagnostics())
+        .collect()
     }
 }

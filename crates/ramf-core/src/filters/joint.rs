@@ -9,10 +9,11 @@ use super::{Estimate, Estimator, EstimatorOptions, LandmarkEstimate, Setup, Upda
 use crate::association::{Decision, Frontend};
 use crate::error::{Error, Result};
 use crate::geometry::Pose2;
+use crate::jcbb::Correlations;
 use crate::map::Track;
 use crate::models::{Control, Observation};
 use crate::spatial::Grid;
-use nalgebra::{DMatrix, DVector, Matrix2, Matrix3, Vector2};
+use nalgebra::{DMatrix, DVector, Matrix2, Matrix3, Matrix3x2, Vector2};
 use std::collections::HashMap;
 
 /// Index of θ in the joint state; the only angle in it.
@@ -128,6 +129,37 @@ impl JointState {
     }
 }
 
+/// The joint covariance as JCBB reads it, landmarks named by their ids.
+struct JointCorrelations<'a> {
+    state: &'a JointState,
+    slot_of: &'a HashMap<usize, usize>,
+}
+
+impl JointCorrelations<'_> {
+    fn row(&self, id: usize) -> usize {
+        3 + 2 * self.slot_of[&id]
+    }
+}
+
+impl Correlations for JointCorrelations<'_> {
+    fn pose(&self) -> (Pose2, Matrix3<f64>) {
+        (self.state.pose(), self.state.pose_cov())
+    }
+    fn landmark_mean(&self, id: usize) -> Vector2<f64> {
+        self.state.landmark_mean(self.slot_of[&id])
+    }
+    fn pose_landmark(&self, id: usize) -> Matrix3x2<f64> {
+        self.state
+            .cov
+            .fixed_view::<3, 2>(0, self.row(id))
+            .into_owned()
+    }
+    fn between(&self, a: usize, b: usize) -> Matrix2<f64> {
+        let (i, j) = (self.row(a), self.row(b));
+        self.state.cov.fixed_view::<2, 2>(i, j).into_owned()
+    }
+}
+
 /// How a joint-Gaussian filter propagates and corrects its state.
 pub trait Linearization: Send + Sync {
     /// The name used on the command line.
@@ -190,11 +222,7 @@ impl<L: Linearization> JointSlam<L> {
         options.validate()?;
         let noise = setup.sensor.noise_covariance(options.bearing_quantization);
         Ok(Self {
-            frontend: Frontend {
-                options: options.association,
-                sensor: setup.sensor,
-                noise,
-            },
+            frontend: Frontend::new(options.association, setup.sensor, noise),
             linearization,
             grid: Grid::new(setup.sensor.max_range.max(1.0)),
             state: JointState::new(&setup.initial_pose),
@@ -214,11 +242,14 @@ impl<L: Linearization> JointSlam<L> {
     }
 
     fn decide(&self, scan: &[Observation]) -> Result<Vec<Decision>> {
+        let correlations = JointCorrelations {
+            state: &self.state,
+            slot_of: &self.slot_of,
+        };
         self.frontend.associate(
             scan,
             &self.landmark_of_truth,
-            &self.state.pose(),
-            &self.state.pose_cov(),
+            &correlations,
             self.max_landmark_trace,
             |p, radius| self.grid.near(p, radius),
             |id, z| {
@@ -330,7 +361,9 @@ impl<L: Linearization> Estimator for JointSlam<L> {
     }
 
     fn diagnostics(&self) -> Vec<(&'static str, f64)> {
-        self.linearization.diagnostics()
+        let mut d = self.linearization.diagnostics();
+        d.extend(self.frontend.diagnostics());
+        d
     }
 
     fn estimate(&self) -> Estimate {

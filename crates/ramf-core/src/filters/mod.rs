@@ -22,7 +22,7 @@ pub use dead_reckoning::DeadReckoning;
 pub use fastslam::{FastSlam, Proposal};
 pub use ramf::{Ramf, RamfOptions};
 
-use crate::association::AssociationOptions;
+use crate::association::{AssociationOptions, Method};
 use crate::error::{at_least_one, Error, Result};
 use crate::geometry::Pose2;
 use crate::map::TrackPolicy;
@@ -167,6 +167,33 @@ impl EstimatorOptions {
         self.association.validate()?;
         self.tracks.validate()?;
         self.ramf.as_ref().map_or(Ok(()), RamfOptions::validate)
+    }
+}
+
+/// The association method estimator `name` uses unless told otherwise: JCBB for EKF-SLAM,
+/// UKF-SLAM, FastSLAM 2.0 and `ramf-paper`; ML for FastSLAM 1.0, `ramf` and dead reckoning
+/// (which associates nothing).
+///
+/// Chosen by the rule of docs/results.md ("Association"), on the suite (`ramf sweep suite`,
+/// 30 seeds) and paper Sim I/II (100 seeds): JCBB against ML on equal seeds, per world, in
+/// association errors, ATE and aligned map (paired t-tests, Holm-corrected at 5% over the
+/// filter's 24); JCBB when none finds it worse and one finds it better. FastSLAM 1.0's
+/// particle pose is a point, so its JCBB is only a joint χ² over independent readings: no
+/// test found a difference. `ramf` is worse with it on the sparse 180° grid (ATE +29 m).
+pub fn default_association(name: &str) -> Method {
+    match name {
+        "ekf" | "ukf" | "fastslam2" | "ramf-paper" => Method::Jcbb,
+        _ => Method::Ml,
+    }
+}
+
+impl EstimatorOptions {
+    /// The defaults of estimator `name`: [`EstimatorOptions::default`] with its
+    /// [`default_association`].
+    pub fn of(name: &str) -> Self {
+        let mut options = Self::default();
+        options.association.method = default_association(name);
+        options
     }
 }
 

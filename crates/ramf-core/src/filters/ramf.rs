@@ -22,6 +22,7 @@ use crate::association::{Decision, Frontend};
 use crate::error::{Error, Result};
 use crate::gaussian::raise_to;
 use crate::geometry::Pose2;
+use crate::jcbb::Correlations;
 use crate::models::{Control, Observation, RangeBearing};
 use crate::unscented::UnscentedParameters;
 use nalgebra::{Matrix2, Matrix3, Vector2};
@@ -193,6 +194,24 @@ impl RamfOptions {
 /// Landmark estimates (mean, covariance) by id.
 type LandmarkMap = BTreeMap<usize, (Vector2<f64>, Matrix2<f64>)>;
 
+/// The UGPF's Gaussian belief and the (fused) absolute map as JCBB reads them: one pose
+/// covariance shared by every reading, each landmark with its own, none correlated (the
+/// absolute map is kept independent of the pose, RAMF.md §4).
+struct MapCorrelations<'a> {
+    ramf: &'a Ramf,
+    overlay: &'a LandmarkMap,
+    pose: (Pose2, Matrix3<f64>),
+}
+
+impl Correlations for MapCorrelations<'_> {
+    fn pose(&self) -> (Pose2, Matrix3<f64>) {
+        self.pose
+    }
+    fn landmark_mean(&self, id: usize) -> Vector2<f64> {
+        self.ramf.estimate_of(self.overlay, id).0
+    }
+}
+
 /// What a fusion of some landmarks gave.
 struct Fusion {
     /// The fused estimates of those landmarks.
@@ -258,11 +277,7 @@ impl Ramf {
         Ok(Self {
             name,
             noise,
-            frontend: Frontend {
-                options: options.association,
-                sensor: setup.sensor,
-                noise,
-            },
+            frontend: Frontend::new(options.association, setup.sensor, noise),
             amf: AbsoluteMap::new(setup.sensor.max_range.max(1.0)),
             rmf: RelativeMap::new(if ramf.fusion_model == FusionModel::Scans {
                 ramf.scans_per_landmark
@@ -471,13 +486,23 @@ impl Ramf {
             });
         let overlay = self.run_scheduled_fusion()?;
         let sensor = self.setup.sensor;
-        self.frontend
-            .decide(scan, &self.landmark_of_truth, &near, |id, z| {
+        let correlations = MapCorrelations {
+            ramf: self,
+            overlay: &overlay,
+            pose: (x, p_x),
+        };
+        self.frontend.decide(
+            scan,
+            &self.landmark_of_truth,
+            &near,
+            &correlations,
+            |id, z| {
                 let (f, p_f) = self.estimate_of(&overlay, id);
                 let (h_x, h_f) = sensor.jacobians(&x, &f);
                 let s = h_x * p_x * h_x.transpose() + h_f * p_f * h_f.transpose() + self.noise;
                 Ok((RangeBearing::residual(z, &sensor.expected(&x, &f)), s))
-            })
+            },
+        )
     }
 
     /// Step 2: the UGPF's update with the associated readings, then (repaired profile) the
@@ -701,5 +726,8 @@ impl Estimator for Ramf {
             ("weight_resets", self.ugpf.weight_resets as f64),
             ("covariance_repairs", self.amf.covariance_repairs as f64),
         ]
+        .into_iter()
+        .chain(self.frontend.diagnostics())
+        .collect()
     }
 }

@@ -1,0 +1,106 @@
+"""Data association without handed-over ids (issue #17): the ML and JCBB methods on every
+filter, their defaults, their bounds, and JCBB's gain where the pose error is shared by
+every reading of a scan. The oracle tests of the search itself are the core's
+(crates/ramf-core/tests/jcbb.rs: every hypothesis enumerated on a dense covariance)."""
+
+from __future__ import annotations
+
+from importlib import resources
+
+import numpy as np
+import pytest
+
+import ramf
+from ramf.errors import InputError
+from ramf.scenarios import load_world
+
+SLAM = ["ekf", "ukf", "fastslam1", "fastslam2", "ramf-paper", "ramf"]
+
+
+def suite_world(name: str):
+    return load_world(str(resources.files("ramf") / "sweeps" / "suite" / f"{name}.toml"))
+
+
+@pytest.mark.parametrize("name", SLAM)
+def test_every_filter_takes_both_methods_and_reports_jcbb_work(name, paper2):
+    ml = ramf.run(paper2, name, association="ml", particles=20)
+    jcbb = ramf.run(paper2, name, association="jcbb", particles=20)
+    assert not any(k.startswith("jcbb") for k in ml.diagnostics)
+    d = jcbb.diagnostics
+    assert d["jcbb_scans"] > 0 and d["jcbb_nodes"] >= d["jcbb_scans"]
+    assert d["jcbb_budget_exhausted"] == 0 and d["jcbb_fallbacks"] == 0
+    # With the true ids there is nothing to search.
+    known = ramf.run(paper2, name, association="jcbb", known_correspondences=True, particles=20)
+    assert not any(k.startswith("jcbb") for k in known.diagnostics)
+
+
+@pytest.mark.parametrize("name", SLAM)
+def test_the_default_is_the_documented_one(name, paper2):
+    expected = "ml" if name in ("fastslam1", "ramf") else "jcbb"
+    assert ramf.option_defaults(name)["association"] == expected
+    default = ramf.run(paper2, name, particles=20)
+    chosen = ramf.run(paper2, name, association=expected, particles=20)
+    assert np.array_equal(default.poses, chosen.poses)
+    assert np.array_equal(default.associations, chosen.associations)
+
+
+@pytest.mark.parametrize(
+    ("options", "key"),
+    [
+        ({"association": "nn"}, "association"),
+        ({"association": 1}, "association"),
+        ({"jcbb_max_nodes": 0}, "jcbb_max_nodes"),
+        ({"jcbb_max_nodes": -5}, "jcbb_max_nodes"),
+    ],
+)
+def test_bad_association_options_are_refused_naming_them(options, key, paper2):
+    with pytest.raises(InputError, match=key) as e:
+        ramf.run(paper2, "ekf", **options)
+    assert "\n" not in str(e.value)
+
+
+@pytest.mark.parametrize("name", ["ekf", "ukf", "fastslam2"])
+def test_jcbb_beats_ml_among_clusters(name):
+    # Clusters of three landmarks 1-3 m apart: after a few steps of Sim I noise the pose
+    # error, shared by every reading of a scan, is larger than the gaps, so each reading's
+    # nearest landmark is often a neighbour of its own while the scan as a whole fits only
+    # the right pairing. Neira & Tardos's case for joint compatibility; measured on seeds
+    # 0-29 (docs/results.md) ML makes 4-9x JCBB's errors; here on seeds the sweep did not use.
+    world = suite_world("clustered")
+    errors = {"ml": 0, "jcbb": 0}
+    for seed in range(1000, 1004):
+        s = world.simulate(seed)
+        for method in errors:
+            m = ramf.evaluate(ramf.run(s, name, association=method, seed=seed), s)
+            errors[method] += m["association_errors"]
+    assert errors["jcbb"] < errors["ml"] / 2, errors
+
+
+def test_a_tiny_node_budget_keeps_a_hypothesis_and_counts_the_cut():
+    s = suite_world("clustered").simulate(3)
+    r = ramf.run(s, "ekf", association="jcbb", jcbb_max_nodes=1)
+    assert r.diagnostics["jcbb_budget_exhausted"] > 0
+    # Each cut scan kept its greedy first descent, so the map is still a map.
+    m = ramf.evaluate(r, s)
+    assert m["association_precision"] > 0.5
+
+
+@pytest.mark.parametrize("name", ["fastslam1", "ramf-paper"])
+def test_a_scan_of_thousands_of_readings_falls_back_to_ml(name):
+    sensor = ramf.RangeBearingSensor(max_range=100.0, sigma_range=0.1, sigma_bearing=0.01)
+    f = ramf.Filter(
+        name,
+        ramf.MotionModel.paper_step(0.1, 0.02),
+        sensor,
+        np.zeros(3),
+        association="jcbb",
+        particles=5,
+    )
+    rng = np.random.default_rng(0)
+    n = 3000
+    scan = np.column_stack([rng.uniform(5, 90, n), rng.uniform(-np.pi, np.pi, n)])
+    f.update(scan)  # an empty map: nothing to search
+    f.predict(np.zeros(3))
+    f.update(scan)  # every reading now has a candidate: > 100 of them, so ML
+    d = f.diagnostics()
+    assert d["jcbb_fallbacks"] >= 1
