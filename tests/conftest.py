@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from types import SimpleNamespace
+from typing import Any
 
 import numpy as np
 import pytest
@@ -28,6 +30,10 @@ class FakeScenario:
     landmarks: np.ndarray
     observations: np.ndarray
     name: str = "fake"
+    # A sensor whose resolution (3 cm at 1 m) separates every landmark of the fakes.
+    sensor: Any = field(
+        default_factory=lambda: SimpleNamespace(sigma_range=0.01, sigma_bearing=0.001)
+    )
 
 
 @pytest.fixture

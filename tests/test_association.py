@@ -36,7 +36,7 @@ def test_every_filter_takes_both_methods_and_reports_jcbb_work(name, paper2):
 
 @pytest.mark.parametrize("name", SLAM)
 def test_the_default_is_the_documented_one(name, paper2):
-    expected = "ml" if name in ("fastslam1", "ramf") else "jcbb"
+    expected = "jcbb" if name in ("ekf", "ukf", "fastslam2") else "ml"
     assert ramf.option_defaults(name)["association"] == expected
     default = ramf.run(paper2, name, particles=20)
     chosen = ramf.run(paper2, name, association=expected, particles=20)

@@ -223,6 +223,8 @@ def test_smoothing_is_consistent_on_the_simulation(sim):
     chi2 = 2 * r.diagnostics["final_error"]
     assert stats.chi2.ppf(0.001, dof) < chi2 < stats.chi2.ppf(0.999, dof) * 1.1, (chi2, dof)
     # the 10% margin covers the motion regularizer (smoothing.REGULARIZER)
+    assert r.diagnostics["dof"] == dof and r.diagnostics["chi2"] == pytest.approx(chi2)
+    assert r.diagnostics["chi2_per_dof"] == pytest.approx(chi2 / dof)
     e = ramf.evaluate(r, s)
     assert (
         e["map_rmse_aligned_m"]

@@ -3,6 +3,8 @@ of the truth gives zero aligned error and an unaligned error equal to its effect
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
@@ -183,3 +185,25 @@ def test_a_duplicate_is_not_also_spurious_and_clutter_is():
     m = evaluate(result_from(scenario.true_poses, lms, assoc), scenario)
     assert (m["landmarks_estimated"], m["landmarks_matched"]) == (14, 12)
     assert (m["landmarks_duplicate"], m["landmarks_spurious"]) == (1, 1)
+
+
+def test_landmarks_closer_than_the_sensor_resolves_score_as_one():
+    from conftest import FakeScenario
+
+    # Two true landmarks 0.2 m apart (σ_pos = √(0.2² + (5 · 0.01)²) = 0.21 m at the 5 m
+    # readings: 3.03 σ_pos = 0.62 m), a third 10 m away. Estimate 0 took readings of both
+    # members of the pair (one is wrong per true id, none per group), estimate 2 the pair's
+    # last reading: a landmark of its own per true id, a duplicate per group.
+    truth = np.array([[5.0, 0.0], [5.0, 0.2], [15.0, 0.0]])
+    obs = np.array([[1, 5, 0, 0], [2, 5, 0, 1], [3, 5, 0, 0], [4, 5, 0, 1], [5, 5, 0, 2]], float)
+    s = FakeScenario(
+        np.zeros((6, 3)), truth, obs, sensor=SimpleNamespace(sigma_range=0.2, sigma_bearing=0.01)
+    )
+    assert list(ramf.metrics.resolvable_groups(s)) == [0, 0, 1]
+    r = result_from(np.zeros((6, 3)), truth[[0, 2, 0]], [0, 0, 0, 2, 1])
+    m = evaluate(r, s)
+    assert m["landmarks_resolvable"] == 2
+    assert m["association_precision"] == pytest.approx(4 / 5)
+    assert m["landmarks_duplicate"] == 0
+    assert m["association_precision_resolvable"] == 1.0
+    assert m["landmarks_duplicate_resolvable"] == 1

@@ -111,8 +111,7 @@ def parser() -> argparse.ArgumentParser:
         metavar="{ml,jcbb}",
         help="how the filters match readings to landmarks without ids: ml (individual "
         "compatibility) or jcbb (joint compatibility branch and bound over each scan); "
-        "default: each filter's own (jcbb for ekf, ukf, fastslam2, ramf-paper; ml for "
-        "fastslam1, ramf)",
+        "default: each filter's own (jcbb for ekf, ukf and fastslam2, ml for the others)",
     )
     r.add_argument(
         "--config",

@@ -17,8 +17,10 @@ Every metric that does not apply (no ground truth, no map, no covariance) is ``N
 
 from __future__ import annotations
 
+import math
 from collections import Counter
 from dataclasses import dataclass
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -68,6 +70,14 @@ METRICS: tuple[Metric, ...] = (
            "double", report="assoc. recall"),
     Metric("landmarks_duplicate", "", "final-map landmarks beyond the first of one true "
            "landmark", "int64", report="duplicate lm"),
+    Metric("landmarks_resolvable", "", "groups of true landmarks the sensor can tell apart "
+           "(resolvable_groups)", "int64"),
+    Metric("association_precision_resolvable", "", "association_precision with the true "
+           "landmarks of one resolvable group counted as one", "double"),
+    Metric("association_recall_resolvable", "", "association_recall, resolvable groups as "
+           "one landmark", "double"),
+    Metric("landmarks_duplicate_resolvable", "", "landmarks_duplicate, resolvable groups as "
+           "one landmark", "int64"),
     Metric("nees_pose_mean", "", "mean pose NEES (3 dof)", "double", "NEES mean", "{:.3g}",
            report="NEES mean"),
     Metric("nees_pose_median", "", "median pose NEES (3 dof)", "double", "NEES med", "{:.3g}"),
@@ -221,6 +231,41 @@ def association_quality(
     return precision, correct / int(labelled.sum()), duplicates
 
 
+RESOLUTION_SIGMAS = 3.03
+"""Two true landmarks closer than this many σ_pos are one resolvable landmark: √χ²₂(0.99),
+so one reading's 99% region at the typical range covers both."""
+
+
+def resolvable_groups(scenario: _core.Scenario) -> Array:
+    """For each true landmark, the index of its resolvable group: single-linkage clusters of
+    landmarks closer than RESOLUTION_SIGMAS · σ_pos, where σ_pos = √(σ_r² + (r̄ σ_b)²) is a
+    reading's position spread at the median range r̄ of the scenario's readings."""
+    from scipy.cluster.hierarchy import fcluster, linkage
+
+    truth = scenario.landmarks
+    if len(truth) < 2 or len(scenario.observations) == 0:
+        return np.arange(len(truth))
+    sensor = scenario.sensor
+    r = float(np.median(scenario.observations[:, 1]))
+    sigma = math.hypot(sensor.sigma_range, r * sensor.sigma_bearing)
+    groups = fcluster(linkage(truth, "single"), RESOLUTION_SIGMAS * sigma, "distance")
+    return groups - 1
+
+
+def _resolvable_scores(
+    result: _core.RunResult, scenario: _core.Scenario
+) -> tuple[int | None, float | None, float | None, int | None]:
+    """(groups, precision, recall, duplicates) with each resolvable group as one landmark."""
+    if len(scenario.landmarks) == 0:
+        return None, None, None, None
+    groups = resolvable_groups(scenario)
+    ids = scenario.observations[:, 3].astype(np.int64)
+    known = (ids >= 0) & (ids < len(groups))
+    labels = np.where(known, groups[np.clip(ids, 0, len(groups) - 1)], -1)
+    grouped = SimpleNamespace(observations=np.column_stack([scenario.observations[:, :3], labels]))
+    return (int(groups.max()) + 1, *association_quality(result, grouped))
+
+
 def _finite_or_none(x: float | None) -> float | None:
     return None if x is None or not np.isfinite(x) else float(x)
 
@@ -286,6 +331,12 @@ def evaluate(
         out["association_recall"],
         out["landmarks_duplicate"],
     ) = association_quality(result, scenario)
+    (
+        out["landmarks_resolvable"],
+        out["association_precision_resolvable"],
+        out["association_recall_resolvable"],
+        out["landmarks_duplicate_resolvable"],
+    ) = _resolvable_scores(result, scenario)
     # Spurious: no true landmark behind it; a duplicate has one, so it is not counted twice.
     unmatched = estimated - out["landmarks_matched"]
     out["landmarks_spurious"] = (

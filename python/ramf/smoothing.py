@@ -160,8 +160,19 @@ def smooth(
             "iterations": float(optimizer.iterations()),
             "final_error": float(graph.error(estimate)),
             "initial_error": float(graph.error(initial)),
+            **goodness_of_fit(graph, estimate),
         },
     )
+
+
+def goodness_of_fit(graph: Any, estimate: Any) -> dict[str, float]:
+    """χ² of the solution (2 × GTSAM's error, whitened residuals squared), its degrees of
+    freedom (residual dimensions − unknowns) and their ratio: ≈ 1 when the noise models
+    match the data, below 1 when they are too loose, above when too tight."""
+    chi2 = 2.0 * float(graph.error(estimate))
+    residuals = sum(graph.at(i).dim() for i in range(graph.size()) if graph.at(i) is not None)
+    dof = float(residuals - estimate.dim())
+    return {"chi2": chi2, "dof": dof, "chi2_per_dof": chi2 / dof if dof > 0 else math.nan}
 
 
 def start_prior(x0: np.ndarray) -> Any:

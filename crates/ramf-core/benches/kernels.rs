@@ -6,14 +6,14 @@
 //!   size of RAMF's and UKF-SLAM's per-observation transforms);
 //! - maximum-likelihood association of a 10-observation scan against 5 candidates each;
 //! - a lap (72 steps: predict + update) of every estimator on the paper's Sim II world,
-//!   200 particles, maximum-likelihood association (÷ 72 for a step).
+//!   200 particles, with maximum-likelihood and with JCBB association (÷ 72 for a step).
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::allocator::Allocator;
 use nalgebra::{
     DMatrix, DVector, DefaultAllocator, Dim, Matrix5, OMatrix, OVector, Vector2, Vector5,
 };
-use ramf_core::association::{maximum_likelihood, AssociationOptions, Candidate};
+use ramf_core::association::{maximum_likelihood, AssociationOptions, Candidate, Method};
 use ramf_core::filters::{build, EstimatorOptions, Setup, ESTIMATORS};
 use ramf_core::sim::{paper_world, PaperSim};
 use ramf_core::unscented::{unscented_transform, Angles, SigmaPoints, UnscentedParameters};
@@ -86,19 +86,25 @@ fn association(c: &mut Criterion) {
 
 fn steps(c: &mut Criterion) {
     let scenario = paper_world(PaperSim::Two).simulate(1).unwrap();
-    let options = EstimatorOptions::default();
     let mut group = c.benchmark_group("a lap of Sim II (72 steps), 200 particles");
     group.sample_size(20);
     for &name in ESTIMATORS {
-        group.bench_function(name, |b| {
-            b.iter(|| {
-                let mut e = build(name, &Setup::of(&scenario), &options).unwrap();
-                for (u, scan) in scenario.controls.iter().zip(&scenario.scans).take(72) {
-                    e.predict(u).unwrap();
-                    black_box(e.update(scan).unwrap());
-                }
-            })
-        });
+        for (label, method) in [("ml", Method::Ml), ("jcbb", Method::Jcbb)] {
+            if name == "dr" && method == Method::Jcbb {
+                continue; // associates nothing
+            }
+            let mut options = EstimatorOptions::default();
+            options.association.method = method;
+            group.bench_function(format!("{name} {label}"), |b| {
+                b.iter(|| {
+                    let mut e = build(name, &Setup::of(&scenario), &options).unwrap();
+                    for (u, scan) in scenario.controls.iter().zip(&scenario.scans).take(72) {
+                        e.predict(u).unwrap();
+                        black_box(e.update(scan).unwrap());
+                    }
+                })
+            });
+        }
     }
     group.finish();
 }

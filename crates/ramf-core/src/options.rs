@@ -204,9 +204,8 @@ pub const ESTIMATOR_FIELDS: &[Field<EstimatorOptions>] = &[
          compatibility, the most likely gated pairs first, each landmark once a scan) or \
          'jcbb' (joint compatibility branch and bound over the whole scan with the \
          filter's pose-landmark correlations, Neira & Tardos 2001). Default per \
-         estimator: 'jcbb' for ekf, ukf, fastslam2 and ramf-paper, 'ml' for fastslam1 \
-         and ramf (chosen on the association suite and paper Sim I/II, \
-         docs/results.md).",
+         estimator: 'jcbb' for ekf, ukf and fastslam2, 'ml' for the others (chosen on the \
+         association suite, paper Sim I/II and the real recordings, docs/results.md).",
         association.method
     ),
     field!(

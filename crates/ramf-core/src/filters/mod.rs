@@ -171,18 +171,20 @@ impl EstimatorOptions {
 }
 
 /// The association method estimator `name` uses unless told otherwise: JCBB for EKF-SLAM,
-/// UKF-SLAM, FastSLAM 2.0 and `ramf-paper`; ML for FastSLAM 1.0, `ramf` and dead reckoning
-/// (which associates nothing).
+/// UKF-SLAM and FastSLAM 2.0, ML for the others (dead reckoning associates nothing).
 ///
-/// Chosen by the rule of docs/results.md ("Association"), on the suite (`ramf sweep suite`,
-/// 30 seeds) and paper Sim I/II (100 seeds): JCBB against ML on equal seeds, per world, in
-/// association errors, ATE and aligned map (paired t-tests, Holm-corrected at 5% over the
-/// filter's 24); JCBB when none finds it worse and one finds it better. FastSLAM 1.0's
-/// particle pose is a point, so its JCBB is only a joint χ² over independent readings: no
-/// test found a difference. `ramf` is worse with it on the sparse 180° grid (ATE +29 m).
+/// Chosen by the two-part rule of docs/results.md ("Association"). (a) On the simulated
+/// grid (the suite, 30 seeds, and paper Sim I/II, 100 seeds), JCBB against ML on equal
+/// seeds in association errors, ATE and aligned map, paired t-tests Holm-corrected at 5%:
+/// none may find JCBB worse and one must find it better; `ramf` fails (sparse 180° grid,
+/// ATE +29 m), FastSLAM 1.0 shows no difference (its particle pose is a point, so its JCBB
+/// is only a joint χ² over independent readings). (b) On the recordings (MR.CLAM 7 robots
+/// 1-5, Victoria Park; particle filters over 4 seeds), JCBB's aligned ATE over ML's,
+/// geometric mean, at most 1: `ramf-paper` fails (1.34: its joint gate rests on a map kept
+/// independent of the pose), FastSLAM 2.0 passes narrowly (0.99).
 pub fn default_association(name: &str) -> Method {
     match name {
-        "ekf" | "ukf" | "fastslam2" | "ramf-paper" => Method::Jcbb,
+        "ekf" | "ukf" | "fastslam2" => Method::Jcbb,
         _ => Method::Ml,
     }
 }
