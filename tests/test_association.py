@@ -104,3 +104,19 @@ def test_a_scan_of_thousands_of_readings_falls_back_to_ml(name):
     f.update(scan)  # every reading now has a candidate: > 100 of them, so ML
     d = f.diagnostics()
     assert d["jcbb_fallbacks"] >= 1
+
+
+def test_existence_evidence_removes_the_clutter_that_counts_keep():
+    # P_D = 0.8 and 2 false detections a scan: with counts a clutter landmark that drew a
+    # second reading (clutter, or a true one nearby) is confirmed for good; with the
+    # evidence rule the scans that see nothing there outweigh it (measured on seeds 0-19:
+    # 5.1 spurious landmarks a run against 0.05 for EKF-SLAM).
+    world = suite_world("clutter")
+    spurious = {"counts": 0, "evidence": 0}
+    for seed in range(1000, 1003):
+        s = world.simulate(seed)
+        for rule in spurious:
+            m = ramf.evaluate(ramf.run(s, "ekf", seed=seed, landmark_existence=rule), s)
+            spurious[rule] += m["landmarks_spurious"]
+    assert spurious["counts"] >= 6, spurious  # the world makes them
+    assert spurious["evidence"] <= spurious["counts"] / 4, spurious

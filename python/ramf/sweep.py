@@ -17,8 +17,8 @@ in ``OUT/results.parquet``. Example (the built-in ``noise-ladder``)::
     sigma_distance = [0, 0.75, 1.5]
 
 Parameters (:data:`PARAMETERS`): ``particles``, ``known_correspondences``,
-``association`` (``"ml"`` or ``"jcbb"``), ``gate_probability``, ``resample_threshold``
-(passed to :func:`ramf.run`);
+``association`` (``"ml"`` or ``"jcbb"``), ``landmark_existence`` (``"counts"`` or
+``"evidence"``), ``gate_probability``, ``resample_threshold`` (passed to :func:`ramf.run`);
 ``sigma_distance`` [m] and ``sigma_turn_deg`` (the paper-step motion noise, simulated and
 assumed by the filters); ``sigma_range`` [m], ``sigma_bearing_deg``,
 ``field_of_view_deg``, ``detection_probability`` and ``clutter_rate`` (the sensor). A value
@@ -100,6 +100,7 @@ PARAMETERS: dict[str, Parameter] = {
     "particles": Parameter(int, "particles of the particle filters"),
     "known_correspondences": Parameter(bool, "give the filters the true landmark ids"),
     "association": Parameter(str, "ml or jcbb: how readings are matched without ids"),
+    "landmark_existence": Parameter(str, "counts or evidence: when landmarks are kept"),
     "gate_probability": Parameter(float, "χ² gate mass of the association"),
     "resample_threshold": Parameter(float, "resample below this N_eff fraction"),
     "sigma_distance": Parameter(float, "σ of the distance per step [m] (paper-step)", minimum=0),
@@ -120,6 +121,7 @@ RUN_PARAMETERS = (
     "particles",
     "known_correspondences",
     "association",
+    "landmark_existence",
     "gate_probability",
     "resample_threshold",
 )
@@ -469,6 +471,7 @@ def schema() -> Any:
         ("particles", pa.int64()),
         ("known_correspondences", pa.bool_()),
         ("association", pa.string()),
+        ("landmark_existence", pa.string()),
         ("gate_probability", pa.float64()),
         ("resample_threshold", pa.float64()),
         *((n, pa.float64()) for n in WORLD_PARAMETERS),

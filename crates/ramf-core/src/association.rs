@@ -527,28 +527,43 @@ impl Frontend {
         }
     }
 
-    /// The tentative landmarks among `landmarks` (id, mean, track) that the sensor at x
-    /// should have seen (predicted in view) and this scan did not (`seen(id)` false):
-    /// each is to record a miss ([`Track::missed`]) and go if that says so. None with
-    /// known correspondences, where every landmark is real.
+    /// The landmarks among `landmarks` (id, mean, covariance, track) that the sensor at
+    /// x ~ N(x, P_x) should have seen (predicted in view) and this scan did not (`seen(id)`
+    /// false), the tentative ones only unless the policy removes confirmed landmarks too,
+    /// each with its probability of being in view: each is to record a miss
+    /// ([`Track::missed`]) and go if that says so. None with known correspondences, where
+    /// every landmark is real.
     pub fn unseen_in_view(
         &self,
         policy: &TrackPolicy,
         x: &Pose2,
-        landmarks: impl IntoIterator<Item = (usize, Vector2<f64>, Track)>,
+        p_x: &Matrix3<f64>,
+        landmarks: impl IntoIterator<Item = (usize, Vector2<f64>, Matrix2<f64>, Track)>,
         seen: impl Fn(usize) -> bool,
-    ) -> Vec<usize> {
+    ) -> Vec<(usize, f64)> {
         if self.known_correspondences() {
             return Vec::new();
         }
         landmarks
             .into_iter()
-            .filter(|(id, mean, track)| {
-                !seen(*id)
-                    && !track.confirmed(policy, false)
-                    && self.sensor.in_view(&self.sensor.expected(x, mean))
+            .filter(|(id, _, _, track)| {
+                !seen(*id) && (policy.removes_confirmed() || !track.confirmed(policy, false))
             })
-            .map(|(id, _, _)| id)
+            .filter_map(|(id, mean, cov, _)| {
+                let z = self.sensor.expected(x, &mean);
+                if !self.sensor.in_view(&z) {
+                    return None;
+                }
+                let in_view = match policy.removes_confirmed() {
+                    false => 1.0, // counts: not used
+                    true => {
+                        let (h_x, h_f) = self.sensor.jacobians(x, &mean);
+                        let s = h_x * p_x * h_x.transpose() + h_f * cov * h_f.transpose();
+                        self.sensor.probability_in_view(&z, &s)
+                    }
+                };
+                Some((id, in_view))
+            })
             .collect()
     }
 }

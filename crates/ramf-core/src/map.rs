@@ -1,25 +1,59 @@
-//! Landmark track bookkeeping (RAMF.md §3): a landmark is confirmed after `confirm_after`
-//! sightings; a tentative one that is predicted in view but missed `drop_after` times is
-//! removed as spurious. Known correspondences need none of this: every landmark is real.
+//! Landmark track bookkeeping (RAMF.md §3): when a landmark enters the output map and when
+//! it is removed. Two rules:
+//!
+//! - **counts**: confirmed after `confirm_after` sightings; a tentative landmark predicted
+//!   in view but missed `drop_after` times is removed; a confirmed one stays.
+//! - **evidence**: a binary Bayes filter on the landmark's existence (Thrun, Burgard & Fox,
+//!   *Probabilistic Robotics* §13.11.3), in log-odds l, 0 at the reading that starts it.
+//!   Each scan that predicts it in view adds ln(P_a / P_FA) if a reading was associated
+//!   with it and ln((1 - q P_a) / (1 - q P_FA)) if not, where P_a = P_D · p_gate is the
+//!   chance a real landmark in view is detected and its reading falls in its gate, q the
+//!   probability that it is in view at all given the pose's and its own uncertainty
+//!   ([`RangeBearing::probability_in_view`]), and P_FA the
+//!   chance a reading not its own does: clutter of intensity λ / A_view over the gate's
+//!   area π χ²₂(p_gate) r √det R at range r, or 1 - p_gate, the gate's own false-match
+//!   rate, when that is larger. Confirmed at P(exists) ≥ 0.99 (l ≥ ln 99), removed at
+//!   P(exists) ≤ 0.01 (l ≤ -ln 99), confirmed or not: clutter that was confirmed still
+//!   goes once it is missed often enough.
+//!
+//! Known correspondences need neither: every landmark is real.
 
+use crate::association::AssociationOptions;
 use crate::error::{at_least_one, Result};
+use crate::models::RangeBearing;
+
+/// Which rule confirms and removes landmarks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Existence {
+    Counts,
+    Evidence,
+}
+
+/// log(0.99 / 0.01): the log-odds of confirmation (and, negated, of removal), less a
+/// rounding allowance so that ln(0.99 / 0.01) computed from p_gate = 0.99 reaches it.
+const DECISIVE: f64 = 4.59511985013459 - 1e-9;
 
 /// When landmarks are confirmed and dropped.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrackPolicy {
-    /// Sightings (the first included) after which a landmark is permanent; 2 by default:
-    /// one spurious reading never makes a landmark of the output map.
+    pub existence: Existence,
+    /// (counts) Sightings (the first included) after which a landmark is permanent; 2 by
+    /// default: one spurious reading never makes a landmark of the output map.
     pub confirm_after: u32,
-    /// Scans in which a tentative landmark was in view but not seen before it is removed;
-    /// 3 by default.
+    /// (counts) Scans in which a tentative landmark was in view but not seen before it is
+    /// removed; 3 by default.
     pub drop_after: u32,
+    /// (evidence) (P_a, P_FA), set by [`TrackPolicy::for_sensor`].
+    evidence: (f64, f64),
 }
 
 impl Default for TrackPolicy {
     fn default() -> Self {
         Self {
+            existence: Existence::Counts,
             confirm_after: 2,
             drop_after: 3,
+            evidence: (0.99, 0.01),
         }
     }
 }
@@ -30,13 +64,38 @@ impl TrackPolicy {
         at_least_one("confirm_after", self.confirm_after.into())?;
         at_least_one("drop_after", self.drop_after.into())
     }
+
+    /// The policy with its evidence weights for this sensor and gate; a landmark's gate
+    /// area is taken at mid-range, (r_min + r_max) / 2.
+    pub fn for_sensor(mut self, sensor: &RangeBearing, association: &AssociationOptions) -> Self {
+        let p_gate = association.gate_probability;
+        let r = 0.5 * (sensor.min_range + sensor.max_range);
+        let noise = sensor.noise_covariance(true);
+        let gate_area = std::f64::consts::PI * association.gate() * r * noise.determinant().sqrt();
+        let view_area =
+            0.5 * sensor.field_of_view * (sensor.max_range.powi(2) - sensor.min_range.powi(2));
+        let clutter = 1.0 - (-sensor.clutter_rate * gate_area / view_area).exp();
+        let p_fa = clutter.max(1.0 - p_gate);
+        let p_a = sensor.detection_probability * p_gate;
+        self.evidence = (p_a, p_fa);
+        self
+    }
+
+    /// Whether a confirmed landmark can still be removed (evidence: yes).
+    pub fn removes_confirmed(&self) -> bool {
+        self.existence == Existence::Evidence
+    }
 }
 
 /// The sighting record of one landmark.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Track {
     pub sightings: u32,
     pub misses: u32,
+    /// (evidence) Log-odds of existence.
+    pub log_odds: f64,
+    /// (evidence) Reached P(exists) ≥ 0.99 once: in the output map until removed.
+    pub promoted: bool,
 }
 
 impl Track {
@@ -44,27 +103,46 @@ impl Track {
     pub fn first_sighting() -> Self {
         Self {
             sightings: 1,
-            misses: 0,
+            ..Self::default()
         }
     }
 
-    /// Whether the landmark is permanent (always, with known correspondences).
+    /// Whether the landmark is in the output map (always, with known correspondences).
     pub fn confirmed(&self, policy: &TrackPolicy, known_correspondences: bool) -> bool {
-        known_correspondences || self.sightings >= policy.confirm_after
+        known_correspondences
+            || match policy.existence {
+                Existence::Counts => self.sightings >= policy.confirm_after,
+                Existence::Evidence => self.promoted,
+            }
     }
 
     /// Records a sighting.
-    pub fn seen(&mut self) {
+    pub fn seen(&mut self, policy: &TrackPolicy) {
+        let (p_a, p_fa) = policy.evidence;
         self.sightings += 1;
+        self.log_odds += (p_a / p_fa).ln();
+        self.promoted |= self.log_odds >= DECISIVE;
     }
 
-    /// Records a scan in which the landmark should have been seen but was not; true if it
-    /// is now to be dropped.
-    pub fn missed(&mut self, policy: &TrackPolicy, known_correspondences: bool) -> bool {
-        if self.confirmed(policy, known_correspondences) {
+    /// Records a scan in which the landmark, in view with probability `in_view`, was not
+    /// seen; true if it is now to be dropped.
+    pub fn missed(
+        &mut self,
+        policy: &TrackPolicy,
+        known_correspondences: bool,
+        in_view: f64,
+    ) -> bool {
+        if known_correspondences {
             return false;
         }
         self.misses += 1;
-        self.misses >= policy.drop_after
+        match policy.existence {
+            Existence::Counts => !self.confirmed(policy, false) && self.misses >= policy.drop_after,
+            Existence::Evidence => {
+                let (p_a, p_fa) = policy.evidence;
+                self.log_odds += ((1.0 - in_view * p_a) / (1.0 - in_view * p_fa)).ln();
+                self.log_odds <= -DECISIVE
+            }
+        }
     }
 }

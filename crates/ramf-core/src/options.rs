@@ -9,6 +9,7 @@ use crate::filters::amf::MapUpdate;
 use crate::filters::ramf::{Feedback, FusionModel, FusionSchedule, RamfOptions, ScanSplit};
 use crate::filters::ugpf::Prediction;
 use crate::filters::EstimatorOptions;
+use crate::map::Existence;
 use crate::unscented::UnscentedParameters;
 
 /// An option's value as a user writes it (Python, TOML or the command line).
@@ -153,6 +154,7 @@ choices!(FusionSchedule {
 });
 choices!(FusionModel { "distances" => FusionModel::Distances, "scans" => FusionModel::Scans });
 choices!(Method { "ml" => Method::Ml, "jcbb" => Method::Jcbb });
+choices!(Existence { "counts" => Existence::Counts, "evidence" => Existence::Evidence });
 choices!(Feedback { "retain" => Feedback::Retain, "replace" => Feedback::Replace });
 
 /// One option of the options type `T`.
@@ -231,14 +233,24 @@ pub const ESTIMATOR_FIELDS: &[Field<EstimatorOptions>] = &[
         association.new_landmark_probability
     ),
     field!(
+        "landmark_existence",
+        "When a landmark enters the output map and when it goes: 'counts' (after \
+         confirm_after sightings; a tentative one missed drop_after times in view goes, a \
+         confirmed one stays) or 'evidence' (a log-odds existence filter weighted by the \
+         sensor's detection_probability and clutter_rate and the gate: in the map at \
+         P(exists) >= 0.99, removed at <= 0.01, confirmed or not; ramf-core map.rs).",
+        tracks.existence
+    ),
+    field!(
         "confirm_after",
-        "Sightings after which a landmark enters the output map (from 2, one spurious \
-         reading never does).",
+        "(landmark_existence = 'counts') Sightings after which a landmark enters the \
+         output map (from 2, one spurious reading never does).",
         tracks.confirm_after
     ),
     field!(
         "drop_after",
-        "Scans in which a tentative landmark was in view but unseen before it is removed.",
+        "(landmark_existence = 'counts') Scans in which a tentative landmark was in view \
+         but unseen before it is removed.",
         tracks.drop_after
     ),
     field!(

@@ -392,3 +392,87 @@ fn psd_root_of_the_matrix_nalgebras_eigensolver_mispairs() {
     let back = &root * root.transpose();
     assert!((back - &sigma).amax() < 1e-9 * sigma.amax());
 }
+
+mod landmark_existence {
+    use nalgebra::{Matrix2, Vector2};
+    use ramf_core::association::AssociationOptions;
+    use ramf_core::geometry::Pose2;
+    use ramf_core::map::{Existence, Track, TrackPolicy};
+    use ramf_core::models::RangeBearing;
+    use std::f64::consts::PI;
+
+    fn policy(p_d: f64, clutter: f64) -> TrackPolicy {
+        let sensor = RangeBearing::new(25.0, 2.0, PI, 0.0, 0.2, 0.02, Pose2::default())
+            .unwrap()
+            .with_detection(p_d, clutter)
+            .unwrap();
+        let mut policy = TrackPolicy::default();
+        policy.existence = Existence::Evidence;
+        policy.for_sensor(&sensor, &AssociationOptions::default())
+    }
+
+    #[test]
+    fn a_perfect_sensor_confirms_at_the_second_sighting_and_drops_at_the_first_miss() {
+        // P_D = 1, no clutter: P_a = p_gate = 0.99, P_FA = 1 - p_gate = 0.01, so one
+        // sighting adds ln 99 (P(exists) 0.5 → 0.99) and one sure miss takes it back.
+        let p = policy(1.0, 0.0);
+        let mut t = Track::first_sighting();
+        assert!(!t.confirmed(&p, false));
+        t.seen(&p);
+        assert!(t.confirmed(&p, false));
+        let mut tentative = Track::first_sighting();
+        assert!(
+            !tentative.missed(&p, false, 0.0),
+            "not in view: no evidence"
+        );
+        assert_eq!(tentative.log_odds, 0.0);
+        assert!(tentative.missed(&p, false, 1.0));
+        // A confirmed landmark goes too, once the misses outweigh its sightings.
+        let mut misses = 0;
+        while !t.missed(&p, false, 1.0) {
+            misses += 1;
+        }
+        assert_eq!(misses, 1);
+    }
+
+    #[test]
+    fn detection_and_clutter_rates_weigh_the_evidence() {
+        // P_D = 0.8 and λ = 2 a scan: a miss weighs ln((1 - 0.792) / (1 - P_FA)), P_FA the
+        // 1 - p_gate floor (λ's share of a gate is smaller here), so a landmark seen k
+        // times survives about 2.8 k misses.
+        let p = policy(0.8, 2.0);
+        let mut t = Track::first_sighting();
+        t.seen(&p);
+        let expected = (0.8f64 * 0.99 / 0.01).ln();
+        assert!((t.log_odds - expected).abs() < 1e-12);
+        assert!(
+            !t.confirmed(&p, false),
+            "ln 79.2 < ln 99: a third sighting is needed"
+        );
+        t.seen(&p);
+        assert!(t.confirmed(&p, false));
+        let miss = ((1.0f64 - 0.792) / 0.99).ln();
+        let before = t.log_odds;
+        t.missed(&p, false, 1.0);
+        assert!((t.log_odds - before - miss).abs() < 1e-12);
+        // Counts ignore all of it.
+        let counts = TrackPolicy::default();
+        let mut c = Track::first_sighting();
+        c.seen(&counts);
+        assert!(c.confirmed(&counts, false) && !c.missed(&counts, false, 1.0));
+    }
+
+    #[test]
+    fn probability_in_view_is_the_normal_mass_inside_the_limits() {
+        let s = RangeBearing::new(25.0, 2.0, PI, 0.0, 0.2, 0.02, Pose2::default()).unwrap();
+        let cov = Matrix2::new(0.25, 0.0, 0.0, 0.01);
+        // On the range limit: half; deep inside: all; on the field of view's edge: half.
+        assert!((s.probability_in_view(&Vector2::new(25.0, 0.0), &cov) - 0.5).abs() < 1e-12);
+        assert!((s.probability_in_view(&Vector2::new(10.0, 0.0), &cov) - 1.0).abs() < 1e-12);
+        let edge = s.probability_in_view(&Vector2::new(10.0, 0.5 * PI), &cov);
+        assert!((edge - 0.5).abs() < 1e-12);
+        // One σ_r beyond the range: Φ(-1).
+        let out = s.probability_in_view(&Vector2::new(25.5, 0.0), &cov);
+        assert!((out - 0.158_655_253_931_457).abs() < 1e-9);
+    }
+}

@@ -168,7 +168,6 @@ impl AbsoluteMap {
         if rule == MapUpdate::Floor {
             lm.cov = raise_to(&lm.cov, &lm.floor);
         }
-        lm.track.seen();
         lm.last_seen = step;
         self.grid.insert(id, &lm.mean);
         Ok(())

@@ -136,6 +136,10 @@ fn log_gaussian(nu: &Vector2<f64>, s: &Matrix2<f64>) -> Option<f64> {
 impl FastSlam {
     pub fn new(proposal: Proposal, setup: Setup, options: EstimatorOptions) -> Result<Self> {
         options.validate()?;
+        let mut options = options;
+        options.tracks = options
+            .tracks
+            .for_sensor(&setup.sensor, &options.association);
         let noise = setup.sensor.noise_covariance(options.bearing_quantization);
         let particle = Particle {
             pose: setup.initial_pose,
@@ -351,7 +355,7 @@ impl FastSlam {
         lm.mean += k * nu;
         let c = lm.cov - k * s * k.transpose();
         lm.cov = 0.5 * (c + c.transpose());
-        lm.track.seen();
+        lm.track.seen(&self.options.tracks);
         if !self.frontend.known_correspondences() {
             p.grid.insert(id, &lm.mean);
         }
@@ -384,8 +388,8 @@ impl FastSlam {
         id
     }
 
-    /// Tentative landmarks in view of the particle that this scan did not see record a
-    /// miss, and go when the track policy says so.
+    /// Landmarks in view of the particle that this scan did not see record a miss, and go
+    /// when the track policy says so.
     fn drop_unseen(&self, p: &mut Particle, seen: &[usize]) {
         if self.frontend.known_correspondences() {
             return;
@@ -395,14 +399,15 @@ impl FastSlam {
         let near = p.grid.near(&x.position(), self.setup.sensor.max_range);
         let in_view = near.into_iter().filter_map(|id| {
             let lm = p.landmarks.get(&id)?;
-            Some((id, lm.mean, lm.track))
+            Some((id, lm.mean, lm.cov, lm.track))
         });
-        for id in self
+        let point = Matrix3::zeros(); // the particle's pose, given
+        for (id, chance) in self
             .frontend
-            .unseen_in_view(&policy, &x, in_view, |id| seen.contains(&id))
+            .unseen_in_view(&policy, &x, &point, in_view, |id| seen.contains(&id))
         {
             let lm = p.landmarks.get_mut(&id).expect("indexed landmark exists");
-            if lm.track.missed(&policy, false) {
+            if lm.track.missed(&policy, false, chance) {
                 p.landmarks.remove(&id);
                 p.grid.remove(id);
             }

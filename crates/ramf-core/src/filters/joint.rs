@@ -220,6 +220,10 @@ pub struct JointSlam<L: Linearization> {
 impl<L: Linearization> JointSlam<L> {
     pub fn new(linearization: L, setup: Setup, options: EstimatorOptions) -> Result<Self> {
         options.validate()?;
+        let mut options = options;
+        options.tracks = options
+            .tracks
+            .for_sensor(&setup.sensor, &options.association);
         let noise = setup.sensor.noise_covariance(options.bearing_quantization);
         Ok(Self {
             frontend: Frontend::new(options.association, setup.sensor, noise),
@@ -307,23 +311,26 @@ impl<L: Linearization> Estimator for JointSlam<L> {
                     &scan[m].z(),
                     &self.noise,
                 )?;
-                self.state.slots[slot].track.seen();
+                self.state.slots[slot].track.seen(&self.options.tracks);
                 seen[slot] = true;
                 associations[m] = Some(*id);
             }
         }
-        // Tentative landmarks that should have been seen and were not (by slot).
+        // Landmarks that should have been seen and were not (by slot).
         let policy = self.options.tracks;
-        let slots = self.state.slots.iter().enumerate();
+        let state = &self.state;
+        let slots = state.slots.iter().enumerate();
         let unseen = self.frontend.unseen_in_view(
             &policy,
-            &self.state.pose(),
-            slots.map(|(k, s)| (k, self.state.landmark_mean(k), s.track)),
+            &state.pose(),
+            &state.pose_cov(),
+            slots.map(|(k, s)| (k, state.landmark_mean(k), state.landmark_cov(k), s.track)),
             |k| seen[k],
         );
         let drop: Vec<usize> = unseen
             .into_iter()
-            .filter(|&k| self.state.slots[k].track.missed(&policy, false))
+            .filter(|&(k, in_view)| self.state.slots[k].track.missed(&policy, false, in_view))
+            .map(|(k, _)| k)
             .collect();
         for &k in &drop {
             self.grid.remove(self.state.slots[k].id);

@@ -261,6 +261,10 @@ impl Ramf {
         ramf: RamfOptions,
     ) -> Result<Self> {
         options.validate()?;
+        let mut options = options;
+        options.tracks = options
+            .tracks
+            .for_sensor(&setup.sensor, &options.association);
         ramf.validate()?;
         let ugpf = Ugpf::new(
             UgpfOptions {
@@ -572,6 +576,9 @@ impl Ramf {
                         &self.noise,
                         self.step,
                     )?;
+                    if let Some(l) = self.amf.landmarks.get_mut(id) {
+                        l.track.seen(&self.options.tracks);
+                    }
                     Some(*id)
                 }
                 Decision::New => {
@@ -608,10 +615,10 @@ impl Ramf {
         }
     }
 
-    /// Step 5: tentative landmarks in view that were not seen record a miss, and go from
-    /// both maps when the track policy says so.
+    /// Step 5: landmarks in view that were not seen record a miss, and go from both maps
+    /// when the track policy says so.
     fn drop_unseen(&mut self, associations: &[Option<usize>]) {
-        let (x, _) = self.ugpf.belief();
+        let (x, p_x) = self.ugpf.belief();
         let policy = self.options.tracks;
         let near = match self.frontend.known_correspondences() {
             true => Vec::new(),
@@ -619,16 +626,19 @@ impl Ramf {
         };
         let landmarks = near.into_iter().map(|id| {
             let l = &self.amf.landmarks[&id];
-            (id, l.mean, l.track)
+            (id, l.mean, l.cov, l.track)
         });
         let seen = |id: usize| associations.contains(&Some(id));
-        for id in self.frontend.unseen_in_view(&policy, &x, landmarks, seen) {
+        for (id, in_view) in self
+            .frontend
+            .unseen_in_view(&policy, &x, &p_x, landmarks, seen)
+        {
             let l = self
                 .amf
                 .landmarks
                 .get_mut(&id)
                 .expect("indexed landmark exists");
-            if l.track.missed(&policy, false) {
+            if l.track.missed(&policy, false, in_view) {
                 self.amf.remove(id);
                 self.rmf.remove(id);
             }

@@ -11,7 +11,7 @@ use crate::geometry::{wrap_angle, Pose2};
 use nalgebra::{Matrix2, Matrix2x3, Vector2};
 use rand::Rng;
 use rand_distr::{Poisson, StandardNormal};
-use std::f64::consts::TAU;
+use std::f64::consts::{SQRT_2, TAU};
 
 /// One range-bearing observation, with the true landmark index when it is known.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -235,6 +235,29 @@ impl RangeBearing {
         z[0] >= self.min_range
             && z[0] <= self.max_range
             && z[1].abs() <= 0.5 * self.field_of_view + 1e-12
+    }
+
+    /// P(in view) of a landmark whose reading is predicted at ẑ with covariance S (from the
+    /// pose and the landmark's uncertainty, without the sensor noise): range and bearing
+    /// taken as independent normals, P(r_min ≤ r ≤ r_max) · P(|b| ≤ FOV/2) (the bearing
+    /// factor is 1 for a 360° sensor).
+    pub fn probability_in_view(&self, z: &Vector2<f64>, s: &Matrix2<f64>) -> f64 {
+        let between = |mean: f64, var: f64, low: f64, high: f64| {
+            let sd = var.max(0.0).sqrt();
+            if sd == 0.0 {
+                return f64::from(u8::from(mean >= low && mean <= high));
+            }
+            let cdf = |v: f64| 0.5 * statrs::function::erf::erfc(-(v - mean) / (sd * SQRT_2));
+            (cdf(high) - cdf(low)).max(0.0)
+        };
+        let range = between(z[0], s[(0, 0)], self.min_range, self.max_range);
+        let half = 0.5 * self.field_of_view;
+        let bearing = if self.field_of_view >= TAU - 1e-12 {
+            1.0
+        } else {
+            between(z[1], s[(1, 1)], -half, half)
+        };
+        range * bearing
     }
 
     /// Rounds a bearing to the nearest beam (no-op for a continuous sensor).
