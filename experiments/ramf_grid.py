@@ -1,0 +1,155 @@
+"""The evaluation grid of the RAMF issue (#15): every cell where `ramf` must hold.
+
+    python experiments/ramf_grid.py [--seeds 30] [--variant NAME=JSON ...] [--jobs 2]
+
+Cells: paper Sim I and Sim II × {360°, 180°} × {known ids, default association} (seeds
+0..N-1); the association suite's six worlds × the same two; with RAMF_DATA set, MR.CLAM
+dataset 7 robots 1-5 and Freiburg (one run each; particle filters seed 1) × the same two.
+Estimators: UKF-SLAM, `ramf-paper`, `ramf`, and each `--variant` (a name and the
+`ramf_options` of `ramf` as JSON, e.g. `--variant 'no-pose-floor={"pose_floor": false}'`).
+
+Per cell: mean ATE (aligned for the recordings), mean aligned map RMSE, the median of the
+runs' median pose NEES, runs whose NEES exceeds 1e6; then the issue's tests for `ramf` and
+each variant: ATE and map ≤ `ramf-paper`'s, ATE ≤ 1.1× and map ≤ 1.25× UKF-SLAM's, no
+divergence (ATE > 2× UKF-SLAM's), median NEES ≤ 3× UKF-SLAM's.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import statistics
+from concurrent.futures import ProcessPoolExecutor
+from importlib import resources
+from pathlib import Path
+
+from paper_claim import scenario
+
+import ramf
+from ramf.datasets import load_freiburg, load_mrclam
+from ramf.scenarios import load_world
+
+SUITE = ("random", "clustered", "sparse-grid-180", "long-loop", "clutter", "paper-180")
+BASE = {"ukf": ("ukf", None), "ramf-paper": ("ramf-paper", None), "ramf": ("ramf", None)}
+
+
+def cells(seeds: int) -> list[tuple[str, str, int]]:
+    """(cell name, source, seed) for every run of the grid."""
+    out = []
+    for known in ("known", "default"):
+        for sim in (1, 2):
+            for fov in (360, 180):
+                out += [(f"sim{sim}-{fov}-{known}", f"paper:{sim}:{fov}", s) for s in range(seeds)]
+        for world in SUITE:
+            out += [(f"{world}-{known}", f"suite:{world}", s) for s in range(seeds)]
+        if os.environ.get("RAMF_DATA"):
+            out += [(f"mrclam{k}-{known}", f"mrclam:{k}", 1) for k in range(1, 6)]
+            if known == "known":  # Freiburg's readings carry ids; without them: the same
+                out.append(("freiburg-known", "freiburg:", 1))
+    return out
+
+
+def load(source: str, seed: int) -> tuple[ramf.Scenario, object, object]:
+    kind, _, rest = source.partition(":")
+    data = Path(os.environ.get("RAMF_DATA", "."))
+    if kind == "paper":
+        sim, fov = rest.split(":")
+        return scenario(int(sim), seed, float(fov)), None, None
+    if kind == "suite":
+        path = resources.files("ramf") / "sweeps" / "suite" / f"{rest}.toml"
+        return load_world(str(path)).simulate(seed), None, None
+    rec = load_mrclam(data / "mrclam-dataset7", int(rest)) if kind == "mrclam" else None
+    rec = rec or load_freiburg(data / "freiburg-course")
+    return rec.scenario, rec.times, rec.reference
+
+
+def one(job: tuple[str, str, int, str, str, str | None]) -> tuple[str, str, dict]:
+    cell, source, seed, label, estimator, options = job
+    s, times, reference = load(source, seed)
+    known = cell.endswith("-known")
+    opts = json.loads(options) if options else None
+    try:
+        r = ramf.run(s, estimator, seed=seed, known_correspondences=known, ramf_options=opts)
+        m = ramf.evaluate(r, s, times=times, reference=reference)
+    except ramf.errors.RamfError as e:
+        return cell, label, {"error": str(e)}
+    ate = m["ate_rmse_aligned_m"] if source.startswith(("mrclam", "freiburg")) else m["ate_rmse_m"]
+    return cell, label, {"ate": ate, "map": m["map_rmse_aligned_m"], "nees": m["nees_pose_median"]}
+
+
+def summarize(runs: list[dict]) -> dict:
+    def mean(key: str) -> float:
+        v = [r[key] for r in runs if r.get(key) is not None]
+        return sum(v) / len(v) if v else math.nan
+
+    nees = [r["nees"] for r in runs if r.get("nees") is not None]
+    return {
+        "ate": mean("ate"),
+        "map": mean("map"),
+        "nees": statistics.median(nees) if nees else math.nan,
+        "collapses": sum(n > 1e6 for n in nees),
+        "errors": sum("error" in r for r in runs),
+    }
+
+
+def holds(a: float, b: float) -> bool:
+    """a ≤ b, or nothing to compare (a value missing: no truth, no map)."""
+    return math.isnan(a) or math.isnan(b) or a <= b
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--seeds", type=int, default=30)
+    p.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
+    p.add_argument("--variant", action="append", default=[], metavar="NAME=JSON")
+    args = p.parse_args()
+    estimators = dict(BASE)
+    for v in args.variant:
+        name, _, options = v.partition("=")
+        estimators[name] = ("ramf", options)
+    jobs = [
+        (cell, source, seed, label, est, opts)
+        for cell, source, seed in cells(args.seeds)
+        for label, (est, opts) in estimators.items()
+    ]
+    results: dict[tuple[str, str], list[dict]] = {}
+    with ProcessPoolExecutor(args.jobs) as pool:
+        for cell, label, r in pool.map(one, jobs, chunksize=8):
+            results.setdefault((cell, label), []).append(r)
+    table = {k: summarize(v) for k, v in results.items()}
+    names = list(estimators)
+    print("| cell | " + " | ".join(f"{n}: ATE / map / NEES med (>1e6)" for n in names) + " |")
+    print("| --- " * (len(names) + 1) + "|")
+    misses: dict[str, list[str]] = {n: [] for n in names if n not in ("ukf", "ramf-paper")}
+    for cell in dict.fromkeys(c for c, _ in table):
+        row = [table[(cell, n)] for n in names]
+        cols = [f"{t['ate']:.3g} / {t['map']:.3g} / {t['nees']:.3g} ({t['collapses']})"
+                for t in row]  # fmt: skip
+        print(f"| {cell} | " + " | ".join(cols) + " |")
+        ukf, paper = table[(cell, "ukf")], table[(cell, "ramf-paper")]
+        for n in misses:
+            t = table[(cell, n)]
+            failed = [
+                test
+                for test, ok in (
+                    ("ATE > ramf-paper", holds(t["ate"], paper["ate"])),
+                    ("map > ramf-paper", holds(t["map"], paper["map"])),
+                    ("ATE > 1.1 UKF", holds(t["ate"], 1.1 * ukf["ate"])),
+                    ("map > 1.25 UKF", holds(t["map"], 1.25 * ukf["map"])),
+                    ("diverges", holds(t["ate"], 2 * ukf["ate"])),
+                    ("NEES > 3 UKF", holds(t["nees"], 3 * ukf["nees"])),
+                )
+                if not ok
+            ]
+            if failed:
+                misses[n].append(f"{cell}: {', '.join(failed)}")
+    for n, cells_missed in misses.items():
+        print(f"\n{n}: {len(cells_missed)} of {len(table) // len(names)} cells miss")
+        for line in cells_missed:
+            print(f"  {line}")
+
+
+if __name__ == "__main__":
+    main()
