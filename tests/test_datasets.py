@@ -217,7 +217,7 @@ def test_smoothing_is_consistent_on_the_simulation(sim):
     # The paper's world is simulated by the very models the smoother uses, so at the optimum
     # 2 × GTSAM's error is χ²-distributed with (measurements − unknowns) degrees of freedom.
     s = ramf.paper_scenario(sim, seed=2)
-    r = smooth(s, marginals=False)
+    r = smooth(s, marginals=False, robust=False)
     m = len(s.observations)
     dof = 2 * m - 2 * len(r.landmark_ids)  # the 3T odometry rows meet 3T pose unknowns
     chi2 = 2 * r.diagnostics["final_error"]
@@ -225,6 +225,11 @@ def test_smoothing_is_consistent_on_the_simulation(sim):
     # the 10% margin covers the motion regularizer (smoothing.REGULARIZER)
     assert r.diagnostics["dof"] == dof and r.diagnostics["chi2"] == pytest.approx(chi2)
     assert r.diagnostics["chi2_per_dof"] == pytest.approx(chi2 / dof)
+    # Under the Huber kernel (the default) the Gaussian χ² of its solution stays in the
+    # band: on data without outliers the kernel changes the solution little.
+    robust = smooth(s, marginals=False).diagnostics
+    assert robust["dof"] == dof
+    assert stats.chi2.ppf(0.001, dof) < robust["chi2"] < stats.chi2.ppf(0.999, dof) * 1.1
     e = ramf.evaluate(r, s)
     assert (
         e["map_rmse_aligned_m"]

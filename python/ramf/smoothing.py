@@ -11,7 +11,10 @@ all the data at once, with the filters' own noise models and given associations.
   variance on the diagonal (:data:`REGULARIZER`), because a model with two noise channels
   (unicycle, paper step) leaves that covariance singular.
 - One ``BearingRangeFactor2D`` per associated observation, σ_r and σ_b (with the beam
-  quantization res²/12 added to σ_b², as the filters do).
+  quantization res²/12 added to σ_b², as the filters do), under a Huber kernel
+  (:data:`HUBER`) by default: real bearings are heavy-tailed (MR.CLAM's robust spread is
+  0.3-1.1° against a 2.5° standard deviation), and on MR.CLAM robots 4 and 5 the
+  least-squares solution lost to filters (docs/datasets.md).
 - Associations: the observations' true ids (known correspondences), or another
   estimator's (``associations``: a landmark number per observation, -1 for none).
 - Initial values: EKF-SLAM's path (known correspondences) or dead reckoning, and each
@@ -38,6 +41,10 @@ REGULARIZER = 1e-3
 added (isotropically in x, y), so that the channels a model leaves noise-free stay
 well-conditioned: a lateral σ 3% of the step's positional σ (1e-2 let LM stop in a
 local minimum on one of six paper seeds; 1e-3 converged on all six)."""
+
+HUBER = 1.345
+"""The Huber kernel's threshold on a whitened residual: Huber's 95%-efficiency tuning for
+Gaussian data, so a well-modelled run loses 5% efficiency and an outlier weighs linearly."""
 
 INSTALL_HINT = "the gtsam reference needs GTSAM: pip install 'gtsam>=4.2' (the extra ramf[gtsam])"
 
@@ -73,6 +80,7 @@ def smooth(
     initial_poses: np.ndarray | None = None,
     max_iterations: int = 100,
     marginals: bool = True,
+    robust: bool = True,
 ) -> SmoothingResult:
     """The smoothing reference on ``scenario`` (see the module docs).
 
@@ -85,6 +93,9 @@ def smooth(
             error 3.6e4 against 876 from EKF-SLAM's path, docs/datasets.md.)
         max_iterations: Levenberg-Marquardt iterations at most.
         marginals: compute pose and landmark covariances (the NEES needs them).
+        robust: the measurements under a Huber kernel (:data:`HUBER`); False for plain
+            least squares. Either way the diagnostics' ``chi2`` is the Gaussian one (the
+            squared whitened residuals at the solution), beside its ``dof``.
     """
     try:
         import gtsam
@@ -103,14 +114,17 @@ def smooth(
         raise InputError("the scenario's observations lack true ids: pass associations")
 
     graph = gtsam.NonlinearFactorGraph()
+    gaussian = gtsam.NonlinearFactorGraph()  # the same factors without the kernel, for χ²
     initial = gtsam.Values()
     x0 = np.asarray(scenario.initial_pose, float)
     graph.add(start_prior(x0))
+    gaussian.add(start_prior(x0))
     controls = scenario.controls
     dead_reckoning = [list(x0)]
     initial.insert(X(0), gtsam.Pose2(*x0))
     for k, u in enumerate(controls, start=1):
         graph.add(odometry_factor(motion, u, k))
+        gaussian.add(graph.at(graph.size() - 1))
         dead_reckoning.append(motion.apply(dead_reckoning[-1], u))
     if initial_poses is None and associations is None:
         initial_poses = run(scenario, "ekf", known_correspondences=True).poses
@@ -121,12 +135,15 @@ def smooth(
         initial.insert(X(k), gtsam.Pose2(*start[k]))
 
     measurement = measurement_noise(sensor)
+    kernel = gtsam.noiseModel.mEstimator.Huber.Create(HUBER)
+    weighted = gtsam.noiseModel.Robust.Create(kernel, measurement) if robust else measurement
     seen: set[int] = set()
     for (step, r, b, _), j in zip(observations, labels, strict=True):
         if j < 0:
             continue
         k, j = int(step), int(j)
-        graph.add(gtsam.BearingRangeFactor2D(X(k), L(j), gtsam.Rot2(b), r, measurement))
+        graph.add(gtsam.BearingRangeFactor2D(X(k), L(j), gtsam.Rot2(b), r, weighted))
+        gaussian.add(gtsam.BearingRangeFactor2D(X(k), L(j), gtsam.Rot2(b), r, measurement))
         if j not in seen:
             seen.add(j)
             initial.insert(L(j), gtsam.Point2(*sensor.inverse(list(start[k]), [r, b])))
@@ -160,7 +177,7 @@ def smooth(
             "iterations": float(optimizer.iterations()),
             "final_error": float(graph.error(estimate)),
             "initial_error": float(graph.error(initial)),
-            **goodness_of_fit(graph, estimate),
+            **goodness_of_fit(gaussian, estimate),
         },
     )
 
