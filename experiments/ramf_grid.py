@@ -131,6 +131,9 @@ def main() -> None:
         ukf, paper = table[(cell, "ukf")], table[(cell, "ramf-paper")]
         for n in misses:
             t = table[(cell, n)]
+            if t["errors"]:
+                misses[n].append(f"{cell}: {t['errors']} runs failed")
+                continue
             failed = [
                 test
                 for test, ok in (
