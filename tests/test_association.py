@@ -65,7 +65,7 @@ def test_jcbb_beats_ml_among_clusters(name):
     # error, shared by every reading of a scan, is larger than the gaps, so each reading's
     # nearest landmark is often a neighbour of its own while the scan as a whole fits only
     # the right pairing. Neira & Tardos's case for joint compatibility; measured on seeds
-    # 0-29 (docs/results.md) ML makes 4-9x JCBB's errors; here on seeds the sweep did not use.
+    # 0-29 (docs/results.md) ML makes 6-9x JCBB's errors; here on seeds the sweep did not use.
     world = suite_world("clustered")
     errors = {"ml": 0, "jcbb": 0}
     for seed in range(1000, 1004):

@@ -262,7 +262,8 @@ def test_mrclam_dataset7_robot1_known_ids():
     # smoothed optimum: a filter's estimate at k uses only data up to k, so even a linear
     # Kalman filter's RMSE exceeds the smoother's (by up to √2 where both halves of the
     # data inform a pose equally); 5 leaves room for the linearization and the particle
-    # approximations (measured ratios, docs/datasets.md: 1.4-3.8).
+    # approximations (measured ratios against the Huber-kernel smoother, docs/datasets.md:
+    # 1.5-4.0).
     s = D.load_mrclam(FULL / "mrclam-dataset7", 1).scenario
     dr = ramf.evaluate(ramf.run(s, "dr"), s)
     optimum = ramf.evaluate(smooth(s, marginals=False), s)["ate_rmse_aligned_m"]
