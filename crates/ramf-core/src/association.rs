@@ -108,6 +108,9 @@ impl AssociationOptions {
     }
 }
 
+/// A reading's innovation against a landmark: (ν, S).
+pub type Innovation = (Vector2<f64>, Matrix2<f64>);
+
 /// A candidate pairing of one observation with one landmark.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Candidate {
@@ -117,6 +120,8 @@ pub struct Candidate {
     pub d2: f64,
     /// log N(ν; 0, S).
     pub log_likelihood: f64,
+    /// (ν, S) it was scored from (JCBB builds its joint innovation from them).
+    pub innovation: Innovation,
 }
 
 impl Candidate {
@@ -139,7 +144,16 @@ impl Candidate {
             landmark,
             d2,
             log_likelihood: -0.5 * (d2 + det.ln()) - std::f64::consts::TAU.ln(),
+            innovation: (*nu, *s),
         })
+    }
+
+    /// The more likely candidate first (a sort order; ties are the caller's to break).
+    fn more_likely(&self, other: &Self) -> Ordering {
+        other
+            .log_likelihood
+            .partial_cmp(&self.log_likelihood)
+            .unwrap_or(Ordering::Equal)
     }
 }
 
@@ -184,38 +198,43 @@ pub fn maximum_likelihood(
     candidates: &[Vec<Candidate>],
 ) -> Vec<Decision> {
     let gate = options.gate();
-    let mut pairs: Vec<(usize, Candidate)> = candidates
+    let mut pairs: Vec<(usize, &Candidate)> = candidates
         .iter()
         .enumerate()
-        .flat_map(|(m, cs)| cs.iter().filter(|c| c.d2 <= gate).map(move |c| (m, *c)))
+        .flat_map(|(m, cs)| cs.iter().filter(|c| c.d2 <= gate).map(move |c| (m, c)))
         .collect();
     // Most likely first; ties broken by observation then landmark, for determinism.
     pairs.sort_by(|(ma, a), (mb, b)| {
-        b.log_likelihood
-            .partial_cmp(&a.log_likelihood)
-            .unwrap_or(Ordering::Equal)
+        a.more_likely(b)
             .then(ma.cmp(mb))
             .then(a.landmark.cmp(&b.landmark))
     });
-    let mut decisions = vec![None; candidates.len()];
+    let mut paired = vec![None; candidates.len()];
     let mut taken = std::collections::HashSet::new();
     for (m, c) in pairs {
-        if decisions[m].is_none() && taken.insert(c.landmark) {
-            decisions[m] = Some(Decision::Landmark(c.landmark));
+        if paired[m].is_none() && taken.insert(c.landmark) {
+            paired[m] = Some(c.landmark);
         }
     }
+    decisions(options, paired, candidates)
+}
+
+/// The decisions from each reading's landmark (`paired`, ML's or JCBB's): an unpaired
+/// reading starts a landmark when every candidate lies beyond χ²₂(p_new), and is
+/// discarded otherwise (the band of the module doc).
+fn decisions(
+    options: &AssociationOptions,
+    paired: Vec<Option<usize>>,
+    candidates: &[Vec<Candidate>],
+) -> Vec<Decision> {
     let new_gate = options.new_landmark_gate();
-    decisions
+    paired
         .into_iter()
         .zip(candidates)
-        .map(|(d, cs)| {
-            d.unwrap_or_else(|| {
-                if cs.iter().any(|c| c.d2 <= new_gate) {
-                    Decision::Discard
-                } else {
-                    Decision::New
-                }
-            })
+        .map(|(p, cs)| match p {
+            Some(id) => Decision::Landmark(id),
+            None if cs.iter().any(|c| c.d2 <= new_gate) => Decision::Discard,
+            None => Decision::New,
         })
         .collect()
 }
@@ -263,9 +282,6 @@ impl TruthIndex for imbl::OrdMap<usize, usize> {
         self.insert(truth, landmark);
     }
 }
-
-/// A reading's innovation against a landmark: (ν, S).
-pub type Innovation = (Vector2<f64>, Matrix2<f64>);
 
 /// What the association did over a run (JCBB's work; nothing is counted for ML).
 #[derive(Debug, Default)]
@@ -413,27 +429,21 @@ impl Frontend {
             return Ok(known(&ids, |t| truth.landmark_of(t)));
         }
         let mut candidates = Vec::with_capacity(scan.len());
-        let mut innovations = Vec::with_capacity(scan.len());
         for (obs, ids) in scan.iter().zip(near) {
             let z = obs.z();
             let mut cs = Vec::with_capacity(ids.len());
-            let mut nus = Vec::with_capacity(ids.len());
             if !self.directionless(obs) {
                 // A directionless reading is discarded below and takes no landmark here.
                 for &id in ids {
                     let (nu, s) = innovation(id, &z)?;
-                    if let Some(c) = Candidate::new(id, &nu, &s) {
-                        cs.push(c);
-                        nus.push((nu, s));
-                    }
+                    cs.extend(Candidate::new(id, &nu, &s));
                 }
             }
             candidates.push(cs);
-            innovations.push(nus);
         }
         Ok(match self.options.method {
             Method::Ml => maximum_likelihood(&self.options, &candidates),
-            Method::Jcbb => self.jcbb(&candidates, &innovations, correlations),
+            Method::Jcbb => self.jcbb(&candidates, correlations),
         })
     }
 
@@ -442,30 +452,24 @@ impl Frontend {
     fn jcbb(
         &self,
         candidates: &[Vec<Candidate>],
-        innovations: &[Vec<Innovation>],
         correlations: &impl Correlations,
     ) -> Vec<Decision> {
         let gate = self.options.gate();
         let mut readings = Vec::new();
         let mut pairings: Vec<Vec<Pairing>> = Vec::new();
-        for (m, (cs, nus)) in candidates.iter().zip(innovations).enumerate() {
-            let mut gated: Vec<(&Candidate, &Innovation)> =
-                cs.iter().zip(nus).filter(|(c, _)| c.d2 <= gate).collect();
+        for (m, cs) in candidates.iter().enumerate() {
+            let mut gated: Vec<&Candidate> = cs.iter().filter(|c| c.d2 <= gate).collect();
             if gated.is_empty() {
                 continue;
             }
-            gated.sort_by(|(a, _), (b, _)| {
-                b.log_likelihood
-                    .partial_cmp(&a.log_likelihood)
-                    .unwrap_or(Ordering::Equal)
-                    .then(a.landmark.cmp(&b.landmark))
-            });
+            gated.sort_by(|a, b| a.more_likely(b).then(a.landmark.cmp(&b.landmark)));
             readings.push(m);
             pairings.push(
                 gated
                     .into_iter()
-                    .map(|(c, (nu, s))| {
-                        Pairing::new(c.landmark, *nu, *s, correlations, |x, f| {
+                    .map(|c| {
+                        let (nu, s) = c.innovation;
+                        Pairing::new(c.landmark, nu, s, correlations, |x, f| {
                             self.sensor.jacobians(x, f)
                         })
                     })
@@ -491,16 +495,7 @@ impl Frontend {
         for ((m, choice), ps) in readings.iter().zip(&found.pairing).zip(&pairings) {
             paired[*m] = choice.map(|k| ps[k].landmark);
         }
-        let new_gate = self.options.new_landmark_gate();
-        paired
-            .into_iter()
-            .zip(candidates)
-            .map(|(p, cs)| match p {
-                Some(id) => Decision::Landmark(id),
-                None if cs.iter().any(|c| c.d2 <= new_gate) => Decision::Discard,
-                None => Decision::New,
-            })
-            .collect()
+        decisions(&self.options, paired, candidates)
     }
 
     /// Both steps: [`Frontend::search`] then [`Frontend::decide`], from the pose belief of

@@ -7,7 +7,7 @@ use nalgebra::{Matrix3, Vector2, Vector3};
 use numpy::ndarray::{Array1, Array2, Array3};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyArrayMethods, PyReadonlyArray2};
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{IntoPyDict, PyDict};
 use ramf_core::filters::{self, Estimator, EstimatorOptions, RunResult, Setup};
 use ramf_core::models::{
     Ackermann, MotionModel, Observation, Odometry, PaperStep, RangeBearing, Unicycle,
@@ -788,11 +788,7 @@ impl PyRunResult {
     /// The estimator's named counters at the end (resamplings, fusions, floor events, ...).
     #[getter]
     fn diagnostics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let d = PyDict::new(py);
-        for (k, v) in &self.0.diagnostics {
-            d.set_item(*k, *v)?;
-        }
-        Ok(d)
+        self.0.diagnostics.iter().copied().into_py_dict(py)
     }
 
     /// Wall time of each step [s], (T,).
@@ -1142,12 +1138,7 @@ impl PyFilter {
 
     /// Named counters of the run so far (as `RunResult.diagnostics`).
     fn diagnostics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let values = guarded(|| Ok(self.estimator.diagnostics()))?;
-        let d = PyDict::new(py);
-        for (k, v) in values {
-            d.set_item(k, v)?;
-        }
-        Ok(d)
+        guarded(|| Ok(self.estimator.diagnostics()))?.into_py_dict(py)
     }
 }
 

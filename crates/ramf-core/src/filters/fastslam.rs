@@ -135,11 +135,7 @@ fn log_gaussian(nu: &Vector2<f64>, s: &Matrix2<f64>) -> Option<f64> {
 
 impl FastSlam {
     pub fn new(proposal: Proposal, setup: Setup, options: EstimatorOptions) -> Result<Self> {
-        options.validate()?;
-        let mut options = options;
-        options.tracks = options
-            .tracks
-            .for_sensor(&setup.sensor, &options.association);
+        let options = options.for_filter(&setup.sensor)?;
         let noise = setup.sensor.noise_covariance(options.bearing_quantization);
         let particle = Particle {
             pose: setup.initial_pose,

@@ -219,11 +219,7 @@ pub struct JointSlam<L: Linearization> {
 
 impl<L: Linearization> JointSlam<L> {
     pub fn new(linearization: L, setup: Setup, options: EstimatorOptions) -> Result<Self> {
-        options.validate()?;
-        let mut options = options;
-        options.tracks = options
-            .tracks
-            .for_sensor(&setup.sensor, &options.association);
+        let options = options.for_filter(&setup.sensor)?;
         let noise = setup.sensor.noise_covariance(options.bearing_quantization);
         Ok(Self {
             frontend: Frontend::new(options.association, setup.sensor, noise),

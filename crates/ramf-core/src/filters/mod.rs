@@ -197,6 +197,13 @@ impl EstimatorOptions {
         options.association.method = default_association(name);
         options
     }
+    /// What a filter runs with: the options validated, the track policy weighted for its
+    /// sensor ([`TrackPolicy::for_sensor`]).
+    pub fn for_filter(mut self, sensor: &RangeBearing) -> Result<Self> {
+        self.validate()?;
+        self.tracks = self.tracks.for_sensor(sensor, &self.association);
+        Ok(self)
+    }
 }
 
 /// The RAMF profile an estimator name stands for: [`RamfOptions::repaired`] for `ramf`,

@@ -260,11 +260,7 @@ impl Ramf {
         options: EstimatorOptions,
         ramf: RamfOptions,
     ) -> Result<Self> {
-        options.validate()?;
-        let mut options = options;
-        options.tracks = options
-            .tracks
-            .for_sensor(&setup.sensor, &options.association);
+        let options = options.for_filter(&setup.sensor)?;
         ramf.validate()?;
         let ugpf = Ugpf::new(
             UgpfOptions {
