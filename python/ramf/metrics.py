@@ -240,7 +240,9 @@ def resolvable_groups(scenario: _core.Scenario) -> Array:
     """For each true landmark, the index of its resolvable group: single-linkage clusters of
     landmarks closer than RESOLUTION_SIGMAS · σ_pos, where σ_pos = √(σ_r² + (r̄ σ_b)²) is a
     reading's position spread at the median range r̄ of the scenario's readings."""
-    from scipy.cluster.hierarchy import fcluster, linkage
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
 
     truth = scenario.landmarks
     if len(truth) < 2 or len(scenario.observations) == 0:
@@ -248,8 +250,12 @@ def resolvable_groups(scenario: _core.Scenario) -> Array:
     sensor = scenario.sensor
     r = float(np.median(scenario.observations[:, 1]))
     sigma = math.hypot(sensor.sigma_range, r * sensor.sigma_bearing)
-    groups = fcluster(linkage(truth, "single"), RESOLUTION_SIGMAS * sigma, "distance")
-    return groups - 1
+    # Single linkage at a threshold is the components of the graph of pairs within it
+    # (a k-d tree's pairs: O(n log n), where a dendrogram's distances are O(n²)).
+    pairs = cKDTree(truth).query_pairs(RESOLUTION_SIGMAS * sigma, output_type="ndarray")
+    n = len(truth)
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    return connected_components(graph, directed=False)[1]
 
 
 def _resolvable_scores(
