@@ -16,6 +16,7 @@ import ramf
 from ramf import datasets as D
 from ramf.cli import main
 from ramf.errors import ScenarioError
+from ramf.experiment import run_experiment
 from ramf.smoothing import smooth
 
 DATA = Path(__file__).parent / "data"
@@ -312,6 +313,25 @@ def test_victoria_dead_reckoning_matches_gtsams_odometry_graph():
     ate = ramf.evaluate(ramf.run(rec.scenario, "dr"), rec.scenario, times=rec.times,
                         reference=rec.reference)["ate_rmse_aligned_m"]  # fmt: skip
     assert ate is not None and ate > 0
+
+
+@needs("victoria-park")
+def test_victoria_park_is_solved_by_the_joint_filters_and_the_smoother():
+    # The bounds are the association issue's, from an independent solution: GTSAM's own
+    # Victoria Park graph (its known associations, iSAM2 then LM) lies 4.8 m RMS from GPS;
+    # EKF/UKF-SLAM without ids within 6 m, the smoother on EKF-SLAM's associations within
+    # 1.2 × 4.8 m, and a map of 120-200 landmarks for the park's ≈ 150 trees (the graph has
+    # 151). Dead reckoning is 93 m off, so a filter whose association broke cannot pass.
+    rec = D.load_victoria(FULL / "victoria-park")
+    s = rec.scenario
+    for name in ("ekf", "ukf"):
+        r = ramf.run(s, name)
+        e = ramf.evaluate(r, s, times=rec.times, reference=rec.reference)
+        assert e["ate_rmse_aligned_m"] <= 6.0, (name, e["ate_rmse_aligned_m"])
+        assert 120 <= e["landmarks_estimated"] <= 200, (name, e["landmarks_estimated"])
+    summary = run_experiment(rec, ["gtsam"], seed=1, plot=False)  # as `ramf run` does
+    ate = summary["filters"]["gtsam"]["ate_rmse_aligned_m"]
+    assert ate <= 1.2 * 4.8, ate
 
 
 @pytest.mark.parametrize(

@@ -264,11 +264,12 @@ def load_mrclam(directory: str | Path, robot: int = 1, *, max_step: float = 0.1)
 
 # --- Victoria Park ----------------------------------------------------------------------
 
-VICTORIA_MOTION = (0.5, math.radians(3.0))
-"""σ of the encoder speed [m/s] and of the steering [rad] (docs/datasets.md: the best
-EKF-SLAM path against GPS among the settings tried)."""
-VICTORIA_SENSOR = (1.0, math.radians(3.0))
-"""σ_r [m], σ_b [rad] of a tree detection (as VICTORIA_MOTION)."""
+VICTORIA_MOTION = (0.5, math.radians(1.0))
+"""σ of the encoder speed [m/s] and of the steering [rad]: of 108 settings
+(experiments/victoria_noise.py, docs/datasets.md), the one whose worst EKF-SLAM path
+against GPS over itself and its grid neighbours is best (3.2 m; 3.9 m at worst)."""
+VICTORIA_SENSOR = (1.0, math.radians(1.0))
+"""σ_r [m], σ_b [rad] of a tree detection (chosen with VICTORIA_MOTION)."""
 VICTORIA_RANGE = (1.0, 20.0)
 """Detections kept: range in [1, 20] m, the span of the landmark sightings in GTSAM's
 Victoria Park graph (4.6-20.7 m); farther trunks are a few 0.5° beams wide and their
