@@ -137,3 +137,37 @@ where
     let clipped = eig.eigenvalues.map(|l| l.max(0.0));
     floor + &eig.eigenvectors * OMatrix::from_diagonal(&clipped) * eig.eigenvectors.transpose()
 }
+
+/// Split covariance intersection's weight (Julier & Uhlmann, "Using covariance
+/// intersection for SLAM", Robotics and Autonomous Systems 55, 2007): an estimate N(a, A)
+/// is updated with z = h(a, b) + v, where b ~ N(b̂, B) is correlated with a by an unknown
+/// cross-covariance and v ~ N(0, R) is independent of both. For every ω in (0, 1),
+/// blockdiag(A/ω, B/(1 − ω)) bounds the true joint covariance from above, so the update
+/// with it is consistent whatever the correlation. Returns the ω of the grid 0.05, 0.10,
+/// …, 0.95 whose linearized posterior information about a, ω A⁻¹ + H_aᵀ (R + Q/(1 − ω))⁻¹
+/// H_a with Q = H_b B H_bᵀ, has the largest determinant (the smallest posterior volume).
+pub fn intersection_weight<const N: usize>(
+    a: &nalgebra::SMatrix<f64, N, N>,
+    h_a: &nalgebra::SMatrix<f64, 2, N>,
+    q: &nalgebra::Matrix2<f64>,
+    r: &nalgebra::Matrix2<f64>,
+) -> Result<f64>
+where
+    nalgebra::Const<N>: nalgebra::DimMin<nalgebra::Const<N>, Output = nalgebra::Const<N>>,
+{
+    let a_info = a.try_inverse().ok_or(Error::NotPositiveDefinite {
+        what: "covariance intersection: the estimate's covariance",
+    })?;
+    let mut best = (f64::NEG_INFINITY, 0.5);
+    for k in 1..20 {
+        let omega = 0.05 * k as f64;
+        let Some(s_inv) = (r + q / (1.0 - omega)).try_inverse() else {
+            continue;
+        };
+        let volume = (a_info * omega + h_a.transpose() * s_inv * h_a).determinant();
+        if volume > best.0 {
+            best = (volume, omega);
+        }
+    }
+    Ok(best.1)
+}

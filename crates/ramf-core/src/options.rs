@@ -7,7 +7,7 @@ use crate::association::Method;
 use crate::error::{Error, Result};
 use crate::filters::amf::MapUpdate;
 use crate::filters::ramf::{Feedback, FusionModel, FusionSchedule, RamfOptions, ScanSplit};
-use crate::filters::ugpf::Prediction;
+use crate::filters::ugpf::{PoseUpdate, Prediction};
 use crate::filters::EstimatorOptions;
 use crate::map::Existence;
 use crate::unscented::UnscentedParameters;
@@ -144,7 +144,12 @@ macro_rules! choices {
     };
 }
 choices!(Prediction { "retained" => Prediction::Retained, "redraw" => Prediction::Redraw });
-choices!(MapUpdate { "independent" => MapUpdate::Independent, "floor" => MapUpdate::Floor });
+choices!(MapUpdate {
+    "independent" => MapUpdate::Independent,
+    "floor" => MapUpdate::Floor,
+    "intersection" => MapUpdate::Intersection,
+});
+choices!(PoseUpdate { "bayes" => PoseUpdate::Bayes, "intersection" => PoseUpdate::Intersection });
 choices!(ScanSplit { "shared" => ScanSplit::Shared, "alternate" => ScanSplit::Alternate });
 choices!(FusionSchedule {
     "loop" => FusionSchedule::Loop,
@@ -313,9 +318,17 @@ pub const RAMF_FIELDS: &[Field<RamfOptions>] = &[
     ),
     field!(
         "map_update",
-        "'independent' (each landmark from the pose belief alone, the paper) or 'floor' \
-         (a landmark's covariance kept above the pose share of its best sighting).",
+        "'independent' (each landmark from the pose belief alone, the paper), 'floor' \
+         (a landmark's covariance kept above the pose share of its best sighting) or \
+         'intersection' (split covariance intersection: consistent whatever the \
+         pose-landmark correlation).",
         map_update
+    ),
+    field!(
+        "pose_update",
+        "How the UGPF weighs a sighted landmark: 'bayes' (independent of the pose, the \
+         paper) or 'intersection' (split covariance intersection, sighting by sighting).",
+        pose_update
     ),
     field!(
         "pose_floor",

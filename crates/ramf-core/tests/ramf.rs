@@ -6,7 +6,7 @@ use nalgebra::{DMatrix, DVector, Matrix2, Vector2, Vector3};
 use ramf_core::filters::fusion::{fuse, fuse_dense, rigidity, PairMeasurement};
 use ramf_core::filters::kalman::unscented_update;
 use ramf_core::filters::rmf::{scan_distance, RelativeMap};
-use ramf_core::filters::ugpf::{Prediction, Sighting, Ugpf, UgpfOptions};
+use ramf_core::filters::ugpf::{PoseUpdate, Prediction, Sighting, Ugpf, UgpfOptions};
 use ramf_core::geometry::Pose2;
 use ramf_core::models::{MotionModel, PaperStep, RangeBearing};
 use ramf_core::random::{generator, Stream};
@@ -91,6 +91,7 @@ fn ugpf_agrees_with_the_ukf_on_a_near_linear_problem() {
         redraw_below: Some(0.5),
         covariance_floor: 1e-12,
         unscented: UT,
+        pose_update: PoseUpdate::Bayes,
     };
     let x0 = Pose2::new(0.0, 0.0, 0.3);
     let mut ugpf = Ugpf::new(options, 11, x0);
@@ -492,4 +493,163 @@ fn the_relative_map_keeps_the_newest_scans_of_each_landmark() {
     }
     // The distances are kept in full either way.
     assert_eq!(map.pairs[&(0, 1)].count, 500);
+}
+
+#[test]
+fn covariance_intersection_keeps_a_landmark_consistent_under_the_pose_correlation() {
+    // The literal map's fault (RAMF.md §9): a landmark placed from a pose carries that
+    // pose's error, and re-sighting it from the same pose belief cancels the error in the
+    // innovation, so the independent update shrinks P_j while the error stays. Each trial:
+    // the pose estimate's error e_x ~ N(0, P); the landmark placed from the estimate; then
+    // 20 sightings from the same true pose (no pose update in between). The landmark's
+    // NEES, averaged over the trials, must stay within the χ²₂ bound of a consistent
+    // estimate (99.9% quantile of the mean of n χ²₂ draws: χ²_{2n}(0.999)/n) with split
+    // covariance intersection, and exceed it under the independent update.
+    use ramf_core::filters::amf::{AbsoluteMap, MapUpdate};
+    use statrs::distribution::{ChiSquared, ContinuousCDF};
+    let sensor = RangeBearing::new(
+        30.0,
+        0.0,
+        std::f64::consts::TAU,
+        0.0,
+        0.2,
+        1f64.to_radians(),
+        Pose2::default(),
+    )
+    .unwrap();
+    let r = sensor.noise_covariance(false);
+    let p_x = nalgebra::Matrix3::from_diagonal(&Vector3::new(0.5, 0.5, 3f64.to_radians().powi(2)));
+    let chol = p_x.cholesky().unwrap().l();
+    let (truth, landmark) = (Pose2::new(0.0, 0.0, 0.0), Vector2::new(12.0, 5.0));
+    let trials = 500;
+    let bound = ChiSquared::new(2.0 * trials as f64)
+        .unwrap()
+        .inverse_cdf(0.999)
+        / trials as f64;
+    let mut rng = generator(3, Stream::Sensor);
+    let mut nees = |rule: MapUpdate| {
+        let mut total = 0.0;
+        for _ in 0..trials {
+            let e: Vector3<f64> = chol * Vector3::from_fn(|_, _| rng.sample(StandardNormal));
+            let x_hat = truth.plus(&e);
+            let reading = |rng: &mut rand_chacha::ChaCha8Rng| {
+                let v = Vector2::new(
+                    0.2 * rng.sample::<f64, _>(StandardNormal),
+                    1f64.to_radians() * rng.sample::<f64, _>(StandardNormal),
+                );
+                sensor.expected(&truth, &landmark) + v
+            };
+            let mut map = AbsoluteMap::new(10.0);
+            let id = map
+                .initialize(&UT, &sensor, &x_hat, &p_x, &reading(&mut rng), &r, 0)
+                .unwrap();
+            for step in 1..=20 {
+                let z = reading(&mut rng);
+                map.update(&UT, rule, &sensor, &x_hat, &p_x, id, &z, &r, step)
+                    .unwrap();
+            }
+            let lm = &map.landmarks[&id];
+            let d = lm.mean - landmark;
+            total += (d.transpose() * lm.cov.try_inverse().unwrap() * d)[0];
+        }
+        total / trials as f64
+    };
+    let independent = nees(MapUpdate::Independent);
+    let intersection = nees(MapUpdate::Intersection);
+    assert!(
+        intersection <= bound,
+        "intersection: mean NEES {intersection} > {bound}"
+    );
+    assert!(
+        independent > bound,
+        "independent: mean NEES {independent} ≤ {bound}"
+    );
+}
+
+#[test]
+fn covariance_intersection_keeps_the_pose_consistent_under_the_map_correlation() {
+    // The pose's side of the same fault: two landmarks placed from the pose estimate carry
+    // its error, and re-sighting them (10 scans, no motion) tells the UGPF nothing about
+    // that error, while the Bayes update, taking them as independent of the pose, shrinks
+    // P. The pose NEES averaged over the trials must stay within the χ²₃ bound (99.9%
+    // quantile of the mean of n χ²₃ draws) with the intersection and exceed it with Bayes.
+    use statrs::distribution::{ChiSquared, ContinuousCDF};
+    let sensor = RangeBearing::new(
+        30.0,
+        0.0,
+        std::f64::consts::TAU,
+        0.0,
+        0.2,
+        1f64.to_radians(),
+        Pose2::default(),
+    )
+    .unwrap();
+    let r = sensor.noise_covariance(false);
+    let p_x = nalgebra::Matrix3::from_diagonal(&Vector3::new(0.3, 0.3, 2f64.to_radians().powi(2)));
+    let chol = p_x.cholesky().unwrap().l();
+    let truth = Pose2::new(0.0, 0.0, 0.0);
+    let landmarks = [Vector2::new(12.0, 5.0), Vector2::new(-4.0, 10.0)];
+    let trials = 200;
+    let bound = ChiSquared::new(3.0 * trials as f64)
+        .unwrap()
+        .inverse_cdf(0.999)
+        / trials as f64;
+    let mut rng = generator(4, Stream::Sensor);
+    let mut nees = |pose_update: PoseUpdate| {
+        let mut total = 0.0;
+        for trial in 0..trials {
+            let e: Vector3<f64> = chol * Vector3::from_fn(|_, _| rng.sample(StandardNormal));
+            let x_hat = truth.plus(&e);
+            let options = UgpfOptions {
+                particles: 3000, // few enough particles understate P (500: NEES 3.4)
+                prediction: Prediction::Retained,
+                redraw_below: None,
+                covariance_floor: 1e-12,
+                unscented: UT,
+                pose_update,
+            };
+            let mut ugpf = Ugpf::new(options, trial, x_hat);
+            ugpf.set_belief(x_hat, p_x).unwrap();
+            // Each landmark as its first sighting from the estimate placed it: f̂ = g(x̂, z),
+            // P_f = G_x P G_xᵀ + G_z R G_zᵀ.
+            let placed: Vec<(Vector2<f64>, Matrix2<f64>)> = landmarks
+                .iter()
+                .map(|f| {
+                    let z = sensor.expected(&truth, f);
+                    let (g_x, g_z) = sensor.inverse_jacobians(&x_hat, &z);
+                    let cov = g_x * p_x * g_x.transpose() + g_z * r * g_z.transpose();
+                    (sensor.inverse(&x_hat, &z), cov)
+                })
+                .collect();
+            for _ in 0..10 {
+                let sightings: Vec<Sighting> = landmarks
+                    .iter()
+                    .zip(&placed)
+                    .map(|(f, (mean, cov))| {
+                        let v = Vector2::new(
+                            0.2 * rng.sample::<f64, _>(StandardNormal),
+                            1f64.to_radians() * rng.sample::<f64, _>(StandardNormal),
+                        );
+                        Sighting {
+                            z: sensor.expected(&truth, f) + v,
+                            landmark: *mean,
+                            landmark_cov: *cov,
+                        }
+                    })
+                    .collect();
+                ugpf.update(&sensor, &r, &sightings).unwrap();
+            }
+            let (mean, cov) = ugpf.belief();
+            let d = mean.residual(&truth);
+            total += (d.transpose() * cov.try_inverse().unwrap() * d)[0];
+        }
+        total / trials as f64
+    };
+    let bayes = nees(PoseUpdate::Bayes);
+    let intersection = nees(PoseUpdate::Intersection);
+    assert!(
+        intersection <= bound,
+        "intersection: mean NEES {intersection} > {bound}"
+    );
+    assert!(bayes > bound, "Bayes: mean NEES {bayes} ≤ {bound}");
 }

@@ -10,10 +10,11 @@
 //! Without the pose-map cross-covariance every sighting counts the same pose error again,
 //! so P_j collapses while the error grows (RAMF.md §9). [`MapUpdate::Floor`] keeps P_j
 //! above G_x P G_xᵀ of its best sighting: a landmark placed from a pose cannot be known
-//! better than that pose.
+//! better than that pose. [`MapUpdate::Intersection`] bounds the correlation instead
+//! (split covariance intersection, Julier & Uhlmann 2007).
 
 use crate::error::{Error, Result};
-use crate::gaussian::raise_to;
+use crate::gaussian::{intersection_weight, raise_to};
 use crate::geometry::Pose2;
 use crate::map::Track;
 use crate::models::RangeBearing;
@@ -32,6 +33,9 @@ pub enum MapUpdate {
     Independent,
     /// As `Independent`, then P_j raised to at least G_x P G_xᵀ of its best sighting.
     Floor,
+    /// Split covariance intersection: the update with blockdiag(P_j/ω, P/(1 − ω)), which
+    /// bounds the unknown pose-landmark correlation ([`intersection_weight`]).
+    Intersection,
 }
 
 /// One landmark of the absolute map.
@@ -140,9 +144,26 @@ impl AbsoluteMap {
             .landmarks
             .get_mut(&id)
             .ok_or_else(|| Error::Internal(format!("absolute map: no landmark {id}")))?;
+        // The intersection's update with blockdiag(P_j/ω, P/(1 − ω)) and R, done as the
+        // same update with every covariance times c = min(ω, 1 − ω) and the posterior
+        // covariance over c (the same mean and, linearized, the same posterior): no sigma
+        // point spreads wider than the beliefs' own.
+        let c = match rule {
+            MapUpdate::Intersection => {
+                let (h_x, h_f) = sensor.jacobians(x, &lm.mean);
+                let q = h_x * p_x * h_x.transpose();
+                Some(intersection_weight(&lm.cov, &h_f, &q, r)?)
+            }
+            _ => None,
+        }
+        .map(|omega| (omega, omega.min(1.0 - omega)));
+        let (p_f, p_xx, r) = match c {
+            Some((omega, c)) => (lm.cov * (c / omega), p_x * (c / (1.0 - omega)), r * c),
+            None => (lm.cov, *p_x, *r),
+        };
         let (a, p_a) = stack::<U5>(&[
-            (lm.mean.as_slice(), lm.cov.as_slice()),
-            (x.to_vector().as_slice(), p_x.as_slice()),
+            (lm.mean.as_slice(), p_f.as_slice()),
+            (x.to_vector().as_slice(), p_xx.as_slice()),
         ]);
         let sigma = SigmaPoints::new_semidefinite(params, &a, &p_a)?;
         self.covariance_repairs += sigma.repaired as usize;
@@ -158,8 +179,8 @@ impl AbsoluteMap {
         let k = p_fz * s_inv;
         let nu = RangeBearing::residual(z, &t.mean);
         lm.mean += k * nu;
-        let c = lm.cov - k * s * k.transpose();
-        lm.cov = 0.5 * (c + c.transpose());
+        let posterior = (p_f - k * s * k.transpose()) / c.map_or(1.0, |(_, c)| c);
+        lm.cov = 0.5 * (posterior + posterior.transpose());
         let share = pose_share(sensor, x, p_x, z);
         if share.trace() < lm.floor.trace() {
             lm.floor = share;

@@ -16,7 +16,7 @@ use super::amf::{AbsoluteMap, MapUpdate};
 use super::fusion::{self, PairMeasurement, Rigidity};
 use super::rmf::RelativeMap;
 use super::scan_fusion::{self, ScanPoint};
-use super::ugpf::{Prediction, Sighting, Ugpf, UgpfOptions};
+use super::ugpf::{PoseUpdate, Prediction, Sighting, Ugpf, UgpfOptions};
 use super::{Estimate, Estimator, EstimatorOptions, LandmarkEstimate, Setup, UpdateReport};
 use crate::association::{Decision, Frontend};
 use crate::error::{Error, Result};
@@ -87,6 +87,7 @@ pub struct RamfOptions {
     /// UKF scaling of the importance density and the map updates (≤ 5 states).
     pub unscented: UnscentedParameters,
     pub map_update: MapUpdate,
+    pub pose_update: PoseUpdate,
     /// After the pose update, raise P to at least the pose covariance of the sighted
     /// landmark whose best sighting was the most certain (the floor at re-entry).
     pub pose_floor: bool,
@@ -120,6 +121,7 @@ impl RamfOptions {
                 kappa: 0.0,
             },
             map_update: MapUpdate::Independent,
+            pose_update: PoseUpdate::Bayes,
             pose_floor: false,
             scan_split: ScanSplit::Shared,
             fusion: FusionSchedule::Loop,
@@ -269,6 +271,7 @@ impl Ramf {
                 redraw_below: ramf.redraw_below,
                 covariance_floor: ramf.covariance_floor,
                 unscented: ramf.unscented,
+                pose_update: ramf.pose_update,
             },
             options.seed,
             setup.initial_pose,

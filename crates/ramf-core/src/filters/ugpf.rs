@@ -12,12 +12,15 @@
 //!    p(z | x) = Π N(z_m; h(x, f_m), H_f P_m H_fᵀ + R), in the log domain.
 //! 4. x̂⁺ = Σ w x, P⁺ = Σ w (x - x̂⁺)(x - x̂⁺)ᵀ. No observation: posterior = prior.
 //!
+//! [`PoseUpdate::Intersection`] replaces the independence of step 2-3's landmarks from the
+//! pose by split covariance intersection (Julier & Uhlmann 2007), sighting by sighting.
+//!
 //! P₀ = 0 (the start is known) and 2-dof step noise make covariances singular; every
 //! covariance gets an eigenvalue floor, and the times it acts are counted.
 
 use super::particles::{normalize, weighted_moments};
 use crate::error::Result;
-use crate::gaussian::{raise_to, Gaussian};
+use crate::gaussian::{intersection_weight, raise_to, Gaussian};
 use crate::geometry::Pose2;
 use crate::models::{Control, MotionModel, RangeBearing};
 use crate::random::particle_generator;
@@ -35,6 +38,17 @@ pub enum Prediction {
     Redraw,
 }
 
+/// How a sighting's landmark enters the pose update.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PoseUpdate {
+    /// As independent of the pose (the paper): N(z; h(x, f), R + H_f P_f H_fᵀ).
+    Bayes,
+    /// Split covariance intersection per sighting, in order: the pose belief P/ω and the
+    /// landmark's share H_f P_f H_fᵀ/(1 − ω), which bounds their unknown correlation
+    /// ([`intersection_weight`]); the weights target the same intersected density.
+    Intersection,
+}
+
 /// The UGPF's settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct UgpfOptions {
@@ -46,6 +60,7 @@ pub struct UgpfOptions {
     pub covariance_floor: f64,
     /// Scaling of the importance density's UKF (3 states).
     pub unscented: UnscentedParameters,
+    pub pose_update: PoseUpdate,
 }
 
 /// An observation as the UGPF uses it: z and the landmark N(f, P_f) it was associated with.
@@ -172,25 +187,59 @@ impl Ugpf {
             return Ok(());
         }
         let (prior_mean, prior_cov) = (self.mean, self.cov);
-        // Importance density: sequential UKF updates of the pose Gaussian.
+        // Importance density: sequential UKF updates of the pose Gaussian; under the
+        // intersection, each with its ω (None: Bayes).
         let (mut mu, mut sigma) = (prior_mean, prior_cov);
+        let mut omegas = Vec::with_capacity(sightings.len());
         for s in sightings {
-            let (_, h_f) = sensor.jacobians(&mu, &s.landmark);
-            let r = noise + h_f * s.landmark_cov * h_f.transpose();
-            (mu, sigma) = self.ukf_update(sensor, &mu, &sigma, s, &r)?;
+            let (h_x, h_f) = sensor.jacobians(&mu, &s.landmark);
+            let q = h_f * s.landmark_cov * h_f.transpose();
+            let omega = match self.options.pose_update {
+                PoseUpdate::Bayes => None,
+                PoseUpdate::Intersection => Some(intersection_weight(&sigma, &h_x, &q, noise)?),
+            };
+            // The update with P/ω and R + Q/(1 − ω), done with P and ω R + ω Q/(1 − ω) and the
+            // posterior over ω: the same mean and (linearized) covariance, and the sigma
+            // points keep to the belief's own spread.
+            match omega {
+                None => (mu, sigma) = self.ukf_update(sensor, &mu, &sigma, s, &(noise + q))?,
+                Some(w) => {
+                    let r = (noise + q / (1.0 - w)) * w;
+                    let (next, c) = self.ukf_update(sensor, &mu, &sigma, s, &r)?;
+                    (mu, sigma) = (next, c / w);
+                }
+            }
             sigma = self.floored(sigma);
+            omegas.push(omega);
+        }
+        // The target the sequential intersections define: the prior to the power Π ω and
+        // reading m's likelihood to Π_{m' > m} ω_{m'} (a Gaussian to a power c is one with
+        // its covariance over c, up to a constant the normalization removes).
+        let mut powers = vec![1.0; sightings.len()];
+        let mut prior_power = 1.0;
+        for (m, omega) in omegas.iter().enumerate().rev() {
+            powers[m] = prior_power;
+            prior_power *= omega.unwrap_or(1.0);
         }
         let particles = self.draw(&mu, &sigma, 2)?;
-        let prior = Gaussian::new(Vector3::zeros(), prior_cov)?;
+        let prior = match omegas.iter().any(Option::is_some) {
+            false => Gaussian::new(Vector3::zeros(), prior_cov)?,
+            true => Gaussian::new(Vector3::zeros(), prior_cov / prior_power)?,
+        };
         let proposal = Gaussian::new(Vector3::zeros(), sigma)?;
         // p(z_m | x) = N(z_m; h(x, f_m), H_f P_m H_fᵀ + R), with H_f taken at μ_π for every
         // particle: the landmark term varies little across them, and this keeps one
         // Cholesky factor per reading instead of one per particle and reading.
         let readings: Vec<(Vector2<f64>, Vector2<f64>, Gaussian<nalgebra::U2>)> = sightings
             .iter()
-            .map(|s| {
+            .zip(omegas.iter().zip(&powers))
+            .map(|(s, (omega, power))| {
                 let (_, h_f) = sensor.jacobians(&mu, &s.landmark);
-                let cov = noise + h_f * s.landmark_cov * h_f.transpose();
+                let q = h_f * s.landmark_cov * h_f.transpose();
+                let cov = match omega {
+                    None => noise + q,
+                    Some(w) => (noise + q / (1.0 - w)) / *power,
+                };
                 Ok((
                     s.z,
                     s.landmark,
