@@ -148,16 +148,7 @@ fn relative_map_is_the_scalar_kalman_filter() {
     // σ, P = σ²/n. The estimate lies within 5√P of the truth.
     let r = Matrix2::new(0.2f64.powi(2), 0.0, 0.0, 1f64.to_radians().powi(2));
     let (f1, f2) = (Vector2::new(10.0, 3.0), Vector2::new(-4.0, 12.0));
-    let sensor = RangeBearing::new(
-        50.0,
-        0.0,
-        std::f64::consts::TAU,
-        0.0,
-        0.2,
-        1f64.to_radians(),
-        Pose2::default(),
-    )
-    .unwrap();
+    let sensor = sensor_360(50.0);
     let mut rng = generator(3, Stream::Sensor);
     let mut rmf = RelativeMap::default();
     let (mut info, mut weighted) = (0.0, 0.0);
@@ -495,6 +486,34 @@ fn the_relative_map_keeps_the_newest_scans_of_each_landmark() {
     assert_eq!(map.pairs[&(0, 1)].count, 500);
 }
 
+/// A 360° sensor with σ_r = 0.2 m, σ_b = 1°.
+fn sensor_360(max_range: f64) -> RangeBearing {
+    RangeBearing::new(
+        max_range,
+        0.0,
+        std::f64::consts::TAU,
+        0.0,
+        0.2,
+        1f64.to_radians(),
+        Pose2::default(),
+    )
+    .unwrap()
+}
+
+/// A draw of that sensor's noise.
+fn reading_noise(rng: &mut impl Rng) -> Vector2<f64> {
+    Vector2::new(
+        0.2 * rng.sample::<f64, _>(StandardNormal),
+        1f64.to_radians() * rng.sample::<f64, _>(StandardNormal),
+    )
+}
+
+/// The 99.9% quantile of the mean of n χ²_k draws: χ²_{kn}(0.999) / n.
+fn mean_chi2_bound(k: usize, n: usize) -> f64 {
+    use statrs::distribution::{ChiSquared, ContinuousCDF};
+    ChiSquared::new((k * n) as f64).unwrap().inverse_cdf(0.999) / n as f64
+}
+
 #[test]
 fn covariance_intersection_keeps_a_landmark_consistent_under_the_pose_correlation() {
     // The literal map's fault (RAMF.md §9): a landmark placed from a pose carries that
@@ -506,26 +525,12 @@ fn covariance_intersection_keeps_a_landmark_consistent_under_the_pose_correlatio
     // estimate (99.9% quantile of the mean of n χ²₂ draws: χ²_{2n}(0.999)/n) with split
     // covariance intersection, and exceed it under the independent update.
     use ramf_core::filters::amf::{AbsoluteMap, MapUpdate};
-    use statrs::distribution::{ChiSquared, ContinuousCDF};
-    let sensor = RangeBearing::new(
-        30.0,
-        0.0,
-        std::f64::consts::TAU,
-        0.0,
-        0.2,
-        1f64.to_radians(),
-        Pose2::default(),
-    )
-    .unwrap();
-    let r = sensor.noise_covariance(false);
+    let (sensor, r) = (sensor_360(30.0), sensor_360(30.0).noise_covariance(false));
     let p_x = nalgebra::Matrix3::from_diagonal(&Vector3::new(0.5, 0.5, 3f64.to_radians().powi(2)));
     let chol = p_x.cholesky().unwrap().l();
     let (truth, landmark) = (Pose2::new(0.0, 0.0, 0.0), Vector2::new(12.0, 5.0));
     let trials = 500;
-    let bound = ChiSquared::new(2.0 * trials as f64)
-        .unwrap()
-        .inverse_cdf(0.999)
-        / trials as f64;
+    let bound = mean_chi2_bound(2, trials);
     let mut rng = generator(3, Stream::Sensor);
     let mut nees = |rule: MapUpdate| {
         let mut total = 0.0;
@@ -533,11 +538,7 @@ fn covariance_intersection_keeps_a_landmark_consistent_under_the_pose_correlatio
             let e: Vector3<f64> = chol * Vector3::from_fn(|_, _| rng.sample(StandardNormal));
             let x_hat = truth.plus(&e);
             let reading = |rng: &mut rand_chacha::ChaCha8Rng| {
-                let v = Vector2::new(
-                    0.2 * rng.sample::<f64, _>(StandardNormal),
-                    1f64.to_radians() * rng.sample::<f64, _>(StandardNormal),
-                );
-                sensor.expected(&truth, &landmark) + v
+                sensor.expected(&truth, &landmark) + reading_noise(rng)
             };
             let mut map = AbsoluteMap::new(10.0);
             let id = map
@@ -573,27 +574,13 @@ fn covariance_intersection_keeps_the_pose_consistent_under_the_map_correlation()
     // that error, while the Bayes update, taking them as independent of the pose, shrinks
     // P. The pose NEES averaged over the trials must stay within the χ²₃ bound (99.9%
     // quantile of the mean of n χ²₃ draws) with the intersection and exceed it with Bayes.
-    use statrs::distribution::{ChiSquared, ContinuousCDF};
-    let sensor = RangeBearing::new(
-        30.0,
-        0.0,
-        std::f64::consts::TAU,
-        0.0,
-        0.2,
-        1f64.to_radians(),
-        Pose2::default(),
-    )
-    .unwrap();
-    let r = sensor.noise_covariance(false);
+    let (sensor, r) = (sensor_360(30.0), sensor_360(30.0).noise_covariance(false));
     let p_x = nalgebra::Matrix3::from_diagonal(&Vector3::new(0.3, 0.3, 2f64.to_radians().powi(2)));
     let chol = p_x.cholesky().unwrap().l();
     let truth = Pose2::new(0.0, 0.0, 0.0);
     let landmarks = [Vector2::new(12.0, 5.0), Vector2::new(-4.0, 10.0)];
     let trials = 200;
-    let bound = ChiSquared::new(3.0 * trials as f64)
-        .unwrap()
-        .inverse_cdf(0.999)
-        / trials as f64;
+    let bound = mean_chi2_bound(3, trials);
     let mut rng = generator(4, Stream::Sensor);
     let mut nees = |pose_update: PoseUpdate| {
         let mut total = 0.0;
@@ -608,7 +595,7 @@ fn covariance_intersection_keeps_the_pose_consistent_under_the_map_correlation()
                 unscented: UT,
                 pose_update,
             };
-            let mut ugpf = Ugpf::new(options, trial, x_hat);
+            let mut ugpf = Ugpf::new(options, trial as u64, x_hat);
             ugpf.set_belief(x_hat, p_x).unwrap();
             // Each landmark as its first sighting from the estimate placed it: f̂ = g(x̂, z),
             // P_f = G_x P G_xᵀ + G_z R G_zᵀ.
@@ -625,16 +612,10 @@ fn covariance_intersection_keeps_the_pose_consistent_under_the_map_correlation()
                 let sightings: Vec<Sighting> = landmarks
                     .iter()
                     .zip(&placed)
-                    .map(|(f, (mean, cov))| {
-                        let v = Vector2::new(
-                            0.2 * rng.sample::<f64, _>(StandardNormal),
-                            1f64.to_radians() * rng.sample::<f64, _>(StandardNormal),
-                        );
-                        Sighting {
-                            z: sensor.expected(&truth, f) + v,
-                            landmark: *mean,
-                            landmark_cov: *cov,
-                        }
+                    .map(|(f, (mean, cov))| Sighting {
+                        z: sensor.expected(&truth, f) + reading_noise(&mut rng),
+                        landmark: *mean,
+                        landmark_cov: *cov,
                     })
                     .collect();
                 ugpf.update(&sensor, &r, &sightings).unwrap();
