@@ -82,6 +82,9 @@ def test_ramf_runs_with_association_and_reports_diagnostics():
         ({"colour": 1}, "unknown key 'colour'"),
         ({"fusion_every": 0}, "fusion_every"),
         ({"redraw_below": 1.5}, "redraw_below"),
+        ({"pose_floor_gap": -1}, "pose_floor_gap"),
+        ({"map_update": "joint"}, "'joint' is not one of"),
+        ({"pose_update": "ci"}, "'ci' is not one of"),
     ],
 )
 def test_bad_ramf_options(options, message):
@@ -90,3 +93,20 @@ def test_bad_ramf_options(options, message):
         ramf.run(s, "ramf", ramf_options=options)
     with pytest.raises(ramf.InputError, match="only for ramf"):
         ramf.run(s, "ukf", ramf_options={"fusion": "never"})
+
+
+def test_the_pose_floor_gap_limits_the_floor_to_reentries():
+    # A gap longer than the run leaves no landmark to floor the pose: the run is then the
+    # one without the floor, to the bit. Gap 0 and 1 are the same floor (a landmark is never
+    # seen at the current step before the update), and a re-entry gap acts less often.
+    s = ramf.paper_scenario(2, 0)
+
+    def run(**opts):
+        return ramf.run(s, "ramf", seed=1, known_correspondences=True, ramf_options=opts)
+
+    never = run(pose_floor_gap=10**6)
+    assert never.diagnostics["pose_floor_events"] == 0
+    np.testing.assert_array_equal(never.poses, run(pose_floor=False).poses)
+    every, reentry = run(pose_floor_gap=0), run(pose_floor_gap=20)
+    np.testing.assert_array_equal(every.poses, run(pose_floor_gap=1).poses)
+    assert 0 < reentry.diagnostics["pose_floor_events"] < every.diagnostics["pose_floor_events"]

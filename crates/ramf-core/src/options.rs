@@ -337,6 +337,13 @@ pub const RAMF_FIELDS: &[Field<RamfOptions>] = &[
         pose_floor
     ),
     field!(
+        "pose_floor_gap",
+        "The pose floor takes only the landmarks unseen for at least this many steps (a \
+         re-entry); 0 takes every landmark sighted. At 180 degrees the landmarks in view \
+         are mostly new, and with 0 their floors raise P step after step (docs/ramf.md).",
+        pose_floor_gap
+    ),
+    field!(
         "scan_split",
         "'shared' (every scan feeds both maps) or 'alternate' (even steps the absolute map, \
          odd steps the relative map).",

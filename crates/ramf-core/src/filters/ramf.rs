@@ -91,6 +91,9 @@ pub struct RamfOptions {
     /// After the pose update, raise P to at least the pose covariance of the sighted
     /// landmark whose best sighting was the most certain (the floor at re-entry).
     pub pose_floor: bool,
+    /// The pose floor takes only the landmarks unseen for at least this many steps (re-entry);
+    /// 0 takes every landmark sighted.
+    pub pose_floor_gap: u64,
     pub scan_split: ScanSplit,
     pub fusion: FusionSchedule,
     pub fusion_model: FusionModel,
@@ -123,6 +126,7 @@ impl RamfOptions {
             map_update: MapUpdate::Independent,
             pose_update: PoseUpdate::Bayes,
             pose_floor: false,
+            pose_floor_gap: 0,
             scan_split: ScanSplit::Shared,
             fusion: FusionSchedule::Loop,
             fusion_model: FusionModel::Distances,
@@ -531,12 +535,16 @@ impl Ramf {
         if !self.ramf.pose_floor {
             return Ok(());
         }
+        // `last_seen` is still the sighting before this scan's (the map updates after).
+        let gap = self.ramf.pose_floor_gap;
         let floor = decisions
             .iter()
             .filter_map(|d| match d {
-                Decision::Landmark(id) => Some(self.amf.landmarks[id].pose_floor),
+                Decision::Landmark(id) => Some(&self.amf.landmarks[id]),
                 _ => None,
             })
+            .filter(|l| l.last_seen + gap <= self.step)
+            .map(|l| l.pose_floor)
             .min_by(|a, b| a.trace().total_cmp(&b.trace()));
         if let Some(floor) = floor {
             let (x, p) = self.ugpf.belief();
