@@ -4,6 +4,7 @@ as §9's second pass showed, not tuned to this code's output."""
 
 from __future__ import annotations
 
+import math
 import statistics
 
 import numpy as np
@@ -36,6 +37,21 @@ def mean(runs, key):
     return statistics.fmean(m[key] for m in runs)
 
 
+def paper_scenario_180(sim: int, seed: int) -> ramf.Scenario:
+    """The paper's world simulated with a 180° sensor (otherwise the paper's sensor)."""
+    world = ramf.paper_world(sim)
+    sensor = world.sensor
+    narrow = ramf.RangeBearingSensor(
+        max_range=sensor.max_range,
+        min_range=sensor.min_range,
+        field_of_view=math.pi,
+        beam_resolution=sensor.beam_resolution,
+        sigma_range=sensor.sigma_range,
+        sigma_bearing=sensor.sigma_bearing,
+    )
+    return world.replace(sensor=narrow).simulate(seed)
+
+
 def test_ramf_localizes_at_least_as_well_as_ukf_slam_and_better_than_fastslam(sim2):
     assert mean(sim2["ramf"], "ate_rmse_m") <= mean(sim2["ukf"], "ate_rmse_m")
     assert mean(sim2["ramf"], "ate_rmse_m") < mean(sim2["fastslam1"], "ate_rmse_m")
@@ -47,11 +63,29 @@ def test_ramf_map_between_fastslam_and_ukf_slam(sim2):
     assert ramf_map <= 2.5 * mean(sim2["ukf"], "map_rmse_aligned_m")
 
 
-def test_repair_makes_the_pose_covariance_credible(sim2):
-    def median_nees(runs):
-        return statistics.median(m["nees_pose_median"] for m in runs)
+def test_ramf_does_not_diverge_with_a_180_degree_sensor():
+    # The RAMF issue's divergence: mean ATE over 2× UKF-SLAM's. At 180° the landmarks in
+    # view are mostly new; a pose floor taken from them raised P every step and `ramf` ran
+    # to 3× UKF-SLAM's ATE (docs/ramf.md). Sim II, known ids, 20 seeds.
+    ate: dict[str, list[float]] = {}
+    for seed in SEEDS:
+        s = paper_scenario_180(2, seed)
+        for name in ("ukf", "ramf"):
+            r = ramf.run(s, name, seed=seed, known_correspondences=True)
+            ate.setdefault(name, []).append(ramf.evaluate(r, s)["ate_rmse_m"])
+    assert statistics.fmean(ate["ramf"]) <= 2 * statistics.fmean(ate["ukf"])
 
-    assert 10 * median_nees(sim2["ramf"]) <= median_nees(sim2["ramf-paper"])
+
+def test_ramf_with_its_default_association_is_not_worse_than_the_printed_method():
+    # The RAMF issue's first requirement, in the paper's own setting (Sim II, 360°, each
+    # profile's default association, ML): mean ATE and aligned map at most `ramf-paper`'s.
+    runs: dict[str, list[dict]] = {}
+    for seed in SEEDS:
+        s = ramf.paper_scenario(2, seed)
+        for name in ("ramf", "ramf-paper"):
+            runs.setdefault(name, []).append(ramf.evaluate(ramf.run(s, name, seed=seed), s))
+    for key in ("ate_rmse_m", "map_rmse_aligned_m"):
+        assert mean(runs["ramf"], key) <= mean(runs["ramf-paper"], key), key
 
 
 def test_fusion_improves_the_map_in_90_percent_of_seeds(sim2):
