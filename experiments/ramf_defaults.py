@@ -19,6 +19,7 @@ import ramf
 VARIANTS: dict[str, tuple[str, dict[str, object] | None]] = {
     "ramf (defaults)": ("ramf", None),
     "pose_floor = false": ("ramf", {"pose_floor": False}),
+    "pose_floor_gap = 0 (every step)": ("ramf", {"pose_floor_gap": 0}),
     "map_update = independent": ("ramf", {"map_update": "independent"}),
     "feedback = retain": ("ramf", {"feedback": "retain"}),
     "redraw_below = none": ("ramf", {"redraw_below": None}),
