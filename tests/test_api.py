@@ -113,7 +113,7 @@ def test_from_arrays_round_trip(paper2):
             lambda s: ramf.Scenario.from_arrays(
                 "x", [0, 0, 0], np.zeros((3, 3)), np.array([[4.0, 1, 0, -1]]), s.motion, s.sensor
             ),
-            "step 4 is not an integer in 1..=3",
+            "step 4 is not an integer in 0..=3",
         ),
         (
             lambda s: ramf.Scenario.from_arrays(

@@ -135,3 +135,54 @@ def test_missed_detections_and_clutter_from_the_file(tmp_path):
         ) as e:
             ramf.load_scenario(write(tmp_path, bad))
         assert e.value.key == f"[sensor] {edit.split()[0]}"
+
+
+def test_a_scan_at_the_start_from_the_file(tmp_path):
+    plain = ramf.load_scenario(write(tmp_path, VALID), seed=3)
+    observed = ramf.load_scenario(write(tmp_path, "scan_at_start = true\n" + VALID), seed=3)
+    x0 = observed.true_poses[0, :2]
+    distance = np.linalg.norm(observed.landmarks - x0, axis=1)
+    at_start = observed.observations[observed.observations[:, 0] == 0]
+    in_range = np.flatnonzero((distance >= 1) & (distance <= 20))
+    assert sorted(at_start[:, 3].astype(int)) == list(in_range)
+    # The steps after it are the same run's (their readings draw the same noise stream on).
+    assert np.array_equal(observed.controls, plain.controls)
+    assert len(observed.observations) == len(plain.observations) + len(at_start)
+    # A run associates the start scan too, in the observations' order.
+    r = ramf.run(observed, "ekf", known_correspondences=True)
+    assert len(r.associations) == len(observed.observations)
+    assert (r.associations[: len(at_start)] >= 0).all()
+    assert ramf.evaluate(r, observed)["association_errors"] == 0
+    # Recorded data give the start scan as step 0.
+    again = ramf.Scenario.from_arrays(
+        "again",
+        observed.initial_pose,
+        observed.controls,
+        observed.observations,
+        observed.motion,
+        observed.sensor,
+        observed.landmarks,
+        observed.true_poses,
+    )
+    assert np.array_equal(again.observations, observed.observations)
+    with pytest.raises(ScenarioError, match="scan_at_start.*true or false"):
+        ramf.load_scenario(write(tmp_path, "scan_at_start = 1\n" + VALID))
+
+
+def test_a_scan_at_the_start_makes_the_paper_sim2_filters_consistent():
+    """The paper's runs never scan at x₀ (z₁ … z_T), so Sim II's first 10° heading step is
+    never observed and UKF/EKF-SLAM end far from consistent even with the ids given
+    (docs/results.md). With the start observed, a consistent filter's pose NEES is χ²₃:
+    the median of per-run median NEES above its 99% quantile (11.34) would be gross
+    inconsistency; without the start scan the same runs are above it."""
+    bound = 11.34  # χ²₃(0.99)
+    world = ramf.paper_world(2)
+    for name in ("ekf", "ukf"):
+        medians = {False: [], True: []}
+        for observed in (False, True):
+            for seed in range(10):
+                s = world.replace(scan_at_start=observed).simulate(seed)
+                r = ramf.run(s, name, known_correspondences=True)
+                medians[observed].append(ramf.evaluate(r, s)["nees_pose_median"])
+        assert np.median(medians[True]) < bound, (name, medians[True])
+        assert np.median(medians[False]) > bound, (name, medians[False])

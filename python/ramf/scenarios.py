@@ -77,7 +77,7 @@ def paper_scenario(sim: int = 2, seed: int = 0) -> _core.Scenario:
 class Key:
     """One key of a scenario table: its type, whether required, its default and bound."""
 
-    kind: str  # "number", "int", "str", "point", "pose", "points", "rows3", "range"
+    kind: str  # "number", "int", "bool", "str", "point", "pose", "points", "rows3", "range"
     required: bool = False
     default: Any = None
     minimum: float | None = None  # inclusive lower bound
@@ -94,6 +94,12 @@ SCHEMA: dict[str, dict[str, Key]] = {
     "": {
         "name": Key("str", doc="scenario name (default: the file's stem)"),
         "steps": Key("int", positive=True, doc="number of steps; the path repeats or is cut"),
+        "scan_at_start": Key(
+            "bool",
+            default=False,
+            doc="the sensor also scans at the start pose, before the first step (the paper's "
+            "runs do not: the first step's heading error is then never observed)",
+        ),
     },
     "landmarks": {
         "points": Key("points", doc="list of [x, y] landmark positions [m]"),
@@ -194,6 +200,10 @@ class _Reader:
         return out
 
     def value(self, name: str, v: Any, spec: Key) -> Any:
+        if spec.kind == "bool":
+            if not isinstance(v, bool):
+                raise self.fail(name, f"expected true or false, got {v!r}")
+            return v
         if spec.kind == "str":
             if not isinstance(v, str):
                 raise self.fail(name, f"expected a string, got {type(v).__name__}")
@@ -363,7 +373,10 @@ def _world(data: dict[str, Any], source: str, default_name: str) -> _core.World:
             detection_probability=s["detection_probability"],
             clutter_rate=s["clutter_rate"],
         )
-    return _core.World(top["name"] or default_name, landmarks, path, motion, sensor, top["steps"])
+    name = top["name"] or default_name
+    return _core.World(
+        name, landmarks, path, motion, sensor, top["steps"], scan_at_start=top["scan_at_start"]
+    )
 
 
 def load_world(path: str | FilePath) -> _core.World:
@@ -448,6 +461,7 @@ def grid_world(
 _KINDS = {
     "number": "number",
     "int": "integer",
+    "bool": "true / false",
     "str": "string",
     "point": "[x, y]",
     "pose": "[x, y, θ_deg]",
@@ -479,7 +493,8 @@ def reference() -> str:
         for key, spec in keys.items():
             if key in ("kind", "model"):
                 continue
-            default = "required" if spec.required else f"`{spec.default}`"
+            shown = str(spec.default).lower() if spec.kind == "bool" else spec.default
+            default = "required" if spec.required else f"`{shown}`"
             if spec.default is None and not spec.required:
                 default = "–"
             bounds = (

@@ -59,6 +59,10 @@ pub struct World {
     pub sensor: RangeBearing,
     /// Overrides the number of steps the path would give (truncating or extending it).
     pub steps: Option<usize>,
+    /// Whether the sensor also scans at x₀, before the first control. The paper's runs
+    /// (z₁ … z_T, RAMF.md §7) do not: the first step's heading error is then never
+    /// observed and fixes the map's frame (docs/results.md).
+    pub scan_at_start: bool,
 }
 
 /// A simulated (or recorded) run: ground truth and what the estimators see.
@@ -74,6 +78,9 @@ pub struct Scenario {
     pub controls: Vec<Control>,
     /// Scans z₁ … z_T; z_k is taken at x_k.
     pub scans: Vec<Vec<Observation>>,
+    /// The scan z₀ taken at x₀ before the first control; empty where the start is not
+    /// observed (the paper's runs).
+    pub start_scan: Vec<Observation>,
     pub motion: MotionModel,
     pub sensor: RangeBearing,
 }
@@ -137,16 +144,15 @@ impl Scenario {
                 )));
             }
         }
-        for (k, scan) in self.scans.iter().enumerate() {
-            validate_scan(scan)
-                .map_err(|e| Error::InvalidScenario(format!("scan {}: {e}", k + 1)))?;
+        let scans = std::iter::once(&self.start_scan).chain(&self.scans);
+        for (k, scan) in scans.enumerate() {
+            validate_scan(scan).map_err(|e| Error::InvalidScenario(format!("scan {k}: {e}")))?;
             for z in scan {
                 // Ids index the true landmarks where their positions are known.
                 if let (Some(id), false) = (z.landmark, self.landmarks.is_empty()) {
                     if id >= self.landmarks.len() {
                         return Err(Error::InvalidScenario(format!(
-                            "scan {}: landmark id {} but only {} landmarks",
-                            k + 1,
+                            "scan {k}: landmark id {} but only {} landmarks",
                             id,
                             self.landmarks.len()
                         )));
@@ -239,6 +245,7 @@ pub fn paper_world(sim: PaperSim) -> World {
             clutter_rate: 0.0,
         },
         steps: None,
+        scan_at_start: false,
     }
 }
 
@@ -453,37 +460,43 @@ impl World {
             index.insert(id, f);
         }
         let reach = self.sensor.max_range + self.sensor.offset.position().norm();
+        let mut scan_at =
+            |x: &Pose2| -> Vec<Observation> {
+                let mut scan: Vec<Observation> = index
+                    .near(&x.position(), reach)
+                    .into_iter()
+                    .filter_map(|id| {
+                        self.sensor
+                            .observe(x, &self.landmarks[id], &mut sensor_rng)
+                            .map(|z| Observation {
+                                range: z[0],
+                                bearing: z[1],
+                                landmark: Some(id),
+                            })
+                    })
+                    .collect();
+                scan.extend(self.sensor.clutter(&mut clutter_rng).into_iter().map(|z| {
+                    Observation {
+                        range: z[0],
+                        bearing: z[1],
+                        landmark: None,
+                    }
+                }));
+                scan
+            };
         let mut x = start;
         true_poses.push(x);
+        let start_scan = if self.scan_at_start {
+            scan_at(&x)
+        } else {
+            Vec::new()
+        };
         for u in &commands {
             x = self.motion.apply(&x, u);
             true_poses.push(x);
             let noise = sigmas.map(|s| s * motion_rng.sample::<f64, _>(StandardNormal));
             controls.push(u + noise);
-            let mut scan: Vec<Observation> = index
-                .near(&x.position(), reach)
-                .into_iter()
-                .filter_map(|id| {
-                    self.sensor
-                        .observe(&x, &self.landmarks[id], &mut sensor_rng)
-                        .map(|z| Observation {
-                            range: z[0],
-                            bearing: z[1],
-                            landmark: Some(id),
-                        })
-                })
-                .collect();
-            scan.extend(
-                self.sensor
-                    .clutter(&mut clutter_rng)
-                    .into_iter()
-                    .map(|z| Observation {
-                        range: z[0],
-                        bearing: z[1],
-                        landmark: None,
-                    }),
-            );
-            scans.push(scan);
+            scans.push(scan_at(&x));
         }
         Ok(Scenario {
             name: self.name.clone(),
@@ -491,6 +504,7 @@ impl World {
             true_poses,
             controls,
             scans,
+            start_scan,
             motion: self.motion,
             sensor: self.sensor,
         })

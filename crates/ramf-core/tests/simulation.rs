@@ -121,6 +121,7 @@ fn waypoint_paths_visit_every_waypoint() {
         motion: MotionModel::PaperStep(PaperStep::new(0.0, 0.0).unwrap()),
         sensor: RangeBearing::new(50.0, 0.0, 2.0 * PI, 0.0, 0.1, 0.01, Pose2::default()).unwrap(),
         steps: None,
+        scan_at_start: false,
     };
     let s = w.simulate(0).unwrap();
     for p in &points {
@@ -251,4 +252,68 @@ fn a_perfect_detector_leaves_the_simulation_as_it_was() {
             "P_D {p}, clutter {c}"
         );
     }
+}
+
+#[test]
+fn the_start_scan_is_taken_at_x0_only_when_asked() {
+    let paper = paper_world(PaperSim::Two);
+    let plain = paper.simulate(4).unwrap();
+    assert!(plain.start_scan.is_empty());
+    let observed = World {
+        scan_at_start: true,
+        ..paper
+    }
+    .simulate(4)
+    .unwrap();
+    // x₀ sees exactly the landmarks in range; the path and the odometry (their own
+    // streams) are the run without the start scan.
+    let x0 = observed.true_poses[0];
+    let expected: Vec<usize> = (0..81)
+        .filter(|&i| (2.0..=25.0).contains(&(observed.landmarks[i] - x0.position()).norm()))
+        .collect();
+    let seen: Vec<usize> = observed
+        .start_scan
+        .iter()
+        .map(|z| z.landmark.unwrap())
+        .collect();
+    assert!(!seen.is_empty());
+    assert_eq!(seen, expected);
+    for z in &observed.start_scan {
+        let truth = observed
+            .sensor
+            .expected(&x0, &observed.landmarks[z.landmark.unwrap()]);
+        assert!(
+            (z.range - truth[0]).abs() < 5.0 * 0.2,
+            "range {} vs {}",
+            z.range,
+            truth[0]
+        );
+    }
+    assert_eq!(observed.true_poses, plain.true_poses);
+    assert_eq!(observed.controls, plain.controls);
+    assert_eq!(observed.scans.len(), plain.scans.len());
+}
+
+#[test]
+fn a_run_reports_the_start_scan_as_its_first_associations() {
+    let world = World {
+        scan_at_start: true,
+        ..paper_world(PaperSim::One)
+    };
+    let s = world.simulate(2).unwrap();
+    let options = EstimatorOptions {
+        association: ramf_core::association::AssociationOptions {
+            known_correspondences: true,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let mut ekf = build("ekf", &Setup::of(&s), &options).unwrap();
+    let r = run(ekf.as_mut(), &s).unwrap();
+    assert_eq!(r.associations.len(), s.steps() + 1);
+    assert_eq!(r.associations[0].len(), s.start_scan.len());
+    assert!(r.associations[0].iter().all(Option::is_some));
+    // x₀ is known: the start scan maps its landmarks without moving the pose.
+    assert!(r.poses[0].residual(&s.true_poses[0]).norm() < 1e-12);
+    assert!(r.pose_covs[0].amax() < 1e-12);
 }

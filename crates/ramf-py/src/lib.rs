@@ -460,7 +460,7 @@ struct PyWorld(World);
 #[pymethods]
 impl PyWorld {
     #[new]
-    #[pyo3(signature = (name, landmarks, path, motion, sensor, steps=None))]
+    #[pyo3(signature = (name, landmarks, path, motion, sensor, steps=None, *, scan_at_start=false))]
     fn new(
         name: String,
         landmarks: &Bound<'_, PyAny>,
@@ -468,6 +468,7 @@ impl PyWorld {
         motion: &PyMotionModel,
         sensor: &PySensor,
         steps: Option<usize>,
+        scan_at_start: bool,
     ) -> PyResult<Self> {
         let landmarks = matrix("landmarks", landmarks, &["x", "y"])?;
         let landmarks = rows::<2>("landmarks", &landmarks).map_err(scenario_error)?;
@@ -478,6 +479,7 @@ impl PyWorld {
             motion: motion.0,
             sensor: sensor.0,
             steps,
+            scan_at_start,
         }))
     }
 
@@ -492,13 +494,15 @@ impl PyWorld {
         Ok(PyScenario(Arc::new(scenario)))
     }
 
-    /// This world with another name, motion model or sensor (e.g. to sweep the noise).
-    #[pyo3(signature = (*, name=None, motion=None, sensor=None))]
+    /// This world with another name, motion model, sensor or start scan (e.g. to sweep the
+    /// noise).
+    #[pyo3(signature = (*, name=None, motion=None, sensor=None, scan_at_start=None))]
     fn replace(
         &self,
         name: Option<String>,
         motion: Option<&PyMotionModel>,
         sensor: Option<&PySensor>,
+        scan_at_start: Option<bool>,
     ) -> Self {
         let mut world = self.0.clone();
         if let Some(name) = name {
@@ -509,6 +513,9 @@ impl PyWorld {
         }
         if let Some(sensor) = sensor {
             world.sensor = sensor.0;
+        }
+        if let Some(scan_at_start) = scan_at_start {
+            world.scan_at_start = scan_at_start;
         }
         Self(world)
     }
@@ -526,6 +533,12 @@ impl PyWorld {
     #[getter]
     fn sensor(&self) -> PySensor {
         PySensor(self.0.sensor)
+    }
+
+    /// Whether the sensor also scans at x₀, before the first control.
+    #[getter]
+    fn scan_at_start(&self) -> bool {
+        self.0.scan_at_start
     }
 }
 
@@ -553,8 +566,9 @@ struct PyScenario(Arc<Scenario>);
 
 #[pymethods]
 impl PyScenario {
-    /// A scenario from recorded data. `observations` is (M, 4): step k (1-based: taken
-    /// after control k), range, bearing, true landmark index (-1 if unknown).
+    /// A scenario from recorded data. `observations` is (M, 4): step k (taken after control
+    /// k; 0: at the start, before any control), range, bearing, true landmark index (-1 if
+    /// unknown).
     #[staticmethod]
     #[pyo3(signature = (name, initial_pose, controls, observations, motion, sensor, landmarks=None, true_poses=None))]
     #[allow(clippy::too_many_arguments)]
@@ -594,21 +608,21 @@ impl PyScenario {
                 .collect(),
             None => Vec::new(),
         };
-        let mut scans = vec![Vec::new(); controls.len()];
+        let mut scans = vec![Vec::new(); controls.len() + 1];
         for (i, [step, range, bearing, id]) in rows::<4>("observations", &observations)
             .map_err(scenario_error)?
             .into_iter()
             .enumerate()
         {
             let k = step as usize;
-            if step.fract() != 0.0 || step < 1.0 || k > controls.len() {
+            if step.fract() != 0.0 || step < 0.0 || k > controls.len() {
                 return Err(scenario_error(format!(
-                    "observations row {i}: step {step} is not an integer in 1..={}",
+                    "observations row {i}: step {step} is not an integer in 0..={}",
                     controls.len()
                 )));
             }
             let landmark = if id < 0.0 { None } else { Some(id as usize) };
-            scans[k - 1].push(Observation {
+            scans[k].push(Observation {
                 range,
                 bearing,
                 landmark,
@@ -627,12 +641,14 @@ impl PyScenario {
                 "true_poses[0] differs from initial_pose".into(),
             ));
         }
+        let start_scan = scans.remove(0);
         let scenario = Scenario {
             name,
             landmarks,
             true_poses,
             controls,
             scans,
+            start_scan,
             motion: motion.0,
             sensor: sensor.0,
         };
@@ -678,18 +694,17 @@ impl PyScenario {
         matrix_rows(py, &u)
     }
 
-    /// Every observation, (M, 4): step (1-based), range, bearing, true landmark (-1: unknown).
+    /// Every observation, (M, 4): step (0: the start scan z₀, k: after control k), range,
+    /// bearing, true landmark (-1: unknown).
     #[getter]
     fn observations<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        let o: Vec<[f64; 4]> = self
-            .0
-            .scans
-            .iter()
+        let o: Vec<[f64; 4]> = std::iter::once(&self.0.start_scan)
+            .chain(&self.0.scans)
             .enumerate()
             .flat_map(|(k, scan)| {
                 scan.iter().map(move |z| {
                     [
-                        (k + 1) as f64,
+                        k as f64,
                         z.range,
                         z.bearing,
                         z.landmark.map_or(-1.0, |id| id as f64),

@@ -278,7 +278,8 @@ pub struct RunResult {
     pub poses: Vec<Pose2>,
     /// Pose covariances P₀ … P_T.
     pub pose_covs: Vec<Matrix3<f64>>,
-    /// Per step, the association of each observation of that step's scan.
+    /// Per scan z₀ … z_T, the association of each of its observations (z₀ is empty where
+    /// the start is not observed).
     pub associations: Vec<Vec<Option<usize>>>,
     /// The final estimate (pose and map).
     pub last: Estimate,
@@ -288,7 +289,8 @@ pub struct RunResult {
     pub diagnostics: Vec<(&'static str, f64)>,
 }
 
-/// Runs an estimator over a whole scenario: predict with each control, update with each scan.
+/// Runs an estimator over a whole scenario: update with the start scan z₀ (if any), then
+/// predict with each control and update with each scan.
 pub fn run(estimator: &mut dyn Estimator, scenario: &Scenario) -> Result<RunResult> {
     run_observed(estimator, scenario, &mut |_| {})
 }
@@ -301,14 +303,19 @@ pub fn run_observed(
 ) -> Result<RunResult> {
     scenario.validate()?;
     let t = scenario.steps();
-    let (x0, p0) = estimator.pose();
     let mut poses = Vec::with_capacity(t + 1);
     let mut pose_covs = Vec::with_capacity(t + 1);
-    let mut associations = Vec::with_capacity(t);
+    let mut associations = Vec::with_capacity(t + 1);
     let mut step_seconds = Vec::with_capacity(t);
+    associations.push(if scenario.start_scan.is_empty() {
+        Vec::new()
+    } else {
+        estimator.update(&scenario.start_scan)?.associations
+    });
+    let (x0, p0) = estimator.pose();
     poses.push(x0);
     pose_covs.push(p0);
-    for (u, scan) in scenario.controls.iter().zip(&scenario.scans) {
+    for (k, (u, scan)) in scenario.controls.iter().zip(&scenario.scans).enumerate() {
         let start = Instant::now();
         estimator.predict(u)?;
         let report = estimator.update(scan)?;
@@ -317,7 +324,7 @@ pub fn run_observed(
         poses.push(x);
         pose_covs.push(p);
         associations.push(report.associations);
-        on_step(associations.len());
+        on_step(k + 1);
     }
     if let Some(history) = estimator.association_history() {
         let mut rest = history.into_iter();
