@@ -145,9 +145,9 @@ def test_a_scan_at_the_start_from_the_file(tmp_path):
     at_start = observed.observations[observed.observations[:, 0] == 0]
     in_range = np.flatnonzero((distance >= 1) & (distance <= 20))
     assert sorted(at_start[:, 3].astype(int)) == list(in_range)
-    # The steps after it are the same run's (their readings draw the same noise stream on).
+    # The steps after it are the same run's, bit for bit (the start scan has its own streams).
     assert np.array_equal(observed.controls, plain.controls)
-    assert len(observed.observations) == len(plain.observations) + len(at_start)
+    assert np.array_equal(observed.observations[len(at_start) :], plain.observations)
     # A run associates the start scan too, in the observations' order.
     r = ramf.run(observed, "ekf", known_correspondences=True)
     assert len(r.associations) == len(observed.observations)

@@ -18,6 +18,11 @@ pub enum Stream {
     Estimator = 2,
     /// The simulator's false detections (clutter), apart from the sensor noise.
     Clutter = 3,
+    /// The noise of the simulator's scan at x₀, apart: the scans after it are the same
+    /// with and without it.
+    StartScan = 4,
+    /// The clutter of the scan at x₀.
+    StartClutter = 5,
 }
 
 /// The generator for `stream` of `seed`.

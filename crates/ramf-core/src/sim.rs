@@ -18,6 +18,7 @@ use crate::random::{generator, Stream};
 use crate::spatial::Grid;
 use nalgebra::Vector2;
 use rand::Rng;
+use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
 /// The commanded path of the robot.
@@ -460,34 +461,38 @@ impl World {
             index.insert(id, f);
         }
         let reach = self.sensor.max_range + self.sensor.offset.position().norm();
-        let mut scan_at =
-            |x: &Pose2| -> Vec<Observation> {
-                let mut scan: Vec<Observation> = index
-                    .near(&x.position(), reach)
+        let scan_at = |x: &Pose2, noise: &mut ChaCha8Rng, clutter: &mut ChaCha8Rng| {
+            let mut scan: Vec<Observation> = index
+                .near(&x.position(), reach)
+                .into_iter()
+                .filter_map(|id| {
+                    self.sensor
+                        .observe(x, &self.landmarks[id], noise)
+                        .map(|z| Observation {
+                            range: z[0],
+                            bearing: z[1],
+                            landmark: Some(id),
+                        })
+                })
+                .collect();
+            scan.extend(
+                self.sensor
+                    .clutter(clutter)
                     .into_iter()
-                    .filter_map(|id| {
-                        self.sensor
-                            .observe(x, &self.landmarks[id], &mut sensor_rng)
-                            .map(|z| Observation {
-                                range: z[0],
-                                bearing: z[1],
-                                landmark: Some(id),
-                            })
-                    })
-                    .collect();
-                scan.extend(self.sensor.clutter(&mut clutter_rng).into_iter().map(|z| {
-                    Observation {
+                    .map(|z| Observation {
                         range: z[0],
                         bearing: z[1],
                         landmark: None,
-                    }
-                }));
-                scan
-            };
+                    }),
+            );
+            scan
+        };
         let mut x = start;
         true_poses.push(x);
+        // Its own streams: the scans after it are the same with and without it.
         let start_scan = if self.scan_at_start {
-            scan_at(&x)
+            let mut noise = generator(seed, Stream::StartScan);
+            scan_at(&x, &mut noise, &mut generator(seed, Stream::StartClutter))
         } else {
             Vec::new()
         };
@@ -496,7 +501,7 @@ impl World {
             true_poses.push(x);
             let noise = sigmas.map(|s| s * motion_rng.sample::<f64, _>(StandardNormal));
             controls.push(u + noise);
-            scans.push(scan_at(&x));
+            scans.push(scan_at(&x, &mut sensor_rng, &mut clutter_rng));
         }
         Ok(Scenario {
             name: self.name.clone(),

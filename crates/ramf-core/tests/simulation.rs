@@ -265,8 +265,8 @@ fn the_start_scan_is_taken_at_x0_only_when_asked() {
     }
     .simulate(4)
     .unwrap();
-    // x₀ sees exactly the landmarks in range; the path and the odometry (their own
-    // streams) are the run without the start scan.
+    // x₀ sees exactly the landmarks in range; the rest (its own streams) is the run
+    // without the start scan, bit for bit.
     let x0 = observed.true_poses[0];
     let expected: Vec<usize> = (0..81)
         .filter(|&i| (2.0..=25.0).contains(&(observed.landmarks[i] - x0.position()).norm()))
@@ -291,7 +291,7 @@ fn the_start_scan_is_taken_at_x0_only_when_asked() {
     }
     assert_eq!(observed.true_poses, plain.true_poses);
     assert_eq!(observed.controls, plain.controls);
-    assert_eq!(observed.scans.len(), plain.scans.len());
+    assert_eq!(observed.scans, plain.scans);
 }
 
 #[test]
