@@ -6,9 +6,10 @@ a step in Sim II) is never observed and fixes the map's frame. This measures wha
 costs: the unaligned ATE, the consistency (median pose NEES; χ²₃'s median is 2.37), and
 whether the association failures with the default association (the mean aligned map
 against the known-id one) are its consequence. Seeds 200-239 by default: ones no test
-uses.
+uses. With `--suite`, the association suite's six worlds too (their files do not scan at
+x₀ either).
 
-    python experiments/start_scan.py [--seeds 200:240] [--workers 2]
+    python experiments/start_scan.py [--seeds 200:240] [--suite] [--workers 2]
 """
 
 from __future__ import annotations
@@ -17,17 +18,27 @@ import argparse
 import os
 import sys
 from concurrent.futures import ProcessPoolExecutor
+from importlib import resources
 
 import numpy as np
 
 import ramf
+from ramf.scenarios import load_world
 
 FILTERS = ("ekf", "ukf", "fastslam1", "fastslam2", "ramf-paper", "ramf")
+PAPER = {"paper-sim1": 1, "paper-sim2": 2}
+SUITE = ("random", "clustered", "sparse-grid-180", "long-loop", "clutter", "paper-180")
 
 
-def measure(sim: int, scan_at_start: bool, name: str, known: bool, seed: int) -> list[float]:
+def world(name: str) -> ramf.World:
+    if name in PAPER:
+        return ramf.paper_world(PAPER[name])
+    return load_world(resources.files("ramf") / "sweeps" / "suite" / f"{name}.toml")
+
+
+def measure(where: str, scan_at_start: bool, name: str, known: bool, seed: int) -> list[float]:
     """ATE, aligned ATE, aligned map, median NEES, association errors of one run."""
-    s = ramf.paper_world(sim).replace(scan_at_start=scan_at_start).simulate(seed)
+    s = world(where).replace(scan_at_start=scan_at_start).simulate(seed)
     m = ramf.evaluate(ramf.run(s, name, seed=seed, known_correspondences=known), s)
     keys = ("ate_rmse_m", "ate_rmse_aligned_m", "map_rmse_aligned_m", "nees_pose_median")
     return [np.nan if m[k] is None else m[k] for k in keys] + [m["association_errors"] or 0]
@@ -36,13 +47,15 @@ def measure(sim: int, scan_at_start: bool, name: str, known: bool, seed: int) ->
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", default="200:240", help="first:end (end excluded)")
+    parser.add_argument("--suite", action="store_true", help="the suite's worlds too")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     args = parser.parse_args()
     first, end = (int(v) for v in args.seeds.split(":"))
     seeds = range(first, end)
+    worlds = [*PAPER, *(SUITE if args.suite else ())]
     cells = [
-        (sim, start, name, known)
-        for sim in (1, 2)
+        (where, start, name, known)
+        for where in worlds
         for start in (False, True)
         for name in FILTERS
         for known in (False, True)
@@ -59,18 +72,22 @@ def main() -> int:
             f"{np.nanmedian(r[:, 3]):.0f}"
         )
 
-    for sim in (1, 2):
-        print(f"\npaper-sim{sim}, seeds {first}-{end - 1}: ATE / aligned ATE / aligned map m /")
-        print("median NEES; errors a run; map ratio = default association / true ids\n")
-        print("| filter | scan at x₀ | default association | errors | true ids | map ratio |")
-        print("| --- | --- | --- | --- | --- | --- |")
+    for where in worlds:
+        print(f"\n{where}, seeds {first}-{end - 1}: ATE / aligned ATE / aligned map m /")
+        print("median NEES; errors a run; ratios = default association / true ids\n")
+        print(
+            "| filter | scan at x₀ | default association | errors | true ids "
+            "| ATE ratio | map ratio |"
+        )
+        print("| --- | --- | --- | --- | --- | --- | --- |")
         for name in FILTERS:
             for start in (False, True):
-                d, k = result[(sim, start, name, False)], result[(sim, start, name, True)]
+                d, k = result[(where, start, name, False)], result[(where, start, name, True)]
+                ate = d[:, 0].mean() / k[:, 0].mean()
                 ratio = np.nanmean(d[:, 2]) / np.nanmean(k[:, 2])
                 print(
                     f"| {name} | {'yes' if start else 'no'} | {row(d)} | {d[:, 4].mean():.1f} "
-                    f"| {row(k)} | {ratio:.2f} |"
+                    f"| {row(k)} | {ate:.2f} | {ratio:.2f} |"
                 )
     return 0
 
