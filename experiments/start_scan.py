@@ -7,9 +7,10 @@ costs: the unaligned ATE, the consistency (median pose NEES; χ²₃'s median is
 whether the association failures with the default association (the mean aligned map
 against the known-id one) are its consequence. Seeds 200-239 by default: ones no test
 uses. With `--suite`, the association suite's six worlds too (their files do not scan at
-x₀ either).
+x₀ either). With `--constellation`, the default association runs with
+`constellation = true`.
 
-    python experiments/start_scan.py [--seeds 200:240] [--suite] [--workers 2]
+    python experiments/start_scan.py [--seeds 200:240] [--suite] [--constellation] [--workers 2]
 """
 
 from __future__ import annotations
@@ -36,10 +37,13 @@ def world(name: str) -> ramf.World:
     return load_world(resources.files("ramf") / "sweeps" / "suite" / f"{name}.toml")
 
 
-def measure(where: str, scan_at_start: bool, name: str, known: bool, seed: int) -> list[float]:
+def measure(
+    where: str, scan_at_start: bool, name: str, known: bool, seed: int, options: dict
+) -> list[float]:
     """ATE, aligned ATE, aligned map, median NEES, association errors of one run."""
     s = world(where).replace(scan_at_start=scan_at_start).simulate(seed)
-    m = ramf.evaluate(ramf.run(s, name, seed=seed, known_correspondences=known), s)
+    extra = {} if known else options
+    m = ramf.evaluate(ramf.run(s, name, seed=seed, known_correspondences=known, **extra), s)
     keys = ("ate_rmse_m", "ate_rmse_aligned_m", "map_rmse_aligned_m", "nees_pose_median")
     return [np.nan if m[k] is None else m[k] for k in keys] + [m["association_errors"] or 0]
 
@@ -48,6 +52,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", default="200:240", help="first:end (end excluded)")
     parser.add_argument("--suite", action="store_true", help="the suite's worlds too")
+    parser.add_argument("--constellation", action="store_true", help="constellation = true")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     args = parser.parse_args()
     first, end = (int(v) for v in args.seeds.split(":"))
@@ -60,7 +65,8 @@ def main() -> int:
         for name in FILTERS
         for known in (False, True)
     ]
-    jobs = [(*c, seed) for c in cells for seed in seeds]
+    options = {"constellation": True} if args.constellation else {}
+    jobs = [(*c, seed, options) for c in cells for seed in seeds]
     with ProcessPoolExecutor(args.workers) as pool:
         out = list(pool.map(measure, *zip(*jobs, strict=True), chunksize=8))
     runs = np.array(out).reshape(len(cells), len(seeds), 5)

@@ -51,6 +51,7 @@ def test_the_default_is_the_documented_one(name, paper2):
         ({"association": 1}, "association"),
         ({"jcbb_max_nodes": 0}, "jcbb_max_nodes"),
         ({"jcbb_max_nodes": -5}, "jcbb_max_nodes"),
+        ({"constellation": "yes"}, "constellation"),
     ],
 )
 def test_bad_association_options_are_refused_naming_them(options, key, paper2):
@@ -120,3 +121,22 @@ def test_existence_evidence_removes_the_clutter_that_counts_keep():
             spurious[rule] += m["landmarks_spurious"]
     assert spurious["counts"] >= 6, spurious  # the world makes them
     assert spurious["evidence"] <= spurious["counts"] / 4, spurious
+
+
+@pytest.mark.parametrize("name", ["ekf", "ukf", "ramf-paper"])
+def test_the_constellation_match_repairs_the_broken_sim2_runs(name):
+    """Sim II with the start observed, seeds where the association breaks at a 2.7-3.1σ
+    turn (docs/results.md: the true landmarks leave the 99% gate, a wrong one enters).
+    With `constellation` each map comes within the issue's 1.5× of the same seed's
+    known-id map; without it each is beyond."""
+    world = ramf.paper_world(2).replace(scan_at_start=True)
+    for seed in (201, 239):
+        s = world.simulate(seed)
+        known = ramf.evaluate(ramf.run(s, name, seed=seed, known_correspondences=True), s)
+        bound = 1.5 * known["map_rmse_aligned_m"]
+        plain = ramf.run(s, name, seed=seed)
+        matched = ramf.run(s, name, seed=seed, constellation=True)
+        assert ramf.evaluate(plain, s)["map_rmse_aligned_m"] > bound, (name, seed)
+        assert ramf.evaluate(matched, s)["map_rmse_aligned_m"] <= bound, (name, seed)
+        assert matched.diagnostics["constellation_matches"] >= 1
+        assert "constellation_matches" not in plain.diagnostics

@@ -10,6 +10,7 @@
 //! candidate lies beyond χ²₂(p_new) (p_new ≥ p_gate), and is discarded otherwise: it is
 //! too close to a known landmark to be new, and that landmark is taken or out of the gate.
 
+use crate::constellation::{inside_prior, largest_rigid_set, rigid_fit, Pair};
 use crate::error::{at_least_one, Error, Result};
 use crate::geometry::Pose2;
 use crate::jcbb::{joint_compatibility, Correlations, Pairing};
@@ -60,6 +61,9 @@ pub struct AssociationOptions {
     pub new_landmark_probability: f64,
     /// Use the observations' true landmark ids instead of matching.
     pub known_correspondences: bool,
+    /// Match a scan whose readings mostly fell between the gates as a rigid constellation
+    /// ([`Frontend`]'s `constellation`, [`crate::constellation`]).
+    pub constellation: bool,
 }
 
 impl Default for AssociationOptions {
@@ -70,6 +74,7 @@ impl Default for AssociationOptions {
             gate_probability: 0.99,
             new_landmark_probability: 0.9999,
             known_correspondences: false,
+            constellation: false,
         }
     }
 }
@@ -294,6 +299,8 @@ pub struct AssociationCounters {
     pub jcbb_budget_exhausted: AtomicU64,
     /// Scans of more than [`JCBB_MAX_READINGS`] readings with candidates, associated by ML.
     pub jcbb_fallbacks: AtomicU64,
+    /// Scans whose decisions a constellation match replaced.
+    pub constellation_matches: AtomicU64,
 }
 
 /// The association and track front end every SLAM filter calls (RAMF.md §3, §5): the
@@ -337,21 +344,25 @@ impl Frontend {
         self.options.known_correspondences
     }
 
-    /// The counters as diagnostics (none with ML or known ids, where nothing is counted).
+    /// The counters as diagnostics: JCBB's with JCBB, the constellation matches with
+    /// `constellation`; none with known ids, where nothing is counted.
     pub fn diagnostics(&self) -> Vec<(&'static str, f64)> {
-        if self.options.method != Method::Jcbb || self.known_correspondences() {
+        if self.known_correspondences() {
             return Vec::new();
         }
         let c = &self.counters;
-        [
+        let jcbb = [
             ("jcbb_scans", &c.jcbb_scans),
             ("jcbb_nodes", &c.jcbb_nodes),
             ("jcbb_budget_exhausted", &c.jcbb_budget_exhausted),
             ("jcbb_fallbacks", &c.jcbb_fallbacks),
-        ]
-        .into_iter()
-        .map(|(k, v)| (k, v.load(Relaxed) as f64))
-        .collect()
+        ];
+        let jcbb = jcbb.iter().filter(|_| self.options.method == Method::Jcbb);
+        let constellation = [("constellation_matches", &c.constellation_matches)];
+        let constellation = constellation.iter().filter(|_| self.options.constellation);
+        jcbb.chain(constellation)
+            .map(|(k, v)| (*k, v.load(Relaxed) as f64))
+            .collect()
     }
 
     /// Step 1, the search: for each reading, the landmarks inside its [`search_disc`] from
@@ -441,10 +452,89 @@ impl Frontend {
             }
             candidates.push(cs);
         }
-        Ok(match self.options.method {
+        let decisions = match self.options.method {
             Method::Ml => maximum_likelihood(&self.options, &candidates),
             Method::Jcbb => self.jcbb(&candidates, correlations),
+        };
+        Ok(if self.options.constellation {
+            self.constellation(scan, &candidates, correlations, decisions)
+        } else {
+            decisions
         })
+    }
+
+    /// A scan with at least two readings discarded between the gates and more discarded
+    /// than paired (the prediction far off), matched as a constellation
+    /// ([`crate::constellation`]): its largest rigid set replaces the decisions when it
+    /// has at least three pairings, more than the decisions, and its fitted pose lies
+    /// inside the prior's χ²₃(p_new) gate. Its readings paired otherwise are discarded.
+    fn constellation(
+        &self,
+        scan: &[Observation],
+        candidates: &[Vec<Candidate>],
+        correlations: &impl Correlations,
+        decisions: Vec<Decision>,
+    ) -> Vec<Decision> {
+        let paired = decisions
+            .iter()
+            .filter(|d| matches!(d, Decision::Landmark(_)))
+            .count();
+        let discarded = decisions
+            .iter()
+            .filter(|d| **d == Decision::Discard)
+            .count();
+        if discarded < 2 || discarded <= paired {
+            return decisions;
+        }
+        let new_gate = self.options.new_landmark_gate();
+        let pairs: Vec<Vec<Pair>> = candidates
+            .iter()
+            .enumerate()
+            .filter(|(m, _)| !self.directionless(&scan[*m]))
+            .map(|(m, cs)| {
+                let (point, point_cov) = Pair::point_of(&scan[m].z(), &self.noise);
+                cs.iter()
+                    .filter(|c| c.d2 <= new_gate)
+                    .map(|c| Pair {
+                        reading: m,
+                        landmark: c.landmark,
+                        point,
+                        point_cov,
+                        mean: correlations.landmark_mean(c.landmark),
+                        cov: correlations.landmark_cov(c.landmark),
+                        d2: c.d2,
+                    })
+                    .collect::<Vec<_>>()
+            })
+            .filter(|ps| !ps.is_empty())
+            .collect();
+        let rigid_gate = ChiSquared::new(1.0)
+            .expect("1 dof")
+            .inverse_cdf(self.options.gate_probability);
+        let set = largest_rigid_set(&pairs, rigid_gate, self.options.jcbb_max_nodes);
+        if set.len() < 3 || set.len() <= paired {
+            return decisions;
+        }
+        let sensor_pose = rigid_fit(&set);
+        let x = sensor_pose.compose(&self.sensor.offset.inverse());
+        let pose_gate = ChiSquared::new(3.0)
+            .expect("3 dof")
+            .inverse_cdf(self.options.new_landmark_probability);
+        if !inside_prior(&x, &correlations.pose(), pose_gate) {
+            return decisions;
+        }
+        self.counters.constellation_matches.fetch_add(1, Relaxed);
+        let mut out: Vec<Decision> = decisions
+            .into_iter()
+            .map(|d| match d {
+                Decision::Landmark(_) => Decision::Discard,
+                d => d,
+            })
+            .collect();
+        for p in &set {
+            out[p.reading] = Decision::Landmark(p.landmark);
+        }
+        out
     }
 
     /// JCBB over the readings with a gated candidate; the others, and those it leaves

@@ -30,6 +30,8 @@ pub trait Correlations {
     fn pose(&self) -> (Pose2, Matrix3<f64>);
     /// Landmark `id`'s mean (where its Jacobians are taken).
     fn landmark_mean(&self, id: usize) -> Vector2<f64>;
+    /// Landmark `id`'s own covariance P_f.
+    fn landmark_cov(&self, id: usize) -> Matrix2<f64>;
     /// P_x,f: the cross-covariance of the pose with landmark `id`.
     fn pose_landmark(&self, _id: usize) -> Matrix3x2<f64> {
         Matrix3x2::zeros()

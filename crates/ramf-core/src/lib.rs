@@ -7,6 +7,7 @@
 //! observations (range, bearing); every covariance named as such (σ where a σ is meant).
 
 pub mod association;
+pub mod constellation;
 pub mod error;
 pub mod filters;
 pub mod gaussian;

@@ -224,6 +224,18 @@ pub const ESTIMATOR_FIELDS: &[Field<EstimatorOptions>] = &[
         association.jcbb_max_nodes
     ),
     field!(
+        "constellation",
+        "(association = 'ml' or 'jcbb') When a scan has at least two readings discarded \
+         between the gates and more discarded than paired (the predicted pose far off, \
+         e.g. after a 3-sigma turn), match its readings to the map as a rigid \
+         constellation: the largest set of pairings inside the new-landmark gate whose \
+         pairwise distances agree with the landmarks' (chi-square at gate_probability), \
+         at least three and more than the decisions paired, whose fitted pose lies inside \
+         the prior's new-landmark gate, replaces the decisions (Bailey's combined \
+         constraint data association, 2002). Counted as constellation_matches.",
+        association.constellation
+    ),
+    field!(
         "gate_probability",
         "Probability mass of the chi-square gate (2 dof) inside which a landmark may take \
          an observation (0.99 rejects one true match in a hundred).",

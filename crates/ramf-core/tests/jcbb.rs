@@ -30,6 +30,9 @@ impl Correlations for Belief {
     fn landmark_mean(&self, id: usize) -> Vector2<f64> {
         Vector2::new(self.mean[3 + 2 * id], self.mean[4 + 2 * id])
     }
+    fn landmark_cov(&self, id: usize) -> Matrix2<f64> {
+        self.between(id, id)
+    }
     fn pose_landmark(&self, id: usize) -> Matrix3x2<f64> {
         self.cov.fixed_view::<3, 2>(0, 3 + 2 * id).into_owned()
     }

@@ -82,6 +82,9 @@ impl Correlations for ParticleCorrelations<'_> {
     fn landmark_mean(&self, id: usize) -> Vector2<f64> {
         self.landmarks[&id].mean
     }
+    fn landmark_cov(&self, id: usize) -> Matrix2<f64> {
+        self.landmarks[&id].cov
+    }
 }
 
 /// FastSLAM 1.0 (`Proposal::Motion`) or 2.0 (`Proposal::Measurement`).

@@ -148,6 +148,9 @@ impl Correlations for JointCorrelations<'_> {
     fn landmark_mean(&self, id: usize) -> Vector2<f64> {
         self.state.landmark_mean(self.slot_of[&id])
     }
+    fn landmark_cov(&self, id: usize) -> Matrix2<f64> {
+        self.between(id, id)
+    }
     fn pose_landmark(&self, id: usize) -> Matrix3x2<f64> {
         self.state
             .cov

@@ -219,6 +219,9 @@ impl Correlations for MapCorrelations<'_> {
     fn landmark_mean(&self, id: usize) -> Vector2<f64> {
         self.ramf.estimate_of(self.overlay, id).0
     }
+    fn landmark_cov(&self, id: usize) -> Matrix2<f64> {
+        self.ramf.estimate_of(self.overlay, id).1
+    }
 }
 
 /// What a fusion of some landmarks gave.
