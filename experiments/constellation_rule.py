@@ -1,0 +1,86 @@
+"""The association option `constellation` against the rule for rare failures written
+before its numbers (docs/results.md, "`constellation = true`").
+
+Runs: seeds 0..N-1 × the association suite's six worlds and paper Sim I/II × each SLAM
+filter with its default association, with and without `constellation`, and with the true
+ids. A run is broken when its aligned map exceeds 3× the same seed's known-id map. The
+option qualifies as a filter's default iff broken runs fall, a one-sided sign test on the
+discordant runs (broken in one arm only) pooled over the worlds gives p < 0.05, no world
+gains more than 2 broken runs, and no world's mean ATE or mean map loses by more than 2
+paired standard errors.
+
+    python experiments/constellation_rule.py [--seeds 100] [--workers 2]   (≈ 8 minutes)
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from importlib import resources
+from math import comb
+
+import numpy as np
+
+import ramf
+
+SUITE = ("random", "clustered", "sparse-grid-180", "long-loop", "clutter", "paper-180")
+WORLDS = (*SUITE, "paper-sim1", "paper-sim2")
+FILTERS = ("ekf", "ukf", "fastslam1", "fastslam2", "ramf-paper", "ramf")
+ARMS = ("off", "on", "ids")
+
+
+def scenario(world: str, seed: int) -> ramf.Scenario:
+    if world.startswith("paper-sim"):
+        return ramf.paper_scenario(int(world[-1]), seed)
+    return ramf.load_scenario(resources.files("ramf") / "sweeps" / "suite" / f"{world}.toml", seed)
+
+
+def measure(world: str, name: str, arm: str, seed: int) -> tuple[float, float]:
+    """(ATE, aligned map) of one run."""
+    s = scenario(world, seed)
+    options = {"known_correspondences": True} if arm == "ids" else {"constellation": arm == "on"}
+    m = ramf.evaluate(ramf.run(s, name, seed=seed, **options), s)
+    return m["ate_rmse_m"], np.nan if m["map_rmse_aligned_m"] is None else m["map_rmse_aligned_m"]
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=100)
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    args = parser.parse_args()
+    jobs = [(w, n, a, s) for w in WORLDS for n in FILTERS for a in ARMS for s in range(args.seeds)]
+    with ProcessPoolExecutor(args.workers) as pool:
+        out = list(pool.map(measure, *zip(*jobs, strict=True), chunksize=8))
+    runs = np.array(out).reshape(len(WORLDS), len(FILTERS), len(ARMS), args.seeds, 2)
+    print("| filter | broken runs off → on, by world | discordant: fixed / broken | p |", end="")
+    print(" worst world | losing cells | verdict |")
+    print("| --- | --- | --- | --- | --- | --- | --- |")
+    for j, name in enumerate(FILTERS):
+        per, fixed, broke, worst, losing = [], 0, 0, -len(WORLDS), []
+        for i, world in enumerate(WORLDS):
+            off, on, ids = runs[i, j]
+            b_off, b_on = off[:, 1] > 3 * ids[:, 1], on[:, 1] > 3 * ids[:, 1]
+            per.append(f"{world} {b_off.sum()} → {b_on.sum()}")
+            fixed += int((b_off & ~b_on).sum())
+            broke += int((b_on & ~b_off).sum())
+            worst = max(worst, int(b_on.sum() - b_off.sum()))
+            for k, label in ((0, "ATE"), (1, "map")):
+                d = on[:, k] - off[:, k]
+                d = d[np.isfinite(d)]
+                se = d.std(ddof=1) / np.sqrt(len(d)) if len(d) > 1 else 0.0
+                if d.mean() > 2 * se and d.mean() > 0:
+                    losing.append(f"{world} {label} {d.mean():+.3f} ± {se:.3f}")
+        k = fixed + broke
+        p = sum(comb(k, i) for i in range(fixed, k + 1)) / 2**k if k else 1.0
+        ok = fixed > broke and p < 0.05 and worst <= 2 and not losing
+        print(
+            f"| {name} | {'; '.join(per)} | {fixed} / {broke} | {p:.3g} | {worst:+d} "
+            f"| {'; '.join(losing) or '–'} | {'qualifies' if ok else 'no'} |"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
