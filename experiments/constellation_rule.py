@@ -24,6 +24,7 @@ from math import comb
 import numpy as np
 
 import ramf
+from ramf.scenarios import PAPER_SCENARIOS, scenario_by_name
 
 SUITE = ("random", "clustered", "sparse-grid-180", "long-loop", "clutter", "paper-180")
 WORLDS = (*SUITE, "paper-sim1", "paper-sim2")
@@ -32,9 +33,10 @@ ARMS = ("off", "on", "ids")
 
 
 def scenario(world: str, seed: int) -> ramf.Scenario:
-    if world.startswith("paper-sim"):
-        return ramf.paper_scenario(int(world[-1]), seed)
-    return ramf.load_scenario(resources.files("ramf") / "sweeps" / "suite" / f"{world}.toml", seed)
+    """A paper world or one of the suite's by name, simulated with `seed`."""
+    suite = resources.files("ramf") / "sweeps" / "suite"
+    name = world if world in PAPER_SCENARIOS else str(suite / f"{world}.toml")
+    return scenario_by_name(name, seed)
 
 
 def measure(world: str, name: str, arm: str, seed: int) -> tuple[float, float]:

@@ -24,17 +24,17 @@ from importlib import resources
 import numpy as np
 
 import ramf
-from ramf.scenarios import load_world
+from ramf.scenarios import PAPER_SCENARIOS, world_by_name
 
 FILTERS = ("ekf", "ukf", "fastslam1", "fastslam2", "ramf-paper", "ramf")
-PAPER = {"paper-sim1": 1, "paper-sim2": 2}
+PAPER = ("paper-sim1", "paper-sim2")
 SUITE = ("random", "clustered", "sparse-grid-180", "long-loop", "clutter", "paper-180")
 
 
 def world(name: str) -> ramf.World:
-    if name in PAPER:
-        return ramf.paper_world(PAPER[name])
-    return load_world(resources.files("ramf") / "sweeps" / "suite" / f"{name}.toml")
+    """A paper world or one of the suite's by name."""
+    suite = resources.files("ramf") / "sweeps" / "suite"
+    return world_by_name(name if name in PAPER_SCENARIOS else str(suite / f"{name}.toml"))
 
 
 def measure(

@@ -316,26 +316,33 @@ pub struct Frontend {
     pub noise: Matrix2<f64>,
     /// χ²_{2k}(p_gate) for k = 1, …, [`JCBB_MAX_READINGS`] (JCBB's joint gates).
     joint_gates: Vec<f64>,
+    /// The constellation match's χ²₁(p_gate) (pairwise distances) and χ²₃(p_new) (the
+    /// fitted pose against the prior); None without `constellation`.
+    constellation_gates: Option<(f64, f64)>,
     pub counters: AssociationCounters,
 }
 
 impl Frontend {
     pub fn new(options: AssociationOptions, sensor: RangeBearing, noise: Matrix2<f64>) -> Self {
+        let quantile = |dof: f64, p: f64| ChiSquared::new(dof).expect("dof > 0").inverse_cdf(p);
         let joint_gates = match options.method {
             Method::Ml => Vec::new(),
             Method::Jcbb => (1..=JCBB_MAX_READINGS)
-                .map(|k| {
-                    ChiSquared::new(2.0 * k as f64)
-                        .expect("2k > 0 degrees of freedom")
-                        .inverse_cdf(options.gate_probability)
-                })
+                .map(|k| quantile(2.0 * k as f64, options.gate_probability))
                 .collect(),
         };
+        let constellation_gates = options.constellation.then(|| {
+            (
+                quantile(1.0, options.gate_probability),
+                quantile(3.0, options.new_landmark_probability),
+            )
+        });
         Self {
             options,
             sensor,
             noise,
             joint_gates,
+            constellation_gates,
             counters: AssociationCounters::default(),
         }
     }
@@ -456,10 +463,9 @@ impl Frontend {
             Method::Ml => maximum_likelihood(&self.options, &candidates),
             Method::Jcbb => self.jcbb(&candidates, correlations),
         };
-        Ok(if self.options.constellation {
-            self.constellation(scan, &candidates, correlations, decisions)
-        } else {
-            decisions
+        Ok(match self.constellation_gates {
+            Some(gates) => self.constellation(scan, &candidates, correlations, decisions, gates),
+            None => decisions,
         })
     }
 
@@ -474,6 +480,7 @@ impl Frontend {
         candidates: &[Vec<Candidate>],
         correlations: &impl Correlations,
         decisions: Vec<Decision>,
+        (rigid_gate, pose_gate): (f64, f64),
     ) -> Vec<Decision> {
         let paired = decisions
             .iter()
@@ -487,12 +494,16 @@ impl Frontend {
             return decisions;
         }
         let new_gate = self.options.new_landmark_gate();
+        let origin = Pose2::default();
         let pairs: Vec<Vec<Pair>> = candidates
             .iter()
             .enumerate()
             .filter(|(m, _)| !self.directionless(&scan[*m]))
             .map(|(m, cs)| {
-                let (point, point_cov) = Pair::point_of(&scan[m].z(), &self.noise);
+                let z = scan[m].z();
+                let point = self.sensor.inverse(&origin, &z);
+                let (_, g_z) = self.sensor.inverse_jacobians(&origin, &z);
+                let point_cov = g_z * self.noise * g_z.transpose();
                 cs.iter()
                     .filter(|c| c.d2 <= new_gate)
                     .map(|c| Pair {
@@ -508,18 +519,11 @@ impl Frontend {
             })
             .filter(|ps| !ps.is_empty())
             .collect();
-        let rigid_gate = ChiSquared::new(1.0)
-            .expect("1 dof")
-            .inverse_cdf(self.options.gate_probability);
         let set = largest_rigid_set(&pairs, rigid_gate, self.options.jcbb_max_nodes);
         if set.len() < 3 || set.len() <= paired {
             return decisions;
         }
-        let sensor_pose = rigid_fit(&set);
-        let x = sensor_pose.compose(&self.sensor.offset.inverse());
-        let pose_gate = ChiSquared::new(3.0)
-            .expect("3 dof")
-            .inverse_cdf(self.options.new_landmark_probability);
+        let x = rigid_fit(&set);
         if !inside_prior(&x, &correlations.pose(), pose_gate) {
             return decisions;
         }

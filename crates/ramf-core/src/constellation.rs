@@ -4,17 +4,18 @@
 //!
 //! Candidates are the pairings inside the new-landmark gate. A set of pairings is rigid
 //! when every two of them, m → a and n → b, keep the distance between their readings
-//! (in the sensor frame, pose-free) equal to the distance between their landmarks:
-//! (d_z − d_f)² ≤ χ²₁(p) σ², σ² from the readings' Cartesian covariances and the
-//! landmarks' own. The largest rigid set (ties: the smallest Σ d²) of at least three
-//! pairings fixes the sensor pose by a least-squares rigid fit (Umeyama 1991, in 2D), and
-//! is taken when that pose lies inside the prior's χ²₃(p_new) gate.
+//! (as points in the robot frame, g(0, z): pose-free) equal to the distance between their
+//! landmarks: (d_z − d_f)² ≤ χ²₁(p) σ², σ² from the readings' Cartesian covariances and
+//! the landmarks' own. The largest rigid set (ties: the smallest Σ d²) of at least three
+//! pairings fixes the pose by a least-squares rigid fit (Umeyama 1991, in 2D), and is
+//! taken when that pose lies inside the prior's χ²₃(p_new) gate.
 
 use crate::geometry::{rotation, Pose2};
 use nalgebra::{Matrix2, Matrix3, Vector2};
 
-/// One candidate pairing: reading m (its point in the sensor frame and covariance) with
-/// landmark `landmark` (mean, covariance), scored d² against the predicted pose.
+/// One candidate pairing: reading m (its point in the robot frame, g(0, z), and covariance
+/// G_z R G_zᵀ) with landmark `landmark` (mean, covariance), scored d² against the
+/// predicted pose.
 #[derive(Debug, Clone, Copy)]
 pub struct Pair {
     pub reading: usize,
@@ -27,13 +28,6 @@ pub struct Pair {
 }
 
 impl Pair {
-    /// The reading (range, bearing) with noise R as a point in the sensor frame.
-    pub fn point_of(z: &Vector2<f64>, r: &Matrix2<f64>) -> (Vector2<f64>, Matrix2<f64>) {
-        let (sin, cos) = z[1].sin_cos();
-        let j = Matrix2::new(cos, -z[0] * sin, sin, z[0] * cos);
-        (z[0] * Vector2::new(cos, sin), j * r * j.transpose())
-    }
-
     fn rigid_with(&self, other: &Pair, gate: f64) -> bool {
         let (dz, df) = (self.point - other.point, self.mean - other.mean);
         let (lz, lf) = (dz.norm(), df.norm());
@@ -99,7 +93,7 @@ pub fn largest_rigid_set(pairs: &[Vec<Pair>], gate: f64, budget: u64) -> Vec<Pai
     search.best.0
 }
 
-/// The sensor pose s minimizing Σ |s ⊕ p_i − f_i|² over the pairs (closed form).
+/// The pose x minimizing Σ |x ⊕ p_i − f_i|² over the pairs (closed form).
 pub fn rigid_fit(pairs: &[Pair]) -> Pose2 {
     let n = pairs.len() as f64;
     let p_bar = pairs.iter().map(|p| p.point).sum::<Vector2<f64>>() / n;

@@ -4,29 +4,46 @@
 use nalgebra::{Matrix2, Matrix3, Vector2};
 use ramf_core::constellation::{inside_prior, largest_rigid_set, rigid_fit, Pair};
 use ramf_core::geometry::Pose2;
+use ramf_core::models::RangeBearing;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-const R: Matrix2<f64> = Matrix2::new(0.04, 0.0, 0.0, 3e-4); // σ_r 0.2 m, σ_b 1°
 const CHI2_1_99: f64 = 6.634_896_601;
 
-/// Reading m of landmark `f` from sensor pose `s`, paired with `landmark` at `mean`.
+/// A 360° sensor (σ_r 0.2 m, σ_b 1°) mounted off the robot's centre.
+fn sensor() -> RangeBearing {
+    let offset = Pose2::new(0.5, 0.2, 0.1);
+    RangeBearing::new(
+        60.0,
+        0.0,
+        std::f64::consts::TAU,
+        0.0,
+        0.2,
+        1f64.to_radians(),
+        offset,
+    )
+    .unwrap()
+}
+
+/// Reading m of landmark `f` from robot pose `x`, paired with `landmark` at `mean`: its
+/// point g(0, z) in the robot frame, as the front end makes it.
 fn pair(
     m: usize,
-    s: &Pose2,
+    x: &Pose2,
     f: &Vector2<f64>,
     landmark: usize,
     mean: Vector2<f64>,
     d2: f64,
 ) -> Pair {
-    let local = s.inverse().transform_point(f);
-    let z = Vector2::new(local.norm(), local[1].atan2(local[0]));
-    let (point, point_cov) = Pair::point_of(&z, &R);
+    let sensor = sensor();
+    let z = sensor.expected(x, f);
+    let origin = Pose2::default();
+    let (_, g_z) = sensor.inverse_jacobians(&origin, &z);
     Pair {
         reading: m,
         landmark,
-        point,
-        point_cov,
+        point: sensor.inverse(&origin, &z),
+        point_cov: g_z * sensor.noise_covariance(false) * g_z.transpose(),
         mean,
         cov: Matrix2::identity() * 1e-3,
         d2,
@@ -34,8 +51,8 @@ fn pair(
 }
 
 #[test]
-fn the_rigid_fit_recovers_the_sensor_pose() {
-    let s = Pose2::new(3.0, -2.0, 0.7);
+fn the_rigid_fit_recovers_the_robot_pose() {
+    let x = Pose2::new(3.0, -2.0, 0.7);
     let landmarks = [
         Vector2::new(10.0, 0.0),
         Vector2::new(0.0, 12.0),
@@ -44,17 +61,17 @@ fn the_rigid_fit_recovers_the_sensor_pose() {
     let pairs: Vec<Pair> = landmarks
         .iter()
         .enumerate()
-        .map(|(m, f)| pair(m, &s, f, m, *f, 0.0))
+        .map(|(m, f)| pair(m, &x, f, m, *f, 0.0))
         .collect();
     let fit = rigid_fit(&pairs);
-    assert!(fit.residual(&s).norm() < 1e-9, "{fit:?}");
+    assert!(fit.residual(&x).norm() < 1e-9, "{fit:?}");
 }
 
 #[test]
 fn the_largest_rigid_set_is_the_true_one_among_distractors() {
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     for _ in 0..200 {
-        let s = Pose2::new(
+        let x = Pose2::new(
             rng.random_range(-5.0..5.0),
             rng.random_range(-5.0..5.0),
             rng.random_range(-3.0..3.0),
@@ -64,7 +81,7 @@ fn the_largest_rigid_set_is_the_true_one_among_distractors() {
         let k = rng.random_range(4..=6);
         let truth: Vec<Vector2<f64>> = (0..k)
             .map(|_| {
-                s.position()
+                x.position()
                     + Vector2::new(rng.random_range(-20.0..20.0), rng.random_range(-20.0..20.0))
             })
             .collect();
@@ -77,8 +94,8 @@ fn the_largest_rigid_set_is_the_true_one_among_distractors() {
                 let angle = rng.random_range(0.0..std::f64::consts::TAU);
                 let offset = rng.random_range(5.0..10.0) * Vector2::new(angle.cos(), angle.sin());
                 vec![
-                    pair(m, &s, f, 100 + m, f + offset, 1.0),
-                    pair(m, &s, f, m, *f, 5.0),
+                    pair(m, &x, f, 100 + m, f + offset, 1.0),
+                    pair(m, &x, f, m, *f, 5.0),
                 ]
             })
             .collect();
@@ -87,7 +104,7 @@ fn the_largest_rigid_set_is_the_true_one_among_distractors() {
         chosen.sort();
         let expected: Vec<(usize, usize)> = (0..k).map(|m| (m, m)).collect();
         assert_eq!(chosen, expected);
-        assert!(rigid_fit(&set).residual(&s).norm() < 0.5);
+        assert!(rigid_fit(&set).residual(&x).norm() < 0.5);
     }
 }
 
