@@ -222,10 +222,8 @@ impl Ugpf {
             prior_power *= omega.unwrap_or(1.0);
         }
         let particles = self.draw(&mu, &sigma, 2)?;
-        let prior = match omegas.iter().any(Option::is_some) {
-            false => Gaussian::new(Vector3::zeros(), prior_cov)?,
-            true => Gaussian::new(Vector3::zeros(), prior_cov / prior_power)?,
-        };
+        // Under Bayes every power is 1 and the division exact.
+        let prior = Gaussian::new(Vector3::zeros(), prior_cov / prior_power)?;
         let proposal = Gaussian::new(Vector3::zeros(), sigma)?;
         // p(z_m | x) = N(z_m; h(x, f_m), H_f P_m H_fᵀ + R), with H_f taken at μ_π for every
         // particle: the landmark term varies little across them, and this keeps one
