@@ -37,9 +37,11 @@ def test_every_filter_takes_both_methods_and_reports_jcbb_work(name, paper2):
 @pytest.mark.parametrize("name", SLAM)
 def test_the_default_is_the_documented_one(name, paper2):
     expected = "jcbb" if name in ("ekf", "ukf", "fastslam2") else "ml"
+    constellation = name in ("ekf", "ukf", "ramf")
     assert ramf.option_defaults(name)["association"] == expected
+    assert ramf.option_defaults(name)["constellation"] is constellation
     default = ramf.run(paper2, name, particles=20)
-    chosen = ramf.run(paper2, name, association=expected, particles=20)
+    chosen = ramf.run(paper2, name, association=expected, constellation=constellation, particles=20)
     assert np.array_equal(default.poses, chosen.poses)
     assert np.array_equal(default.associations, chosen.associations)
 
@@ -134,7 +136,7 @@ def test_the_constellation_match_repairs_the_broken_sim2_runs(name):
         s = world.simulate(seed)
         known = ramf.evaluate(ramf.run(s, name, seed=seed, known_correspondences=True), s)
         bound = 1.5 * known["map_rmse_aligned_m"]
-        plain = ramf.run(s, name, seed=seed)
+        plain = ramf.run(s, name, seed=seed, constellation=False)
         matched = ramf.run(s, name, seed=seed, constellation=True)
         assert ramf.evaluate(plain, s)["map_rmse_aligned_m"] > bound, (name, seed)
         assert ramf.evaluate(matched, s)["map_rmse_aligned_m"] <= bound, (name, seed)

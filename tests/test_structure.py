@@ -21,19 +21,22 @@ def test_option_defaults_come_from_the_core(capsys):
     assert defaults["particles"] == 200 and defaults["gate_probability"] == 0.99
     # The façade repeats no default: its signature takes **options, its help lists the core's.
     assert "particles" not in inspect.signature(ramf.run).parameters
+    per_estimator = ("association", "constellation")  # the defaults that depend on it
     for key, value in defaults.items():
-        if key != "association":  # the one default that depends on the estimator
+        if key not in per_estimator:
             assert f"{key} (default {value!r})" in ramf.run.__doc__
-    assert "association (default per estimator: ekf 'jcbb'" in ramf.run.__doc__
-    assert "ramf 'ml'" in " ".join(ramf.run.__doc__.split())
+    doc = " ".join(ramf.run.__doc__.split())
+    assert "association (default per estimator: ekf 'jcbb'" in doc
+    assert "ramf 'ml'" in doc
+    assert "constellation (default per estimator: ekf True, ukf True, fastslam1 False" in doc
     with pytest.raises(SystemExit):
         main(["run", "--help"])
     assert f"(default {defaults['particles']})" in capsys.readouterr().out
     for name in ramf.estimators():
         own = ramf.option_defaults(name)
         assert sweep.run_defaults(name) == {k: own[k] for k in sweep.RUN_PARAMETERS}
-        assert {k: v for k, v in own.items() if k != "association"} == {
-            k: v for k, v in defaults.items() if k != "association"
+        assert {k: v for k, v in own.items() if k not in per_estimator} == {
+            k: v for k, v in defaults.items() if k not in per_estimator
         }
     assert ramf.option_defaults("ekf")["association"] == "jcbb"
     assert ramf.option_defaults("ramf")["association"] == "ml"

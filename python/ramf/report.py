@@ -46,6 +46,7 @@ LABELS = {
     "particles": ("N", ""),
     "known_correspondences": ("known ids", ""),
     "association": ("association", ""),
+    "constellation": ("constellation", ""),
     "landmark_existence": ("existence", ""),
     "gate_probability": ("gate", ""),
     "resample_threshold": ("resample", ""),

@@ -17,8 +17,9 @@ in ``OUT/results.parquet``. Example (the built-in ``noise-ladder``)::
     sigma_distance = [0, 0.75, 1.5]
 
 Parameters (:data:`PARAMETERS`): ``particles``, ``known_correspondences``,
-``association`` (``"ml"`` or ``"jcbb"``), ``landmark_existence`` (``"counts"`` or
-``"evidence"``), ``gate_probability``, ``resample_threshold`` (passed to :func:`ramf.run`);
+``association`` (``"ml"`` or ``"jcbb"``), ``constellation``, ``landmark_existence``
+(``"counts"`` or ``"evidence"``), ``gate_probability``, ``resample_threshold`` (passed to
+:func:`ramf.run`);
 ``sigma_distance`` [m] and ``sigma_turn_deg`` (the paper-step motion noise, simulated and
 assumed by the filters); ``sigma_range`` [m], ``sigma_bearing_deg``,
 ``field_of_view_deg``, ``detection_probability`` and ``clutter_rate`` (the sensor). A value
@@ -100,6 +101,7 @@ PARAMETERS: dict[str, Parameter] = {
     "particles": Parameter(int, "particles of the particle filters"),
     "known_correspondences": Parameter(bool, "give the filters the true landmark ids"),
     "association": Parameter(str, "ml or jcbb: how readings are matched without ids"),
+    "constellation": Parameter(bool, "match a scan far off its prediction as a whole"),
     "landmark_existence": Parameter(str, "counts or evidence: when landmarks are kept"),
     "gate_probability": Parameter(float, "χ² gate mass of the association"),
     "resample_threshold": Parameter(float, "resample below this N_eff fraction"),
@@ -121,6 +123,7 @@ RUN_PARAMETERS = (
     "particles",
     "known_correspondences",
     "association",
+    "constellation",
     "landmark_existence",
     "gate_probability",
     "resample_threshold",
@@ -471,6 +474,7 @@ def schema() -> Any:
         ("particles", pa.int64()),
         ("known_correspondences", pa.bool_()),
         ("association", pa.string()),
+        ("constellation", pa.bool_()),
         ("landmark_existence", pa.string()),
         ("gate_probability", pa.float64()),
         ("resample_threshold", pa.float64()),

@@ -232,7 +232,9 @@ pub const ESTIMATOR_FIELDS: &[Field<EstimatorOptions>] = &[
          pairwise distances agree with the landmarks' (chi-square at gate_probability), \
          at least three and more than the decisions paired, whose fitted pose lies inside \
          the prior's new-landmark gate, replaces the decisions (Bailey's combined \
-         constraint data association, 2002). Counted as constellation_matches.",
+         constraint data association, 2002). Counted as constellation_matches. On by \
+         default for ekf, ukf and ramf, off for the others (chosen by a count of broken \
+         runs over the association suite and paper Sim I/II, docs/results.md).",
         association.constellation
     ),
     field!(

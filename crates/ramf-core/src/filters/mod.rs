@@ -170,10 +170,11 @@ impl EstimatorOptions {
     }
 }
 
-/// The association method estimator `name` uses unless told otherwise: JCBB for EKF-SLAM,
-/// UKF-SLAM and FastSLAM 2.0, ML for the others (dead reckoning associates nothing).
+/// How estimator `name` associates unless told otherwise: JCBB for EKF-SLAM, UKF-SLAM and
+/// FastSLAM 2.0, ML for the others (dead reckoning associates nothing); the constellation
+/// match on for EKF-SLAM, UKF-SLAM and `ramf`.
 ///
-/// Chosen by the two-part rule of docs/results.md ("Association"). (a) On the simulated
+/// The method by the two-part rule of docs/results.md ("Association"). (a) On the simulated
 /// grid (the suite, 30 seeds, and paper Sim I/II, 100 seeds), JCBB against ML on equal
 /// seeds in association errors, ATE and aligned map, paired t-tests Holm-corrected at 5%:
 /// none may find JCBB worse and one must find it better; `ramf` fails (sparse 180° grid,
@@ -182,10 +183,20 @@ impl EstimatorOptions {
 /// 1-5, Victoria Park; particle filters over 4 seeds), JCBB's aligned ATE over ML's,
 /// geometric mean, at most 1: `ramf-paper` fails (1.34: its joint gate rests on a map kept
 /// independent of the pose), FastSLAM 2.0 passes narrowly (0.99).
-pub fn default_association(name: &str) -> Method {
-    match name {
-        "ekf" | "ukf" | "fastslam2" => Method::Jcbb,
-        _ => Method::Ml,
+///
+/// The constellation match by the rare-failure rule of docs/results.md ("Constellation"):
+/// over 100 seeds × 8 worlds, fewer broken runs (map > 3× the same seed's known-id map) by
+/// a sign test at 5%, no world with more than 2 more, no world's mean worse by 2 standard
+/// errors. FastSLAM 2.0 fails (more broken runs on the clustered world), FastSLAM 1.0
+/// shows no difference, and `ramf-paper` stays the printed method.
+pub fn default_association(name: &str) -> AssociationOptions {
+    AssociationOptions {
+        method: match name {
+            "ekf" | "ukf" | "fastslam2" => Method::Jcbb,
+            _ => Method::Ml,
+        },
+        constellation: matches!(name, "ekf" | "ukf" | "ramf"),
+        ..AssociationOptions::default()
     }
 }
 
@@ -193,9 +204,10 @@ impl EstimatorOptions {
     /// The defaults of estimator `name`: [`EstimatorOptions::default`] with its
     /// [`default_association`].
     pub fn of(name: &str) -> Self {
-        let mut options = Self::default();
-        options.association.method = default_association(name);
-        options
+        Self {
+            association: default_association(name),
+            ..Self::default()
+        }
     }
     /// What a filter runs with: the options validated, the track policy weighted for its
     /// sensor ([`TrackPolicy::for_sensor`]).
