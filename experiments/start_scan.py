@@ -7,10 +7,11 @@ costs: the unaligned ATE, the consistency (median pose NEES; χ²₃'s median is
 whether the association failures with the default association (the mean aligned map
 against the known-id one) are its consequence. Seeds 200-239 by default: ones no test
 uses. With `--suite`, the association suite's six worlds too (their files do not scan at
-x₀ either). With `--constellation`, the default association runs with
-`constellation = true`.
+x₀ either). `--constellation on|off` sets the constellation match of every filter's
+default association (by default each filter's own).
 
-    python experiments/start_scan.py [--seeds 200:240] [--suite] [--constellation] [--workers 2]
+    python experiments/start_scan.py [--seeds 200:240] [--suite] [--constellation on|off]
+                                     [--workers 2]
 """
 
 from __future__ import annotations
@@ -52,7 +53,9 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", default="200:240", help="first:end (end excluded)")
     parser.add_argument("--suite", action="store_true", help="the suite's worlds too")
-    parser.add_argument("--constellation", action="store_true", help="constellation = true")
+    parser.add_argument(
+        "--constellation", choices=("on", "off"), help="for every filter (default: its own)"
+    )
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     args = parser.parse_args()
     first, end = (int(v) for v in args.seeds.split(":"))
@@ -65,7 +68,7 @@ def main() -> int:
         for name in FILTERS
         for known in (False, True)
     ]
-    options = {"constellation": True} if args.constellation else {}
+    options = {} if args.constellation is None else {"constellation": args.constellation == "on"}
     jobs = [(*c, seed, options) for c in cells for seed in seeds]
     with ProcessPoolExecutor(args.workers) as pool:
         out = list(pool.map(measure, *zip(*jobs, strict=True), chunksize=8))

@@ -142,3 +142,20 @@ def test_the_constellation_match_repairs_the_broken_sim2_runs(name):
         assert ramf.evaluate(matched, s)["map_rmse_aligned_m"] <= bound, (name, seed)
         assert matched.diagnostics["constellation_matches"] >= 1
         assert "constellation_matches" not in plain.diagnostics
+
+
+@pytest.mark.parametrize("name", ["ekf", "ukf"])
+def test_the_default_association_maps_sim2_within_the_issues_bound_of_the_true_ids(name):
+    """Issue #17's target on paper Sim II: the mean aligned map with the default
+    association (JCBB and the constellation match) within 1.5× of the known-id map, over
+    the 100 seeds docs/results.md reports (measured 1.45× / 1.43×). The mean is a few
+    broken runs: on seeds 300-399 and 500-599 it is 1.02-1.03×, on 400-499 1.69-1.89×
+    (two broken runs), so this holds a documented result, not every block of seeds."""
+    world = ramf.paper_world(2)
+    default, known = [], []
+    for seed in range(100):
+        s = world.simulate(seed)
+        for maps, ids in ((default, False), (known, True)):
+            r = ramf.run(s, name, seed=seed, known_correspondences=ids)
+            maps.append(ramf.evaluate(r, s)["map_rmse_aligned_m"])
+    assert np.mean(default) <= 1.5 * np.mean(known), (np.mean(default), np.mean(known))
