@@ -80,6 +80,27 @@ def test_config_file_sets_options_and_flags_win(tmp_path, capsys):
     assert summary["filters"]["dr"]["ate_rmse_m"] == pytest.approx(0.0, abs=1e-9)
 
 
+def test_constellation_flag_and_config_key_reach_the_filters(tmp_path, capsys):
+    def ukf(args: list[str]) -> dict:
+        assert main(["run", "--filters", "dr,ukf", "--json", "--no-plot", *args]) == 0
+        filters = json.loads(capsys.readouterr().out)["filters"]
+        assert filters["dr"]["constellation"] is None  # associates nothing
+        return filters["ukf"]
+
+    default = ukf(["--out", str(tmp_path / "d")])
+    assert default["constellation"] is True and "constellation_matches" in default["diagnostics"]
+    off = ukf(["--constellation", "off", "--out", str(tmp_path / "off")])
+    assert off["constellation"] is False and "constellation_matches" not in off["diagnostics"]
+    assert off["ate_rmse_m"] != default["ate_rmse_m"]  # seed 1 has scans it matches
+    cfg = tmp_path / "run.toml"
+    cfg.write_text("constellation = false\n")
+    from_config = ukf(["--config", str(cfg), "--out", str(tmp_path / "c")])
+    assert from_config["constellation"] is False
+    assert from_config["ate_rmse_m"] == off["ate_rmse_m"]
+    flag_wins = ukf(["--config", str(cfg), "--constellation", "on", "--out", str(tmp_path / "w")])
+    assert flag_wins["ate_rmse_m"] == default["ate_rmse_m"]
+
+
 def test_scenario_file_runs(tmp_path, capsys):
     from test_scenarios import VALID
 

@@ -53,6 +53,7 @@ RUN_CONFIG_KEYS = {
     "particles": int,
     "known_correspondences": bool,
     "association": str,
+    "constellation": bool,
     "out": str,
     "plot": bool,
 }
@@ -112,6 +113,14 @@ def parser() -> argparse.ArgumentParser:
         help="how the filters match readings to landmarks without ids: ml (individual "
         "compatibility) or jcbb (joint compatibility branch and bound over each scan); "
         "default: each filter's own (jcbb for ekf, ukf and fastslam2, ml for the others)",
+    )
+    r.add_argument(
+        "--constellation",
+        default=None,
+        choices=("on", "off"),
+        help="match a scan whose readings mostly fall between the gates (the pose far off "
+        "after a sharp turn) to the map as a rigid constellation; default: each filter's "
+        "own (on for ekf, ukf and ramf)",
     )
     r.add_argument(
         "--config",
@@ -228,6 +237,9 @@ def command_run(args: argparse.Namespace) -> int:
     seed = option("seed", 1)
     particles = option("particles", option_defaults()["particles"])
     association = option("association", None)
+    constellation = option("constellation", None)
+    if isinstance(constellation, str):
+        constellation = constellation == "on"
     try:  # the core's checks, under the flags' names
         given = {"association": association} if association is not None else {}
         check_options("dr", seed=seed, particles=particles, **given)
@@ -246,6 +258,7 @@ def command_run(args: argparse.Namespace) -> int:
         particles=particles,
         known_correspondences=bool(option("known_correspondences", False)),
         association=association,
+        constellation=constellation,
         out=out,
         plot=not args.no_plot and config.get("plot", True),
         progress=not args.json and sys.stderr.isatty(),

@@ -58,6 +58,7 @@ def run_experiment(
     particles: int | None = None,
     known_correspondences: bool = False,
     association: str | None = None,
+    constellation: bool | None = None,
     out: Path | None = None,
     plot: bool = True,
     progress: bool = False,
@@ -68,7 +69,8 @@ def run_experiment(
     ``progress`` shows a bar per filter on runs of 10,000 steps or more.
 
     ``particles`` None takes the core's default, ``association`` (``"ml"`` or ``"jcbb"``)
-    None each filter's own; each filter's entry in the summary says which it used.
+    and ``constellation`` None each filter's own; each filter's entry in the summary says
+    which it used.
     Returns the summary (the content of summary.json).
     """
     if particles is None:
@@ -80,7 +82,9 @@ def run_experiment(
         raise InputError(f"--known-correspondences: {scenario.name} has no landmark ids")
     for name in filters:
         if name != REFERENCE:
-            check_options(name, seed=seed, particles=particles, **_association(association))
+            check_options(
+                name, seed=seed, particles=particles, **_association(association, constellation)
+            )
     if out is not None:
         check_run_folder(out)
     if rerun is not None:
@@ -96,7 +100,7 @@ def run_experiment(
             options = {
                 "particles": particles,
                 "known_correspondences": known_correspondences,
-                **_association(association),
+                **_association(association, constellation),
             }
             r = _run_one(scenario, name, seed, options, progress)
         except Exception as e:  # noqa: BLE001 - stored in summary.json, reported by the CLI
@@ -106,6 +110,7 @@ def run_experiment(
         metrics[name] = {
             **evaluate(r, scenario, times=times, reference=reference),
             "association": _method(name, association, known_correspondences),
+            "constellation": _constellation(name, constellation, known_correspondences),
             "diagnostics": r.diagnostics,
             "error": None,
         }
@@ -145,9 +150,10 @@ def run_experiment(
     return summary
 
 
-def _association(method: str | None) -> dict[str, str]:
-    """The association keyword: none (each filter's default) when not chosen."""
-    return {} if method is None else {"association": method}
+def _association(method: str | None, constellation: bool | None = None) -> dict[str, Any]:
+    """The association keywords: none (each filter's default) for those not chosen."""
+    chosen = {"association": method, "constellation": constellation}
+    return {k: v for k, v in chosen.items() if v is not None}
 
 
 def _method(name: str, method: str | None, known_correspondences: bool) -> str | None:
@@ -158,6 +164,13 @@ def _method(name: str, method: str | None, known_correspondences: bool) -> str |
     if known_correspondences:
         return "known"
     return method or str(option_defaults(name)["association"])
+
+
+def _constellation(name: str, chosen: bool | None, known_correspondences: bool) -> bool | None:
+    """Whether filter ``name`` matched constellations: None where nothing is associated."""
+    if _method(name, None, known_correspondences) in (None, "known"):
+        return None
+    return bool(option_defaults(name)["constellation"]) if chosen is None else chosen
 
 
 def failed(summary: dict[str, Any]) -> dict[str, str]:
@@ -185,7 +198,8 @@ def _run_one(
             return smooth(scenario)
         # No true ids: the reference takes EKF-SLAM's associations to the landmarks of its
         # final map (not the tentative ones it dropped) and starts from its path.
-        ekf = run(scenario, "ekf", seed=seed, **_association(options.get("association")))
+        chosen = _association(options.get("association"), options.get("constellation"))
+        ekf = run(scenario, "ekf", seed=seed, **chosen)
         labels = np.where(np.isin(ekf.associations, ekf.landmark_ids), ekf.associations, -1)
         return smooth(scenario, associations=labels, initial_poses=ekf.poses)
     bar = None
