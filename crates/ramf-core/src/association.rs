@@ -10,7 +10,7 @@
 //! candidate lies beyond χ²₂(p_new) (p_new ≥ p_gate), and is discarded otherwise: it is
 //! too close to a known landmark to be new, and that landmark is taken or out of the gate.
 
-use crate::constellation::{inside_prior, largest_rigid_set, rigid_fit, Pair};
+use crate::constellation::{fit_residual, inside_prior, rigid_fit, unique_rigid_set, Pair};
 use crate::error::{at_least_one, Error, Result};
 use crate::geometry::Pose2;
 use crate::jcbb::{joint_compatibility, Correlations, Pairing};
@@ -20,6 +20,11 @@ use nalgebra::{Matrix2, Matrix3, Vector2};
 use statrs::distribution::{ChiSquared, ContinuousCDF};
 use std::cmp::Ordering;
 use std::sync::atomic::{AtomicU64, Ordering::Relaxed};
+
+/// The χ² quantile with `dof` degrees of freedom at probability p.
+fn chi2_quantile(dof: usize, p: f64) -> f64 {
+    ChiSquared::new(dof as f64).expect("dof > 0").inverse_cdf(p)
+}
 
 /// The χ² quantile with 2 degrees of freedom: P(d² ≤ q) = p ⇔ q = -2 ln(1 - p).
 pub fn chi2_2dof_quantile(p: f64) -> f64 {
@@ -317,24 +322,24 @@ pub struct Frontend {
     /// χ²_{2k}(p_gate) for k = 1, …, [`JCBB_MAX_READINGS`] (JCBB's joint gates).
     joint_gates: Vec<f64>,
     /// The constellation match's χ²₁(p_gate) (pairwise distances) and χ²₃(p_new) (the
-    /// fitted pose against the prior); None without `constellation`.
+    /// fitted pose against the prior; its residual's χ²_{2k−3} depends on the set's size
+    /// and is taken at the few sets that reach it); None without `constellation`.
     constellation_gates: Option<(f64, f64)>,
     pub counters: AssociationCounters,
 }
 
 impl Frontend {
     pub fn new(options: AssociationOptions, sensor: RangeBearing, noise: Matrix2<f64>) -> Self {
-        let quantile = |dof: f64, p: f64| ChiSquared::new(dof).expect("dof > 0").inverse_cdf(p);
         let joint_gates = match options.method {
             Method::Ml => Vec::new(),
             Method::Jcbb => (1..=JCBB_MAX_READINGS)
-                .map(|k| quantile(2.0 * k as f64, options.gate_probability))
+                .map(|k| chi2_quantile(2 * k, options.gate_probability))
                 .collect(),
         };
         let constellation_gates = options.constellation.then(|| {
             (
-                quantile(1.0, options.gate_probability),
-                quantile(3.0, options.new_landmark_probability),
+                chi2_quantile(1, options.gate_probability),
+                chi2_quantile(3, options.new_landmark_probability),
             )
         });
         Self {
@@ -471,9 +476,10 @@ impl Frontend {
 
     /// A scan with at least two readings discarded between the gates and more discarded
     /// than paired (the prediction far off), matched as a constellation
-    /// ([`crate::constellation`]): its largest rigid set replaces the decisions when it
-    /// has at least three pairings, more than the decisions, and its fitted pose lies
-    /// inside the prior's χ²₃(p_new) gate. Its readings paired otherwise are discarded.
+    /// ([`crate::constellation`]): the largest rigid set whose fit explains its readings
+    /// (χ²_{2k−3}(p_gate)) and lies inside the prior's χ²₃(p_new) gate replaces the
+    /// decisions when no other set of its size does and it pairs more readings than they
+    /// do. Its readings paired otherwise are discarded.
     fn constellation(
         &self,
         scan: &[Observation],
@@ -513,20 +519,23 @@ impl Frontend {
                         point_cov,
                         mean: correlations.landmark_mean(c.landmark),
                         cov: correlations.landmark_cov(c.landmark),
-                        d2: c.d2,
                     })
                     .collect::<Vec<_>>()
             })
             .filter(|ps| !ps.is_empty())
             .collect();
-        let set = largest_rigid_set(&pairs, rigid_gate, self.options.jcbb_max_nodes);
-        if set.len() < 3 || set.len() <= paired {
-            return decisions;
-        }
-        let x = rigid_fit(&set);
-        if !inside_prior(&x, &correlations.pose(), pose_gate) {
-            return decisions;
-        }
+        let prior = correlations.pose();
+        let p_gate = self.options.gate_probability;
+        let explains = |set: &[Pair]| {
+            let x = rigid_fit(set);
+            fit_residual(set, &x) <= chi2_quantile(2 * set.len() - 3, p_gate)
+                && inside_prior(&x, &prior, pose_gate)
+        };
+        let set = match unique_rigid_set(&pairs, rigid_gate, self.options.jcbb_max_nodes, explains)
+        {
+            Some(set) if set.len() > paired => set,
+            _ => return decisions,
+        };
         self.counters.constellation_matches.fetch_add(1, Relaxed);
         let mut out: Vec<Decision> = decisions
             .into_iter()

@@ -1,8 +1,8 @@
-//! The constellation match: the rigid fit, the largest rigid set among distractors, and
-//! the prior's gate on the fitted pose.
+//! The constellation match: the rigid fit, the largest rigid set among distractors, the
+//! refusal of an ambiguous one, and the prior's gate on the fitted pose.
 
 use nalgebra::{Matrix2, Matrix3, Vector2};
-use ramf_core::constellation::{inside_prior, largest_rigid_set, rigid_fit, Pair};
+use ramf_core::constellation::{fit_residual, inside_prior, rigid_fit, unique_rigid_set, Pair};
 use ramf_core::geometry::Pose2;
 use ramf_core::models::RangeBearing;
 use rand::{Rng, SeedableRng};
@@ -27,14 +27,7 @@ fn sensor() -> RangeBearing {
 
 /// Reading m of landmark `f` from robot pose `x`, paired with `landmark` at `mean`: its
 /// point g(0, z) in the robot frame, as the front end makes it.
-fn pair(
-    m: usize,
-    x: &Pose2,
-    f: &Vector2<f64>,
-    landmark: usize,
-    mean: Vector2<f64>,
-    d2: f64,
-) -> Pair {
+fn pair(m: usize, x: &Pose2, f: &Vector2<f64>, landmark: usize, mean: Vector2<f64>) -> Pair {
     let sensor = sensor();
     let z = sensor.expected(x, f);
     let origin = Pose2::default();
@@ -46,7 +39,6 @@ fn pair(
         point_cov: g_z * sensor.noise_covariance(false) * g_z.transpose(),
         mean,
         cov: Matrix2::identity() * 1e-3,
-        d2,
     }
 }
 
@@ -61,7 +53,7 @@ fn the_rigid_fit_recovers_the_robot_pose() {
     let pairs: Vec<Pair> = landmarks
         .iter()
         .enumerate()
-        .map(|(m, f)| pair(m, &x, f, m, *f, 0.0))
+        .map(|(m, f)| pair(m, &x, f, m, *f))
         .collect();
     let fit = rigid_fit(&pairs);
     assert!(fit.residual(&x).norm() < 1e-9, "{fit:?}");
@@ -77,7 +69,7 @@ fn the_largest_rigid_set_is_the_true_one_among_distractors() {
             rng.random_range(-3.0..3.0),
         );
         // Four to six readings: with three, a distractor can keep both its distances by
-        // chance (a tie the smaller Σ d² then breaks its way).
+        // chance (a tie of two sets, refused as ambiguous).
         let k = rng.random_range(4..=6);
         let truth: Vec<Vector2<f64>> = (0..k)
             .map(|_| {
@@ -85,27 +77,77 @@ fn the_largest_rigid_set_is_the_true_one_among_distractors() {
                     + Vector2::new(rng.random_range(-20.0..20.0), rng.random_range(-20.0..20.0))
             })
             .collect();
-        // Each reading: its own landmark and a distractor 5-10 m away, the distractor the
-        // more likely by d² (as under a prediction far off).
+        // Each reading: its own landmark and a distractor 5-10 m away, the distractor first
+        // (the more likely under a prediction far off).
         let pairs: Vec<Vec<Pair>> = truth
             .iter()
             .enumerate()
             .map(|(m, f)| {
                 let angle = rng.random_range(0.0..std::f64::consts::TAU);
                 let offset = rng.random_range(5.0..10.0) * Vector2::new(angle.cos(), angle.sin());
-                vec![
-                    pair(m, &x, f, 100 + m, f + offset, 1.0),
-                    pair(m, &x, f, m, *f, 5.0),
-                ]
+                vec![pair(m, &x, f, 100 + m, f + offset), pair(m, &x, f, m, *f)]
             })
             .collect();
-        let set = largest_rigid_set(&pairs, CHI2_1_99, 100_000);
+        let set = unique_rigid_set(&pairs, CHI2_1_99, 100_000, |_| true).unwrap();
         let mut chosen: Vec<(usize, usize)> = set.iter().map(|p| (p.reading, p.landmark)).collect();
         chosen.sort();
         let expected: Vec<(usize, usize)> = (0..k).map(|m| (m, m)).collect();
         assert_eq!(chosen, expected);
         assert!(rigid_fit(&set).residual(&x).norm() < 0.5);
     }
+}
+
+/// A square of four landmarks seen from its centre: its readings fit the square as it is
+/// and turned by 90°, 180° or 270° (each reading paired with its neighbour).
+fn square_scan(x: &Pose2) -> Vec<Vec<Pair>> {
+    let corners: Vec<Vector2<f64>> = [(10.0, 0.0), (0.0, 10.0), (-10.0, 0.0), (0.0, -10.0)]
+        .iter()
+        .map(|&(a, b)| x.position() + Vector2::new(a, b))
+        .collect();
+    (0..4)
+        .map(|m| {
+            (0..4)
+                .map(|l| pair(m, x, &corners[m], l, corners[l]))
+                .collect()
+        })
+        .collect()
+}
+
+#[test]
+fn an_ambiguous_constellation_is_refused_unless_the_prior_tells_them_apart() {
+    let x = Pose2::new(1.0, 2.0, 0.3);
+    let pairs = square_scan(&x);
+    // Four rigid sets of four, one per turn of the square: the readings cannot tell them.
+    assert!(unique_rigid_set(&pairs, CHI2_1_99, 100_000, |_| true).is_none());
+    // Pairwise distances keep the mirror images too (reading m with corner −m); their fit
+    // cannot explain the readings. With that test and the prior's gate, only the pose
+    // near x is left: the true pairing, taken.
+    let sigma = 10f64.to_radians();
+    let prior = (
+        x,
+        Matrix3::from_diagonal(&nalgebra::Vector3::new(1.0, 1.0, sigma * sigma)),
+    );
+    let mirror: Vec<Pair> = (0..4).map(|m| pairs[m][(4 - m) % 4]).collect();
+    let chi2_5_99 = 15.086_272_47; // χ²_{2k−3}(0.99), k = 4
+    assert!(fit_residual(&mirror, &rigid_fit(&mirror)) > chi2_5_99);
+    let set = unique_rigid_set(&pairs, CHI2_1_99, 100_000, |set| {
+        let fit = rigid_fit(set);
+        fit_residual(set, &fit) <= chi2_5_99 && inside_prior(&fit, &prior, 21.107_513_67)
+    })
+    .unwrap();
+    assert!(fit_residual(&set, &rigid_fit(&set)) < 1e-12);
+    assert!(set.iter().all(|p| p.reading == p.landmark) && set.len() == 4);
+}
+
+#[test]
+fn fewer_than_three_pairings_make_no_constellation() {
+    let x = Pose2::new(0.0, 0.0, 0.0);
+    let pairs: Vec<Vec<Pair>> = [Vector2::new(10.0, 0.0), Vector2::new(0.0, 12.0)]
+        .iter()
+        .enumerate()
+        .map(|(m, f)| vec![pair(m, &x, f, m, *f)])
+        .collect();
+    assert!(unique_rigid_set(&pairs, CHI2_1_99, 100_000, |_| true).is_none());
 }
 
 #[test]
