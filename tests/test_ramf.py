@@ -76,18 +76,19 @@ def test_ramf_does_not_diverge_with_a_180_degree_sensor():
     assert statistics.fmean(ate["ramf"]) <= 2 * statistics.fmean(ate["ukf"])
 
 
-def test_ramf_maps_no_worse_than_the_printed_method_with_its_default_association():
+def test_ramf_is_no_worse_than_the_printed_method_with_its_default_association():
     # The RAMF issue's first requirement, in the paper's own setting (Sim II, 360°, each
-    # profile's default association, ML): mean aligned map at most `ramf-paper`'s (the
-    # scans kept whole). The ATE half of it does not hold there (seeds 0-49: 17.0 against
-    # 15.9 m, docs/ramf.md), so it is not asserted.
+    # profile's default association: ML, and for `ramf` the constellation match): mean
+    # ATE and mean aligned map at most `ramf-paper`'s. Over seeds 0-99 (docs/results.md)
+    # 12.4 against 15.0 m and 0.87 against 2.91 m; before the match its ATE half failed
+    # (seeds 0-49: 17.0 against 15.9 m).
     runs: dict[str, list[dict]] = {}
     for seed in SEEDS:
         s = ramf.paper_scenario(2, seed)
         for name in ("ramf", "ramf-paper"):
             runs.setdefault(name, []).append(ramf.evaluate(ramf.run(s, name, seed=seed), s))
-    key = "map_rmse_aligned_m"
-    assert mean(runs["ramf"], key) <= mean(runs["ramf-paper"], key)
+    for key in ("ate_rmse_m", "map_rmse_aligned_m"):
+        assert mean(runs["ramf"], key) <= mean(runs["ramf-paper"], key), key
 
 
 def test_fusion_improves_the_map_in_90_percent_of_seeds(sim2):
