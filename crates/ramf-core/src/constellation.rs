@@ -47,9 +47,10 @@ pub const MIN_PAIRINGS: usize = 3;
 
 /// The largest rigid set among `pairs` (grouped by reading, in reading order), at most one
 /// pairing per reading and per landmark, with at least [`MIN_PAIRINGS`] and accepted by
-/// `accept` (its fitted pose inside the prior's gate) — if it is the only accepted set of
-/// its size. None when two are (an ambiguous constellation: which one the scan sees, the
-/// readings cannot tell) or none is. `budget` bounds the nodes.
+/// `accept` (the front end's: its fit explains the readings and lies inside the prior's
+/// gate) — if it is the only accepted set of its size. None when two are (an ambiguous
+/// constellation: which one the scan sees, the readings cannot tell) or none is.
+/// `budget` bounds the nodes; a search it cuts judges uniqueness on the sets it saw.
 pub fn unique_rigid_set(
     pairs: &[Vec<Pair>],
     gate: f64,
