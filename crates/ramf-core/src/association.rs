@@ -10,7 +10,9 @@
 //! candidate lies beyond χ²₂(p_new) (p_new ≥ p_gate), and is discarded otherwise: it is
 //! too close to a known landmark to be new, and that landmark is taken or out of the gate.
 
-use crate::constellation::{fit_residual, inside_prior, rigid_fit, unique_rigid_set, Pair};
+use crate::constellation::{
+    fit_residual, inside_prior, rigid_fit, unique_rigid_set, Pair, MIN_PAIRINGS,
+};
 use crate::error::{at_least_one, Error, Result};
 use crate::geometry::Pose2;
 use crate::jcbb::{joint_compatibility, Correlations, Pairing};
@@ -321,11 +323,46 @@ pub struct Frontend {
     pub noise: Matrix2<f64>,
     /// χ²_{2k}(p_gate) for k = 1, …, [`JCBB_MAX_READINGS`] (JCBB's joint gates).
     joint_gates: Vec<f64>,
-    /// The constellation match's χ²₁(p_gate) (pairwise distances) and χ²₃(p_new) (the
-    /// fitted pose against the prior; its residual's χ²_{2k−3} depends on the set's size
-    /// and is taken at the few sets that reach it); None without `constellation`.
-    constellation_gates: Option<(f64, f64)>,
+    /// The constellation match's gates; None without `constellation`.
+    constellation_gates: Option<ConstellationGates>,
     pub counters: AssociationCounters,
+}
+
+/// The χ² gates of [`Frontend`]'s constellation match, computed once.
+#[derive(Debug)]
+struct ConstellationGates {
+    /// χ²₁(p_gate) on each pairwise distance.
+    distance: f64,
+    /// χ²₃(p_new) on the fitted pose against the prior.
+    pose: f64,
+    /// χ²_{2k−3}(p_gate) on the fit's residual, k = [`MIN_PAIRINGS`], …,
+    /// [`JCBB_MAX_READINGS`] pairings (a larger set's is computed when reached).
+    residual: Vec<f64>,
+}
+
+impl ConstellationGates {
+    fn new(options: &AssociationOptions) -> Self {
+        let p = options.gate_probability;
+        Self {
+            distance: chi2_quantile(1, p),
+            pose: chi2_quantile(3, options.new_landmark_probability),
+            residual: (MIN_PAIRINGS..=JCBB_MAX_READINGS)
+                .map(|k| Self::residual_quantile(k, p))
+                .collect(),
+        }
+    }
+
+    fn residual_quantile(k: usize, p: f64) -> f64 {
+        chi2_quantile(2 * k - 3, p)
+    }
+
+    /// The residual gate of a set of `k` ≥ [`MIN_PAIRINGS`] pairings.
+    fn residual(&self, k: usize, p: f64) -> f64 {
+        self.residual
+            .get(k - MIN_PAIRINGS)
+            .copied()
+            .unwrap_or_else(|| Self::residual_quantile(k, p))
+    }
 }
 
 impl Frontend {
@@ -336,12 +373,9 @@ impl Frontend {
                 .map(|k| chi2_quantile(2 * k, options.gate_probability))
                 .collect(),
         };
-        let constellation_gates = options.constellation.then(|| {
-            (
-                chi2_quantile(1, options.gate_probability),
-                chi2_quantile(3, options.new_landmark_probability),
-            )
-        });
+        let constellation_gates = options
+            .constellation
+            .then(|| ConstellationGates::new(&options));
         Self {
             options,
             sensor,
@@ -468,7 +502,7 @@ impl Frontend {
             Method::Ml => maximum_likelihood(&self.options, &candidates),
             Method::Jcbb => self.jcbb(&candidates, correlations),
         };
-        Ok(match self.constellation_gates {
+        Ok(match &self.constellation_gates {
             Some(gates) => self.constellation(scan, &candidates, correlations, decisions, gates),
             None => decisions,
         })
@@ -486,7 +520,7 @@ impl Frontend {
         candidates: &[Vec<Candidate>],
         correlations: &impl Correlations,
         decisions: Vec<Decision>,
-        (rigid_gate, pose_gate): (f64, f64),
+        gates: &ConstellationGates,
     ) -> Vec<Decision> {
         let paired = decisions
             .iter()
@@ -528,11 +562,11 @@ impl Frontend {
         let p_gate = self.options.gate_probability;
         let explains = |set: &[Pair]| {
             let x = rigid_fit(set);
-            fit_residual(set, &x) <= chi2_quantile(2 * set.len() - 3, p_gate)
-                && inside_prior(&x, &prior, pose_gate)
+            fit_residual(set, &x) <= gates.residual(set.len(), p_gate)
+                && inside_prior(&x, &prior, gates.pose)
         };
-        let set = match unique_rigid_set(&pairs, rigid_gate, self.options.jcbb_max_nodes, explains)
-        {
+        let budget = self.options.jcbb_max_nodes;
+        let set = match unique_rigid_set(&pairs, gates.distance, budget, explains) {
             Some(set) if set.len() > paired => set,
             _ => return decisions,
         };
