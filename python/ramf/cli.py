@@ -106,13 +106,19 @@ def parser() -> argparse.ArgumentParser:
         default=None,
         help="give the filters the true landmark ids (no data association)",
     )
+
+    def own(key: str, value: object) -> str:
+        """The filters whose default of option ``key`` is ``value``, as a phrase."""
+        names = [e for e in estimators() if e != "dr" and option_defaults(e)[key] == value]
+        return ", ".join(names[:-1]) + " and " + names[-1]
+
     r.add_argument(
         "--association",
         default=None,
         metavar="{ml,jcbb}",
         help="how the filters match readings to landmarks without ids: ml (individual "
         "compatibility) or jcbb (joint compatibility branch and bound over each scan); "
-        "default: each filter's own (jcbb for ekf, ukf and fastslam2, ml for the others)",
+        f"default: each filter's own (jcbb for {own('association', 'jcbb')}, ml for the others)",
     )
     r.add_argument(
         "--constellation",
@@ -120,7 +126,7 @@ def parser() -> argparse.ArgumentParser:
         choices=("on", "off"),
         help="match a scan whose readings mostly fall between the gates (the pose far off "
         "after a sharp turn) to the map as a rigid constellation; default: each filter's "
-        "own (on for ekf, ukf and ramf)",
+        f"own (on for {own('constellation', True)})",
     )
     r.add_argument(
         "--config",
