@@ -20,7 +20,7 @@ VARIANTS: dict[str, tuple[str, dict[str, object] | None]] = {
     "ramf (defaults)": ("ramf", None),
     "pose_floor = false": ("ramf", {"pose_floor": False}),
     "pose_floor_gap = 0 (every step)": ("ramf", {"pose_floor_gap": 0}),
-    "map_update = independent": ("ramf", {"map_update": "independent"}),
+    "map_update = floor": ("ramf", {"map_update": "floor"}),
     "feedback = retain": ("ramf", {"feedback": "retain"}),
     "redraw_below = none": ("ramf", {"redraw_below": None}),
     "prediction = redraw": ("ramf", {"prediction": "redraw"}),

@@ -1,10 +1,12 @@
 """The evaluation grid of the RAMF issue (#15): every cell where `ramf` must hold.
 
-    python experiments/ramf_grid.py [--seeds 30] [--variant NAME=JSON ...] [--jobs 2]
+    python experiments/ramf_grid.py [--seeds 30] [--first-seed 0] [--variant NAME=JSON ...]
+        [--jobs 2]
 
 Cells: paper Sim I and Sim II × {360°, 180°} × {known ids, default association} (seeds
-0..N-1); the association suite's six worlds × the same two; with RAMF_DATA set, MR.CLAM
-dataset 7 robots 1-5 and Freiburg (one run each; particle filters seed 1) × the same two.
+F..F+N-1, F = --first-seed); the association suite's six worlds × the same two; with
+RAMF_DATA set, MR.CLAM dataset 7 robots 1-5 and Freiburg (one run each; particle filters
+seed F + 1) × the same two. A fresh --first-seed confirms a verdict on seeds it never saw.
 Estimators: UKF-SLAM, `ramf-paper`, `ramf`, and each `--variant` (a name and the
 `ramf_options` of `ramf` as JSON, e.g. `--variant 'no-pose-floor={"pose_floor": false}'`).
 
@@ -35,19 +37,20 @@ SUITE = ("random", "clustered", "sparse-grid-180", "long-loop", "clutter", "pape
 BASE = {"ukf": ("ukf", None), "ramf-paper": ("ramf-paper", None), "ramf": ("ramf", None)}
 
 
-def cells(seeds: int) -> list[tuple[str, str, int]]:
+def cells(seeds: int, first: int = 0) -> list[tuple[str, str, int]]:
     """(cell name, source, seed) for every run of the grid."""
     out = []
+    block = range(first, first + seeds)
     for known in ("known", "default"):
         for sim in (1, 2):
             for fov in (360, 180):
-                out += [(f"sim{sim}-{fov}-{known}", f"paper:{sim}:{fov}", s) for s in range(seeds)]
+                out += [(f"sim{sim}-{fov}-{known}", f"paper:{sim}:{fov}", s) for s in block]
         for world in SUITE:
-            out += [(f"{world}-{known}", f"suite:{world}", s) for s in range(seeds)]
+            out += [(f"{world}-{known}", f"suite:{world}", s) for s in block]
         if os.environ.get("RAMF_DATA"):
-            out += [(f"mrclam{k}-{known}", f"mrclam:{k}", 1) for k in range(1, 6)]
+            out += [(f"mrclam{k}-{known}", f"mrclam:{k}", first + 1) for k in range(1, 6)]
             if known == "known":  # Freiburg's readings carry ids; without them: the same
-                out.append(("freiburg-known", "freiburg:", 1))
+                out.append(("freiburg-known", "freiburg:", first + 1))
     return out
 
 
@@ -102,6 +105,7 @@ def holds(a: float, b: float) -> bool:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seeds", type=int, default=30)
+    p.add_argument("--first-seed", type=int, default=0)
     p.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     p.add_argument("--variant", action="append", default=[], metavar="NAME=JSON")
     args = p.parse_args()
@@ -111,7 +115,7 @@ def main() -> None:
         estimators[name] = ("ramf", options)
     jobs = [
         (cell, source, seed, label, est, opts)
-        for cell, source, seed in cells(args.seeds)
+        for cell, source, seed in cells(args.seeds, args.first_seed)
         for label, (est, opts) in estimators.items()
     ]
     results: dict[tuple[str, str], list[dict]] = {}

@@ -181,16 +181,15 @@ impl RamfOptions {
     }
 
     /// The repaired default (measured in docs/ramf.md): an ESS-triggered redraw against
-    /// weight collapse; a covariance floor on each landmark from the pose share of its best
-    /// sighting, and on the pose, at a re-entry (a landmark unseen for `loop_gap` steps),
-    /// from the best-placed landmark it sees (information the independent map would count
-    /// twice); the fused map fed back into the absolute map; whole-map fusions with the
-    /// scans kept whole.
+    /// weight collapse; a covariance floor on the pose at a re-entry (a landmark unseen for
+    /// `loop_gap` steps) from the best-placed landmark it sees (information the independent
+    /// map would count twice); the fused map fed back into the absolute map; whole-map
+    /// fusions with the scans kept whole. The landmarks update independently, as printed:
+    /// their floor (`MapUpdate::Floor`) lost on the evaluation grid.
     pub fn repaired(known_correspondences: bool) -> Self {
         let common = Self::common(known_correspondences);
         Self {
             redraw_below: Some(0.5),
-            map_update: MapUpdate::Floor,
             pose_floor: true,
             pose_floor_gap: common.loop_gap,
             feedback: Feedback::Replace,
