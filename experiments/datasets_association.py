@@ -8,7 +8,7 @@ Ends with the real-data half of the association rule (docs/results.md, "Associat
 per filter, the geometric mean over the six recordings of JCBB's ATE over ML's; JCBB can
 be the default only where it is at most 1.
 
-    RAMF_DATA=DIR python experiments/datasets_association.py [--seeds 4]
+    RAMF_DATA=DIR python experiments/datasets_association.py [--seeds 4] [--filters ramf,...]
 """
 
 from __future__ import annotations
@@ -42,7 +42,9 @@ def measure(rec: Recording, name: str, options: dict, seeds: int) -> dict[str, f
     return {k: sum(m[k] for m in runs) / len(runs) for k in keys}
 
 
-def table(recordings: dict[str, Recording], seeds: int, has_ids: bool) -> dict:
+def table(
+    recordings: dict[str, Recording], seeds: int, has_ids: bool, filters: tuple[str, ...]
+) -> dict:
     """Prints one row per recording and filter; returns (recording, filter) -> mode -> means."""
     modes = [m for m in MODES if has_ids or m != "ids"]
     smooth = None
@@ -65,7 +67,7 @@ def table(recordings: dict[str, Recording], seeds: int, has_ids: bool) -> dict:
             g = ramf.evaluate(smoothed, rec.scenario)
             fit = smoothed.diagnostics["chi2_per_dof"]
             reference = f"{g['ate_rmse_aligned_m']:.3f} (χ²/dof {fit:.2f})"
-        for name in FILTERS:
+        for name in filters:
             runs = {m: measure(rec, name, MODES[m], seeds) for m in modes}
             out[(label, name)] = runs
             ate = " / ".join(f"{runs[m]['ate_rmse_aligned_m']:.3g}" for m in modes)
@@ -79,16 +81,25 @@ def table(recordings: dict[str, Recording], seeds: int, has_ids: bool) -> dict:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seeds", type=int, default=4, help="estimator seeds of particle filters")
+    p.add_argument(
+        "--filters", default=",".join(FILTERS), help="comma-separated, default every filter"
+    )
     args = p.parse_args()
+    filters = tuple(args.filters.split(","))
+    if unknown := set(filters) - set(FILTERS):
+        p.error(
+            f"--filters: unknown {', '.join(sorted(unknown))}; choose from {', '.join(FILTERS)}"
+        )
     data = os.environ.get("RAMF_DATA")
     if not data:
         sys.exit(__doc__)
     root = Path(data)
     mrclam = {f"MR.CLAM 7 robot {k}": load_mrclam(root / "mrclam-dataset7", k) for k in range(1, 6)}
-    results = table(mrclam, args.seeds, has_ids=True)
-    results |= table({"Victoria Park": load_victoria(root / "victoria-park")}, args.seeds, False)
+    results = table(mrclam, args.seeds, True, filters)
+    victoria = {"Victoria Park": load_victoria(root / "victoria-park")}
+    results |= table(victoria, args.seeds, False, filters)
     print("\nJCBB / ML aligned ATE, geometric mean over the recordings:")
-    for name in FILTERS[1:]:
+    for name in (f for f in filters if f != "dr"):
         logs = [
             math.log(r["jcbb"]["ate_rmse_aligned_m"] / r["ml"]["ate_rmse_aligned_m"])
             for (_, n), r in results.items()

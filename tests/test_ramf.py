@@ -6,11 +6,14 @@ from __future__ import annotations
 
 import math
 import statistics
+from importlib import resources
 
 import numpy as np
 import pytest
+from scipy import stats
 
 import ramf
+from ramf.scenarios import load_world
 
 SEEDS = range(20)
 
@@ -89,6 +92,42 @@ def test_ramf_is_no_worse_than_the_printed_method_with_its_default_association()
             runs.setdefault(name, []).append(ramf.evaluate(ramf.run(s, name, seed=seed), s))
     for key in ("ate_rmse_m", "map_rmse_aligned_m"):
         assert mean(runs["ramf"], key) <= mean(runs["ramf-paper"], key), key
+
+
+SUITE = ("random", "clustered", "sparse-grid-180", "long-loop", "clutter", "paper-180")
+
+
+def test_ramf_is_not_significantly_worse_than_the_printed_method_on_the_suite():
+    # The RAMF issue's "not worse than `ramf-paper` on the suite": on every suite world,
+    # with known ids and with each profile's default association, seeds 0-19, the paired
+    # difference ramf − ramf-paper of mean ATE and of mean aligned map must not exceed
+    # t₁₉(1 − 0.05/24) ≈ 3.3 standard errors: no cell where `ramf` is worse at a family-wise
+    # 5% level (Bonferroni over the 12 cells × 2 metrics). Measured (docs/ramf.md): at most
+    # +1.6 s.e.; with the map floor, the default until session 9, the 180° paper world with
+    # ids failed it (map +4.6 s.e.).
+    bound = stats.t.ppf(1 - 0.05 / (2 * 2 * len(SUITE)), len(SEEDS) - 1)
+    worse = []
+    for world_name in SUITE:
+        world = load_world(str(resources.files("ramf") / "sweeps" / "suite" / f"{world_name}.toml"))
+        for known in (True, False):
+            diff: dict[str, list[float]] = {"ate_rmse_m": [], "map_rmse_aligned_m": []}
+            for seed in SEEDS:
+                s = world.simulate(seed)
+                m = {
+                    name: ramf.evaluate(
+                        ramf.run(s, name, seed=seed, known_correspondences=known), s
+                    )
+                    for name in ("ramf", "ramf-paper")
+                }
+                for key, d in diff.items():
+                    d.append(m["ramf"][key] - m["ramf-paper"][key])
+            for key, d in diff.items():
+                se = statistics.stdev(d) / math.sqrt(len(d))
+                if statistics.fmean(d) > bound * se:
+                    worse.append(
+                        f"{world_name}, known={known}: {key} +{statistics.fmean(d) / se:.1f} s.e."
+                    )
+    assert not worse, worse
 
 
 def test_fusion_improves_the_map_in_90_percent_of_seeds(sim2):
