@@ -18,8 +18,8 @@ import ramf
 
 VARIANTS: dict[str, tuple[str, dict[str, object] | None]] = {
     "ramf (defaults)": ("ramf", None),
-    "pose_floor = false": ("ramf", {"pose_floor": False}),
-    "pose_floor_gap = 0 (every step)": ("ramf", {"pose_floor_gap": 0}),
+    "pose_floor = true (at re-entries)": ("ramf", {"pose_floor": True}),
+    "pose_floor = true, gap 0 (every step)": ("ramf", {"pose_floor": True, "pose_floor_gap": 0}),
     "map_update = floor": ("ramf", {"map_update": "floor"}),
     "feedback = replace": ("ramf", {"feedback": "replace"}),
     "redraw_below = none": ("ramf", {"redraw_below": None}),

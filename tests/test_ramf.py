@@ -178,6 +178,7 @@ def test_the_pose_floor_gap_limits_the_floor_to_reentries():
     s = ramf.paper_scenario(2, 0)
 
     def run(**opts):
+        opts = {"pose_floor": True} | opts
         return ramf.run(s, "ramf", seed=1, known_correspondences=True, ramf_options=opts)
 
     never = run(pose_floor_gap=10**6)

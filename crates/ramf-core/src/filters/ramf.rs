@@ -181,16 +181,15 @@ impl RamfOptions {
     }
 
     /// The repaired default (measured in docs/ramf.md): an ESS-triggered redraw against
-    /// weight collapse; a covariance floor on the pose at a re-entry (a landmark unseen for
-    /// `loop_gap` steps) from the best-placed landmark it sees (information the independent
-    /// map would count twice); whole-map fusions with the scans kept whole. As printed, the
-    /// landmarks update independently and the fused map is not fed back: the landmark
-    /// floor (`MapUpdate::Floor`) and `Feedback::Replace` lost on the evaluation grid.
+    /// weight collapse and whole-map fusions with the scans kept whole. The other repairs
+    /// lost on the evaluation grid and are options: the landmark floor
+    /// (`MapUpdate::Floor`), the fused map fed back (`Feedback::Replace`) and the pose
+    /// floor (`pose_floor`; set, it acts at re-entries: landmarks unseen for `loop_gap`
+    /// steps).
     pub fn repaired(known_correspondences: bool) -> Self {
         let common = Self::common(known_correspondences);
         Self {
             redraw_below: Some(0.5),
-            pose_floor: true,
             pose_floor_gap: common.loop_gap,
             fusion_model: FusionModel::Scans,
             ..common
