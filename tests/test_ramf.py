@@ -69,7 +69,8 @@ def test_ramf_map_between_fastslam_and_ukf_slam(sim2):
 def test_ramf_does_not_diverge_with_a_180_degree_sensor():
     # The RAMF issue's divergence: mean ATE over 2× UKF-SLAM's. At 180° the landmarks in
     # view are mostly new; a pose floor taken from them raised P every step and `ramf` ran
-    # to 3× UKF-SLAM's ATE (docs/ramf.md). Sim II, known ids, 20 seeds.
+    # to 3× UKF-SLAM's ATE (docs/ramf.md; the floor is off by default since session 9).
+    # Sim II, known ids, 20 seeds.
     ate: dict[str, list[float]] = {}
     for seed in SEEDS:
         s = paper_scenario_180(2, seed)
@@ -83,7 +84,7 @@ def test_ramf_is_no_worse_than_the_printed_method_with_its_default_association()
     # The RAMF issue's first requirement, in the paper's own setting (Sim II, 360°, each
     # profile's default association: ML, and for `ramf` the constellation match): mean
     # ATE and mean aligned map at most `ramf-paper`'s. Over seeds 0-99 (docs/results.md)
-    # 12.4 against 15.0 m and 0.87 against 2.91 m; before the match its ATE half failed
+    # 12.8 against 15.0 m and 0.80 against 2.91 m; before the match its ATE half failed
     # (seeds 0-49: 17.0 against 15.9 m).
     runs: dict[str, list[dict]] = {}
     for seed in SEEDS:
