@@ -13,7 +13,8 @@ Estimators: UKF-SLAM, `ramf-paper`, `ramf`, and each `--variant` (a name and the
 Per cell: mean ATE (aligned for the recordings), mean aligned map RMSE, the median of the
 runs' median pose NEES, runs whose NEES exceeds 1e6; then the issue's tests for `ramf` and
 each variant: ATE and map ≤ `ramf-paper`'s, ATE ≤ 1.1× and map ≤ 1.25× UKF-SLAM's, no
-divergence (ATE > 2× UKF-SLAM's), median NEES ≤ 3× UKF-SLAM's.
+divergence (ATE > 2× UKF-SLAM's), median NEES ≤ 3× UKF-SLAM's; last, per estimator, the
+keys of the rule that chooses `ramf`'s defaults (docs/ramf.md), in its order.
 """
 
 from __future__ import annotations
@@ -156,6 +157,25 @@ def main() -> None:
         print(f"\n{n}: {len(cells_missed)} of {len(table) // len(names)} cells miss")
         for line in cells_missed:
             print(f"  {line}")
+    print("\nThe defaults rule's keys (docs/ramf.md), in its order:\n")
+    print(
+        "| `ramf` variant | divergent | worse than `ramf-paper` | NEES > 3× UKF-SLAM "
+        "| worst ATE ÷ UKF-SLAM |"
+    )
+    print("| --- | --- | --- | --- | --- |")
+    for n, cells_missed in misses.items():
+        tests = [line.partition(": ")[2] for line in cells_missed]
+        ratios = [
+            (table[(cell, n)]["ate"] / table[(cell, "ukf")]["ate"], cell)
+            for cell in dict.fromkeys(c for c, _ in table)
+            if table[(cell, "ukf")]["ate"] > 0  # nan (no pose truth) compares false
+        ]
+        ratio, cell = max(ratios, default=(math.nan, "–"))
+        print(
+            f"| {n} | {sum('diverges' in x for x in tests)} "
+            f"| {sum('ramf-paper' in x for x in tests)} "
+            f"| {sum('NEES' in x for x in tests)} | {ratio:.2f} ({cell}) |"
+        )
 
 
 if __name__ == "__main__":
