@@ -37,6 +37,19 @@ class FakeScenario:
 
 
 @pytest.fixture
+def suite_world():
+    """The loader of the association suite's worlds (python/ramf/sweeps/suite/), by name."""
+    from importlib import resources
+
+    from ramf.scenarios import load_world
+
+    def load(name: str):
+        return load_world(str(resources.files("ramf") / "sweeps" / "suite" / f"{name}.toml"))
+
+    return load
+
+
+@pytest.fixture
 def paper2():
     import ramf
 

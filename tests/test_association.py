@@ -5,20 +5,13 @@ every reading of a scan. The oracle tests of the search itself are the core's
 
 from __future__ import annotations
 
-from importlib import resources
-
 import numpy as np
 import pytest
 
 import ramf
 from ramf.errors import InputError
-from ramf.scenarios import load_world
 
 SLAM = ["ekf", "ukf", "fastslam1", "fastslam2", "ramf-paper", "ramf"]
-
-
-def suite_world(name: str):
-    return load_world(str(resources.files("ramf") / "sweeps" / "suite" / f"{name}.toml"))
 
 
 @pytest.mark.parametrize("name", SLAM)
@@ -63,7 +56,7 @@ def test_bad_association_options_are_refused_naming_them(options, key, paper2):
 
 
 @pytest.mark.parametrize("name", ["ekf", "ukf", "fastslam2"])
-def test_jcbb_beats_ml_among_clusters(name):
+def test_jcbb_beats_ml_among_clusters(name, suite_world):
     # Clusters of three landmarks 1-3 m apart: after a few steps of Sim I noise the pose
     # error, shared by every reading of a scan, is larger than the gaps, so each reading's
     # nearest landmark is often a neighbour of its own while the scan as a whole fits only
@@ -79,7 +72,7 @@ def test_jcbb_beats_ml_among_clusters(name):
     assert errors["jcbb"] < errors["ml"] / 2, errors
 
 
-def test_a_tiny_node_budget_keeps_a_hypothesis_and_counts_the_cut():
+def test_a_tiny_node_budget_keeps_a_hypothesis_and_counts_the_cut(suite_world):
     s = suite_world("clustered").simulate(3)
     r = ramf.run(s, "ekf", association="jcbb", jcbb_max_nodes=1)
     assert r.diagnostics["jcbb_budget_exhausted"] > 0
@@ -109,7 +102,7 @@ def test_a_scan_of_thousands_of_readings_falls_back_to_ml(name):
     assert d["jcbb_fallbacks"] >= 1
 
 
-def test_existence_evidence_removes_the_clutter_that_counts_keep():
+def test_existence_evidence_removes_the_clutter_that_counts_keep(suite_world):
     # P_D = 0.8 and 2 false detections a scan: with counts a clutter landmark that drew a
     # second reading (clutter, or a true one nearby) is confirmed for good; with the
     # evidence rule the scans that see nothing there outweigh it (measured on seeds 0-19:

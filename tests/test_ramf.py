@@ -6,14 +6,12 @@ from __future__ import annotations
 
 import math
 import statistics
-from importlib import resources
 
 import numpy as np
 import pytest
 from scipy import stats
 
 import ramf
-from ramf.scenarios import load_world
 
 SEEDS = range(20)
 
@@ -98,7 +96,7 @@ def test_ramf_is_no_worse_than_the_printed_method_with_its_default_association()
 SUITE = ("random", "clustered", "sparse-grid-180", "long-loop", "clutter", "paper-180")
 
 
-def test_ramf_is_not_significantly_worse_than_the_printed_method_on_the_suite():
+def test_ramf_is_not_significantly_worse_than_the_printed_method_on_the_suite(suite_world):
     # The RAMF issue's "not worse than `ramf-paper` on the suite": on every suite world,
     # with known ids and with each profile's default association, seeds 0-19, the paired
     # difference ramf − ramf-paper of mean ATE and of mean aligned map must not exceed
@@ -109,7 +107,7 @@ def test_ramf_is_not_significantly_worse_than_the_printed_method_on_the_suite():
     bound = stats.t.ppf(1 - 0.05 / (2 * 2 * len(SUITE)), len(SEEDS) - 1)
     worse = []
     for world_name in SUITE:
-        world = load_world(str(resources.files("ramf") / "sweeps" / "suite" / f"{world_name}.toml"))
+        world = suite_world(world_name)
         for known in (True, False):
             diff: dict[str, list[float]] = {"ate_rmse_m": [], "map_rmse_aligned_m": []}
             for seed in SEEDS:
