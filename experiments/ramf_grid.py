@@ -127,7 +127,10 @@ def main() -> None:
     names = list(estimators)
     print("| cell | " + " | ".join(f"{n}: ATE / map / NEES med (>1e6)" for n in names) + " |")
     print("| --- " * (len(names) + 1) + "|")
-    misses: dict[str, list[str]] = {n: [] for n in names if n not in ("ukf", "ramf-paper")}
+    # Per variant, (cell, the tests it fails there; or the count of failed runs).
+    misses: dict[str, list[tuple[str, list[str] | int]]] = {
+        n: [] for n in names if n not in ("ukf", "ramf-paper")
+    }
     for cell in dict.fromkeys(c for c, _ in table):
         row = [table[(cell, n)] for n in names]
         cols = [f"{t['ate']:.3g} / {t['map']:.3g} / {t['nees']:.3g} ({t['collapses']})"
@@ -137,7 +140,7 @@ def main() -> None:
         for n in misses:
             t = table[(cell, n)]
             if t["errors"]:
-                misses[n].append(f"{cell}: {t['errors']} runs failed")
+                misses[n].append((cell, t["errors"]))
                 continue
             failed = [
                 test
@@ -152,11 +155,12 @@ def main() -> None:
                 if not ok
             ]
             if failed:
-                misses[n].append(f"{cell}: {', '.join(failed)}")
+                misses[n].append((cell, failed))
     for n, cells_missed in misses.items():
         print(f"\n{n}: {len(cells_missed)} of {len(table) // len(names)} cells miss")
-        for line in cells_missed:
-            print(f"  {line}")
+        for cell, failed in cells_missed:
+            why = f"{failed} runs failed" if isinstance(failed, int) else ", ".join(failed)
+            print(f"  {cell}: {why}")
     print("\nThe defaults rule's keys (docs/ramf.md), in its order:\n")
     print(
         "| `ramf` variant | divergent | worse than `ramf-paper` | NEES > 3× UKF-SLAM "
@@ -164,7 +168,7 @@ def main() -> None:
     )
     print("| --- | --- | --- | --- | --- |")
     for n, cells_missed in misses.items():
-        tests = [line.partition(": ")[2] for line in cells_missed]
+        tests = [failed for _, failed in cells_missed if not isinstance(failed, int)]
         ratios = [
             (table[(cell, n)]["ate"] / table[(cell, "ukf")]["ate"], cell)
             for cell in dict.fromkeys(c for c, _ in table)
@@ -172,9 +176,9 @@ def main() -> None:
         ]
         ratio, cell = max(ratios, default=(math.nan, "–"))
         print(
-            f"| {n} | {sum('diverges' in x for x in tests)} "
-            f"| {sum('ramf-paper' in x for x in tests)} "
-            f"| {sum('NEES' in x for x in tests)} | {ratio:.2f} ({cell}) |"
+            f"| {n} | {sum('diverges' in f for f in tests)} "
+            f"| {sum(any(x.endswith('ramf-paper') for x in f) for f in tests)} "
+            f"| {sum('NEES > 3 UKF' in f for f in tests)} | {ratio:.2f} ({cell}) |"
         )
 
 
