@@ -338,6 +338,8 @@ struct ConstellationGates {
     /// χ²_{2k−3}(p_gate) on the fit's residual, k = [`MIN_PAIRINGS`], …,
     /// [`JCBB_MAX_READINGS`] pairings (a larger set's is computed when reached).
     residual: Vec<f64>,
+    /// p_gate, for the residual gates beyond the table.
+    gate_probability: f64,
 }
 
 impl ConstellationGates {
@@ -347,21 +349,18 @@ impl ConstellationGates {
             distance: chi2_quantile(1, p),
             pose: chi2_quantile(3, options.new_landmark_probability),
             residual: (MIN_PAIRINGS..=JCBB_MAX_READINGS)
-                .map(|k| Self::residual_quantile(k, p))
+                .map(|k| chi2_quantile(2 * k - 3, p))
                 .collect(),
+            gate_probability: p,
         }
     }
 
-    fn residual_quantile(k: usize, p: f64) -> f64 {
-        chi2_quantile(2 * k - 3, p)
-    }
-
     /// The residual gate of a set of `k` ≥ [`MIN_PAIRINGS`] pairings.
-    fn residual(&self, k: usize, p: f64) -> f64 {
+    fn residual(&self, k: usize) -> f64 {
         self.residual
             .get(k - MIN_PAIRINGS)
             .copied()
-            .unwrap_or_else(|| Self::residual_quantile(k, p))
+            .unwrap_or_else(|| chi2_quantile(2 * k - 3, self.gate_probability))
     }
 }
 
@@ -559,10 +558,9 @@ impl Frontend {
             .filter(|ps| !ps.is_empty())
             .collect();
         let prior = correlations.pose();
-        let p_gate = self.options.gate_probability;
         let explains = |set: &[Pair]| {
             let x = rigid_fit(set);
-            fit_residual(set, &x) <= gates.residual(set.len(), p_gate)
+            fit_residual(set, &x) <= gates.residual(set.len())
                 && inside_prior(&x, &prior, gates.pose)
         };
         let budget = self.options.jcbb_max_nodes;
