@@ -160,6 +160,12 @@ def test_ramf_runs_with_association_and_reports_diagnostics():
         ({"pose_floor_gap": -1}, "pose_floor_gap"),
         ({"map_update": "joint"}, "'joint' is not one of"),
         ({"pose_update": "ci"}, "'ci' is not one of"),
+        ({"prediction": "kalman"}, "'kalman' is not one of"),
+        (
+            {"map_update": "correlated", "pose_update": "intersection"},
+            "cannot be combined with pose_update",
+        ),
+        ({"map_update": "correlated", "feedback": "replace"}, "cannot be combined with feedback"),
     ],
 )
 def test_bad_ramf_options(options, message):

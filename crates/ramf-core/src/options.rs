@@ -143,11 +143,16 @@ macro_rules! choices {
         }
     };
 }
-choices!(Prediction { "retained" => Prediction::Retained, "redraw" => Prediction::Redraw });
+choices!(Prediction {
+    "retained" => Prediction::Retained,
+    "redraw" => Prediction::Redraw,
+    "unscented" => Prediction::Unscented,
+});
 choices!(MapUpdate {
     "independent" => MapUpdate::Independent,
     "floor" => MapUpdate::Floor,
     "intersection" => MapUpdate::Intersection,
+    "correlated" => MapUpdate::Correlated,
 });
 choices!(PoseUpdate { "bayes" => PoseUpdate::Bayes, "intersection" => PoseUpdate::Intersection });
 choices!(ScanSplit { "shared" => ScanSplit::Shared, "alternate" => ScanSplit::Alternate });
@@ -311,8 +316,10 @@ pub const ESTIMATOR_FIELDS: &[Field<EstimatorOptions>] = &[
 pub const RAMF_FIELDS: &[Field<RamfOptions>] = &[
     field!(
         "prediction",
-        "Where the UGPF's prediction particles come from: 'retained' (the weighted set) \
-         or 'redraw' (a fresh draw of N(x, P) every step, Kotecha & Djuric's GPF).",
+        "Where the UGPF's prediction particles come from: 'retained' (the weighted set), \
+         'redraw' (a fresh draw of N(x, P) every step, Kotecha & Djuric's GPF) or \
+         'unscented' (none: the predicted moments by the unscented transform of N(x, P) \
+         and the control noise; the update still draws its particles).",
         prediction
     ),
     field!(
@@ -337,7 +344,10 @@ pub const RAMF_FIELDS: &[Field<RamfOptions>] = &[
         "'independent' (each landmark from the pose belief alone, the paper), 'floor' \
          (a landmark's covariance kept above the pose share of its best sighting) or \
          'intersection' (split covariance intersection: consistent whatever the \
-         pose-landmark correlation).",
+         pose-landmark correlation) or 'correlated' (each landmark keeps its \
+         cross-covariance with the pose, carried through motion and pose updates: \
+         EKF-SLAM's pose-landmark blocks without its landmark-landmark ones; not with \
+         pose_update = 'intersection' or feedback = 'replace').",
         map_update
     ),
     field!(

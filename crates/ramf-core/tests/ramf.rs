@@ -540,13 +540,13 @@ fn covariance_intersection_keeps_a_landmark_consistent_under_the_pose_correlatio
             let reading = |rng: &mut rand_chacha::ChaCha8Rng| {
                 sensor.expected(&truth, &landmark) + reading_noise(rng)
             };
-            let mut map = AbsoluteMap::new(10.0);
+            let mut map = AbsoluteMap::new(10.0, rule, 20);
             let id = map
                 .initialize(&UT, &sensor, &x_hat, &p_x, &reading(&mut rng), &r, 0)
                 .unwrap();
             for step in 1..=20 {
                 let z = reading(&mut rng);
-                map.update(&UT, rule, &sensor, &x_hat, &p_x, id, &z, &r, step)
+                map.update(&UT, &sensor, &x_hat, &p_x, id, &z, &r, step)
                     .unwrap();
             }
             let lm = &map.landmarks[&id];
@@ -633,4 +633,115 @@ fn covariance_intersection_keeps_the_pose_consistent_under_the_map_correlation()
         "intersection: mean NEES {intersection} > {bound}"
     );
     assert!(bayes > bound, "Bayes: mean NEES {bayes} ≤ {bound}");
+}
+
+#[test]
+fn the_correlated_window_keeps_the_pose_and_the_landmarks_consistent() {
+    // The same fault as the two tests above, removed by keeping the correlation instead of
+    // bounding it (`MapUpdate::Correlated` with `Prediction::Unscented`): two landmarks are
+    // placed from a pose estimate with error e ~ N(0, P), then the robot moves 10 noisy
+    // steps and re-sights both at each. Averaged over the trials, the final pose NEES must
+    // stay within the χ²₃ bound and the landmarks' within the χ²₂ bound of a consistent
+    // estimate (99.9% quantile of the mean of n draws). The independent map with the same
+    // pose filter exceeds the pose bound (it counts the placing pose's error again).
+    use ramf_core::filters::amf::{AbsoluteMap, MapUpdate};
+    let (sensor, r) = (sensor_360(40.0), sensor_360(40.0).noise_covariance(false));
+    let motion = MotionModel::PaperStep(PaperStep::new(0.3, 1f64.to_radians()).unwrap());
+    let u = Vector3::new(1.0, 2f64.to_radians(), 0.0);
+    let p_x = nalgebra::Matrix3::from_diagonal(&Vector3::new(0.3, 0.3, 2f64.to_radians().powi(2)));
+    let chol = p_x.cholesky().unwrap().l();
+    let landmarks = [Vector2::new(12.0, 5.0), Vector2::new(-4.0, 10.0)];
+    let trials = 200;
+    let (pose_bound, landmark_bound) = (mean_chi2_bound(3, trials), mean_chi2_bound(2, 2 * trials));
+    let mut rng = generator(5, Stream::Sensor);
+    let mut nees = |rule: MapUpdate| {
+        let (mut pose, mut map_total) = (0.0, 0.0);
+        for trial in 0..trials {
+            let mut truth = Pose2::new(0.0, 0.0, 0.0);
+            let x_hat = truth.plus(&(chol * Vector3::from_fn(|_, _| rng.sample(StandardNormal))));
+            let options = UgpfOptions {
+                particles: 1000,
+                prediction: Prediction::Unscented,
+                redraw_below: None,
+                covariance_floor: 1e-12,
+                unscented: UT,
+                pose_update: PoseUpdate::Bayes,
+            };
+            let mut ugpf = Ugpf::new(options, trial as u64, x_hat);
+            ugpf.set_belief(x_hat, p_x).unwrap();
+            let mut map = AbsoluteMap::new(10.0, rule, 20);
+            let ids: Vec<usize> = landmarks
+                .iter()
+                .map(|f| {
+                    let z = sensor.expected(&truth, f) + reading_noise(&mut rng);
+                    map.initialize(&UT, &sensor, &x_hat, &p_x, &z, &r, 0)
+                        .unwrap()
+                })
+                .collect();
+            for step in 1..=10 {
+                let noise = Vector3::new(
+                    0.3 * rng.sample::<f64, _>(StandardNormal),
+                    1f64.to_radians() * rng.sample::<f64, _>(StandardNormal),
+                    0.0,
+                );
+                truth = motion.apply(&truth, &(u + noise));
+                if rule == MapUpdate::Correlated {
+                    map.predict(&motion.jacobians(&ugpf.belief().0, &u).0);
+                }
+                ugpf.predict(&motion, &u).unwrap();
+                let sighted: Vec<(usize, Vector2<f64>)> = ids
+                    .iter()
+                    .zip(&landmarks)
+                    .map(|(id, f)| (*id, sensor.expected(&truth, f) + reading_noise(&mut rng)))
+                    .collect();
+                let (x, p) = ugpf.belief();
+                if rule == MapUpdate::Correlated {
+                    map.refresh_window(step, &ids);
+                    let given = map.conditional(&x, &p).unwrap();
+                    ugpf.update_joint(&sensor, &r, &given.sightings(&sighted).unwrap())
+                        .unwrap();
+                    let (x, p) = ugpf.belief();
+                    map.update_window(&UT, &sensor, &given, &x, &p, &sighted, &r, step)
+                        .unwrap();
+                } else {
+                    let sightings: Vec<Sighting> = sighted
+                        .iter()
+                        .map(|(id, z)| Sighting {
+                            z: *z,
+                            landmark: map.landmarks[id].mean,
+                            landmark_cov: map.landmarks[id].cov,
+                        })
+                        .collect();
+                    ugpf.update(&sensor, &r, &sightings).unwrap();
+                    let (x, p) = ugpf.belief();
+                    for (id, z) in &sighted {
+                        map.update(&UT, &sensor, &x, &p, *id, z, &r, step).unwrap();
+                    }
+                }
+            }
+            let (mean, cov) = ugpf.belief();
+            let d = mean.residual(&truth);
+            pose += (d.transpose() * cov.try_inverse().unwrap() * d)[0];
+            for (id, f) in ids.iter().zip(&landmarks) {
+                let lm = &map.landmarks[id];
+                let d = lm.mean - f;
+                map_total += (d.transpose() * lm.cov.try_inverse().unwrap() * d)[0];
+            }
+        }
+        (pose / trials as f64, map_total / (2 * trials) as f64)
+    };
+    let (pose, map) = nees(MapUpdate::Correlated);
+    assert!(
+        pose <= pose_bound,
+        "correlated: pose NEES {pose} > {pose_bound}"
+    );
+    assert!(
+        map <= landmark_bound,
+        "correlated: landmark NEES {map} > {landmark_bound}"
+    );
+    let (independent, _) = nees(MapUpdate::Independent);
+    assert!(
+        independent > pose_bound,
+        "independent: pose NEES {independent} ≤ {pose_bound}"
+    );
 }

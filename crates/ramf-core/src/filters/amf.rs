@@ -11,8 +11,22 @@
 //! so P_j collapses while the error grows (RAMF.md §9). [`MapUpdate::Floor`] keeps P_j
 //! above G_x P G_xᵀ of its best sighting: a landmark placed from a pose cannot be known
 //! better than that pose. [`MapUpdate::Intersection`] bounds the correlation instead
-//! (split covariance intersection, Julier & Uhlmann 2007).
+//! (split covariance intersection, Julier & Uhlmann 2007). [`MapUpdate::Correlated`] keeps
+//! it, locally: the landmarks sighted in the last `window` steps share one joint Gaussian with
+//! the pose — EKF-SLAM's covariance over the pose and those landmarks ([`Window`]) — and
+//! the others stay independent of the pose, as in the paper. With the pose block P, the
+//! window's cross-covariance C = P_x,F and its own covariance P_FF, the window given the
+//! pose is F | x ~ N(F̂ + B (x − x̂), Q), B = Cᵀ P⁻¹ (a pseudo-inverse), Q = P_FF − B C:
+//! - motion x' = f(x, u): C ← F_x C ([`AbsoluteMap::predict`]);
+//! - a scan: the UGPF weighs its readings with F | x ([`AbsoluteMap::conditional`]); then,
+//!   at each sigma point x_s of the pose posterior N(x̂⁺, P⁺), the Kalman update of F | x_s
+//!   by the readings gives m(x_s), and the moments of m give F̂, P_FF and C (the landmarks
+//!   not sighted move with the pose: [`AbsoluteMap::update_window`]);
+//! - a new landmark joins with C_j = Cov(x, g(x, z + v)) from the transform of its mean and
+//!   P_jF = C_jᵀ P⁻¹ C; a landmark unseen for `window` steps leaves (its correlations
+//!   dropped), one seen again rejoins independent of the pose.
 
+use super::ugpf::JointSightings;
 use crate::error::{Error, Result};
 use crate::gaussian::{intersection_weight, raise_to};
 use crate::geometry::Pose2;
@@ -22,7 +36,10 @@ use crate::spatial::Grid;
 use crate::unscented::{
     stack, unscented_transform, Angles, SigmaPoints, UnscentedParameters, EUCLIDEAN,
 };
-use nalgebra::{Matrix2, Matrix3, Vector2, Vector5, U5};
+use nalgebra::{
+    DMatrix, DVector, Matrix2, Matrix2xX, Matrix3, Matrix3x2, Matrix3xX, MatrixXx3, Vector2,
+    Vector5, U5,
+};
 use std::collections::BTreeMap;
 
 /// How a landmark is updated from a pose belief.
@@ -36,6 +53,8 @@ pub enum MapUpdate {
     /// Split covariance intersection: the update with blockdiag(P_j/ω, P/(1 − ω)), which
     /// bounds the unknown pose-landmark correlation ([`intersection_weight`]).
     Intersection,
+    /// The pose and the recently sighted landmarks as one joint Gaussian (the module doc).
+    Correlated,
 }
 
 /// One landmark of the absolute map.
@@ -51,12 +70,18 @@ pub struct AbsoluteLandmark {
     pub pose_floor: Matrix3<f64>,
     /// The step of the last sighting.
     pub last_seen: u64,
+    /// C = P_x,f, its cross-covariance with the current pose (in the window of
+    /// `MapUpdate::Correlated`; zero outside it).
+    pub pose_cross: Matrix3x2<f64>,
 }
 
 /// The absolute map with its spatial index.
 #[derive(Debug, Clone)]
 pub struct AbsoluteMap {
     pub landmarks: BTreeMap<usize, AbsoluteLandmark>,
+    rule: MapUpdate,
+    /// `Correlated`: the joint block of the pose and the recently sighted landmarks.
+    window: Window,
     grid: Grid,
     next_id: usize,
     /// Bound on every landmark's covariance trace (the largest at initialization: the
@@ -67,9 +92,13 @@ pub struct AbsoluteMap {
 }
 
 impl AbsoluteMap {
-    pub fn new(cell_size: f64) -> Self {
+    /// An empty map whose landmarks are updated by `rule`; under `Correlated`, the
+    /// landmarks sighted in the last `window_steps` steps are correlated with the pose.
+    pub fn new(cell_size: f64, rule: MapUpdate, window_steps: u64) -> Self {
         Self {
             landmarks: BTreeMap::new(),
+            rule,
+            window: Window::new(window_steps),
             grid: Grid::new(cell_size),
             next_id: 0,
             max_trace: 0.0,
@@ -82,7 +111,8 @@ impl AbsoluteMap {
         self.grid.near(p, radius)
     }
 
-    /// Starts a landmark at g(x, z) from the pose belief; returns its id.
+    /// Starts a landmark at g(x, z) from the pose belief; returns its id. Under
+    /// `Correlated` it joins the window.
     #[allow(clippy::too_many_arguments)]
     pub fn initialize(
         &mut self,
@@ -108,6 +138,10 @@ impl AbsoluteMap {
         };
         let t = unscented_transform(&sigma, g, &Angles(&[2]), &EUCLIDEAN);
         let (mean, cov) = (t.mean, t.cov);
+        let pose_cross = match self.rule {
+            MapUpdate::Correlated => t.cross_cov.fixed_view::<3, 2>(0, 0).into_owned(),
+            _ => Matrix3x2::zeros(),
+        };
         let id = self.next_id;
         self.next_id += 1;
         self.max_trace = self.max_trace.max(cov.trace());
@@ -121,8 +155,12 @@ impl AbsoluteMap {
                 floor: pose_share(sensor, x, p_x, z),
                 pose_floor: *p_x,
                 last_seen: step,
+                pose_cross,
             },
         );
+        if self.rule == MapUpdate::Correlated {
+            self.window.join_correlated(id, &pose_cross, &cov, p_x);
+        }
         Ok(id)
     }
 
@@ -131,7 +169,6 @@ impl AbsoluteMap {
     pub fn update(
         &mut self,
         params: &UnscentedParameters,
-        rule: MapUpdate,
         sensor: &RangeBearing,
         x: &Pose2,
         p_x: &Matrix3<f64>,
@@ -144,6 +181,12 @@ impl AbsoluteMap {
             .landmarks
             .get_mut(&id)
             .ok_or_else(|| Error::Internal(format!("absolute map: no landmark {id}")))?;
+        let rule = self.rule;
+        if rule == MapUpdate::Correlated {
+            return Err(Error::Internal(
+                "absolute map: a correlated landmark is updated given its conditional".into(),
+            ));
+        }
         // The intersection's update with blockdiag(P_j/ω, P/(1 − ω)) and R, done as the
         // same update with every covariance times c = min(ω, 1 − ω) and the posterior
         // covariance over c (the same mean and, linearized, the same posterior): no sigma
@@ -207,6 +250,7 @@ impl AbsoluteMap {
     pub fn remove(&mut self, id: usize) {
         self.landmarks.remove(&id);
         self.grid.remove(id);
+        self.window.leave(id);
     }
 }
 
@@ -220,4 +264,285 @@ fn pose_share(
     let (g_x, _) = sensor.inverse_jacobians(x, z);
     let f = g_x * p_x * g_x.transpose();
     0.5 * (f + f.transpose())
+}
+
+/// `Correlated`: the joint Gaussian block of the pose and the landmarks sighted in the last
+/// `steps` steps; each landmark's own blocks are kept in sync in [`AbsoluteLandmark`].
+#[derive(Debug, Clone)]
+struct Window {
+    steps: u64,
+    ids: Vec<usize>,
+    /// C = P_x,F (3 × 2m).
+    cross: Matrix3xX<f64>,
+    /// P_FF (2m × 2m).
+    cov: DMatrix<f64>,
+}
+
+impl Window {
+    fn new(steps: u64) -> Self {
+        Self {
+            steps,
+            ids: Vec::new(),
+            cross: Matrix3xX::zeros(0),
+            cov: DMatrix::zeros(0, 0),
+        }
+    }
+
+    fn position(&self, id: usize) -> Option<usize> {
+        self.ids.iter().position(|&i| i == id)
+    }
+
+    /// Appends landmark `id` with P_x,j, P_jj and P_jF (2 × 2m).
+    fn join(
+        &mut self,
+        id: usize,
+        cross: &Matrix3x2<f64>,
+        cov: &Matrix2<f64>,
+        with: &Matrix2xX<f64>,
+    ) {
+        let n = 2 * self.ids.len();
+        let mut grown = DMatrix::zeros(n + 2, n + 2);
+        grown.view_mut((0, 0), (n, n)).copy_from(&self.cov);
+        grown.view_mut((n, 0), (2, n)).copy_from(with);
+        grown.view_mut((0, n), (n, 2)).copy_from(&with.transpose());
+        grown.view_mut((n, n), (2, 2)).copy_from(cov);
+        self.cov = grown;
+        self.cross = self.cross.clone().insert_columns(n, 2, 0.0);
+        self.cross.view_mut((0, n), (3, 2)).copy_from(cross);
+        self.ids.push(id);
+    }
+
+    /// A landmark placed from the pose N(x̂, P): P_jF = C_jᵀ P⁺ C (it depends on the window
+    /// only through the pose).
+    fn join_correlated(
+        &mut self,
+        id: usize,
+        cross: &Matrix3x2<f64>,
+        cov: &Matrix2<f64>,
+        p_x: &Matrix3<f64>,
+    ) {
+        let with = regression(cross, p_x) * &self.cross;
+        self.join(id, cross, cov, &with);
+    }
+
+    fn leave(&mut self, id: usize) {
+        if let Some(k) = self.position(id) {
+            self.ids.remove(k);
+            self.cov = self
+                .cov
+                .clone()
+                .remove_rows(2 * k, 2)
+                .remove_columns(2 * k, 2);
+            self.cross = self.cross.clone().remove_columns(2 * k, 2);
+        }
+    }
+}
+
+/// P⁺, the pseudo-inverse of the pose covariance: directions whose variance is below 1e-6 of
+/// the largest (a known start, noise-free control components: only the eigenvalue floor
+/// there) count as known, and the regressions B = Cᵀ P⁺ ignore them — else a posterior
+/// mean off the prior's along such a direction would move the landmarks by C / floor.
+fn pose_pseudo_inverse(p_x: &Matrix3<f64>) -> Matrix3<f64> {
+    let eig = nalgebra::SymmetricEigen::new(0.5 * (p_x + p_x.transpose()));
+    let cutoff = 1e-6 * eig.eigenvalues.max();
+    let inverse = eig
+        .eigenvalues
+        .map(|l| if l > cutoff { 1.0 / l } else { 0.0 });
+    eig.eigenvectors * Matrix3::from_diagonal(&inverse) * eig.eigenvectors.transpose()
+}
+
+/// B = Cᵀ P⁺ ([`pose_pseudo_inverse`]).
+fn regression(cross: &Matrix3x2<f64>, p_x: &Matrix3<f64>) -> nalgebra::Matrix2x3<f64> {
+    cross.transpose() * pose_pseudo_inverse(p_x)
+}
+
+/// The window given the pose belief N(x̂, P): F | x ~ N(mean + B (x − x̂), Q).
+#[derive(Debug, Clone)]
+pub struct WindowConditional {
+    anchor: Pose2,
+    ids: Vec<usize>,
+    mean: DVector<f64>,
+    regression: MatrixXx3<f64>,
+    cov: DMatrix<f64>,
+}
+
+impl WindowConditional {
+    /// The window's landmark `id` as position k of the stack.
+    fn position(&self, id: usize) -> Result<usize> {
+        self.ids
+            .iter()
+            .position(|&i| i == id)
+            .ok_or_else(|| Error::Internal(format!("correlated window: no landmark {id}")))
+    }
+
+    /// The UGPF's view of the readings `sighted` (landmark, z), in order.
+    pub fn sightings(&self, sighted: &[(usize, Vector2<f64>)]) -> Result<JointSightings> {
+        let rows: Vec<usize> = sighted
+            .iter()
+            .map(|(id, _)| self.position(*id).map(|k| 2 * k))
+            .collect::<Result<_>>()?;
+        let pick = |o: usize| rows[o / 2] + o % 2;
+        let k = 2 * rows.len();
+        Ok(JointSightings {
+            z: sighted.iter().map(|(_, z)| *z).collect(),
+            anchor: self.anchor,
+            mean: DVector::from_fn(k, |o, _| self.mean[pick(o)]),
+            regression: DMatrix::from_fn(k, 3, |o, c| self.regression[(pick(o), c)]),
+            cov: DMatrix::from_fn(k, k, |a, b| self.cov[(pick(a), pick(b))]),
+        })
+    }
+
+    /// E[F | x].
+    fn at(&self, x: &Pose2) -> DVector<f64> {
+        &self.mean + &self.regression * x.residual(&self.anchor)
+    }
+}
+
+impl AbsoluteMap {
+    /// Copies the window's blocks into its landmarks.
+    fn sync_window(&mut self, means: Option<&DVector<f64>>) {
+        let w = &self.window;
+        for (k, id) in w.ids.iter().enumerate() {
+            let lm = self.landmarks.get_mut(id).expect("window landmark exists");
+            lm.pose_cross = w.cross.fixed_view::<3, 2>(0, 2 * k).into_owned();
+            let c = w.cov.fixed_view::<2, 2>(2 * k, 2 * k).into_owned();
+            lm.cov = 0.5 * (c + c.transpose());
+            if let Some(m) = means {
+                lm.mean = m.fixed_rows::<2>(2 * k).into_owned();
+                self.grid.insert(*id, &lm.mean);
+            }
+        }
+    }
+
+    /// `Correlated`: the motion x' = f(x, u) with Jacobian F_x takes C to F_x C.
+    pub fn predict(&mut self, f_x: &Matrix3<f64>) {
+        self.window.cross = f_x * &self.window.cross;
+        self.sync_window(None);
+    }
+
+    /// `Correlated`, before a scan: the landmarks unseen for the window's steps leave it
+    /// (independent of the pose from then on); `sighted` ones outside it rejoin as such.
+    pub fn refresh_window(&mut self, step: u64, sighted: &[usize]) {
+        let steps = self.window.steps;
+        let stale: Vec<usize> = (self.window.ids.iter())
+            .filter(|id| !sighted.contains(id) && self.landmarks[id].last_seen + steps < step)
+            .copied()
+            .collect();
+        for id in stale {
+            self.window.leave(id);
+            if let Some(lm) = self.landmarks.get_mut(&id) {
+                lm.pose_cross = Matrix3x2::zeros();
+            }
+        }
+        for id in sighted {
+            if self.window.position(*id).is_none() {
+                let n = 2 * self.window.ids.len();
+                let cov = self.landmarks[id].cov;
+                self.window
+                    .join(*id, &Matrix3x2::zeros(), &cov, &Matrix2xX::zeros(n));
+            }
+        }
+    }
+
+    /// `Correlated`: the window given the pose belief N(x̂, P).
+    pub fn conditional(&self, x: &Pose2, p_x: &Matrix3<f64>) -> Result<WindowConditional> {
+        let w = &self.window;
+        let b = w.cross.transpose() * pose_pseudo_inverse(p_x);
+        // P from the particles and C from the transforms can disagree by a little: Q is
+        // clipped to semidefinite (the joint covariance repaired), counted.
+        let q = &w.cov - &b * &w.cross;
+        let n = q.nrows();
+        let q = raise_to(&q, &DMatrix::zeros(n, n));
+        let mean = DVector::from_iterator(
+            2 * w.ids.len(),
+            w.ids.iter().flat_map(|id| {
+                let m = self.landmarks[id].mean;
+                [m.x, m.y]
+            }),
+        );
+        Ok(WindowConditional {
+            anchor: *x,
+            ids: w.ids.clone(),
+            mean,
+            regression: b,
+            cov: q,
+        })
+    }
+
+    /// `Correlated`: the window after the scan's readings `sighted` (landmark, z), `given`
+    /// its conditional on the prior pose and the pose posterior N(x, P) (already updated
+    /// with them): the Kalman gain K of F | x by the readings, linearized at x̂; at each
+    /// sigma point x_s of N(x, P), m(x_s) = E[F | x_s] + K (z − h(x_s, E[F | x_s])); F̂, C
+    /// and P_FF are m's mean, cross-covariance and covariance plus (I − K H) Q.
+    #[allow(clippy::too_many_arguments)]
+    pub fn update_window(
+        &mut self,
+        params: &UnscentedParameters,
+        sensor: &RangeBearing,
+        given: &WindowConditional,
+        x: &Pose2,
+        p_x: &Matrix3<f64>,
+        sighted: &[(usize, Vector2<f64>)],
+        r: &Matrix2<f64>,
+        step: u64,
+    ) -> Result<()> {
+        let (n, k) = (given.mean.len(), 2 * sighted.len());
+        let rows: Vec<usize> = sighted
+            .iter()
+            .map(|(id, _)| given.position(*id).map(|p| 2 * p))
+            .collect::<Result<_>>()?;
+        let at_mean = given.at(x);
+        let mut h = DMatrix::zeros(k, n);
+        let mut noise = DMatrix::zeros(k, k);
+        for (o, &row) in rows.iter().enumerate() {
+            let f = at_mean.fixed_rows::<2>(row).into_owned();
+            let (_, h_f) = sensor.jacobians(x, &f);
+            h.view_mut((2 * o, row), (2, 2)).copy_from(&h_f);
+            noise.view_mut((2 * o, 2 * o), (2, 2)).copy_from(r);
+        }
+        let s = &h * &given.cov * h.transpose() + &noise;
+        let chol = s.clone().cholesky().ok_or(Error::NotPositiveDefinite {
+            what: "AMF: the correlated window's innovation covariance",
+        })?;
+        let gain = chol.solve(&(&h * &given.cov)).transpose();
+        let innovation = |pose: &Pose2, f: &DVector<f64>| {
+            DVector::from_iterator(
+                k,
+                sighted.iter().zip(&rows).flat_map(|((_, z), &row)| {
+                    let e = sensor.expected(pose, &f.fixed_rows::<2>(row).into_owned());
+                    let nu = RangeBearing::residual(z, &e);
+                    [nu.x, nu.y]
+                }),
+            )
+        };
+        let sigma = SigmaPoints::new_semidefinite(params, &x.to_vector(), p_x)?;
+        self.covariance_repairs += sigma.repaired as usize;
+        let t = unscented_transform(
+            &sigma,
+            |v| {
+                let pose = Pose2::new(v[0], v[1], v[2]);
+                let f = given.at(&pose);
+                &f + &gain * innovation(&pose, &f)
+            },
+            &Angles(&[2]),
+            &EUCLIDEAN,
+        );
+        // (I − K H) Q (I − K H)ᵀ + K R Kᵀ: the Joseph form keeps it symmetric semidefinite.
+        let i_kh = DMatrix::identity(n, n) - &gain * &h;
+        let q_post = &i_kh * &given.cov * i_kh.transpose() + &gain * &noise * gain.transpose();
+        let cov = t.cov + q_post;
+        self.window.cov = 0.5 * (&cov + cov.transpose());
+        self.window.cross = t.cross_cov;
+        self.sync_window(Some(&t.mean));
+        for (id, z) in sighted {
+            let share = pose_share(sensor, x, p_x, z);
+            let lm = self.landmarks.get_mut(id).expect("sighted landmark exists");
+            if share.trace() < lm.floor.trace() {
+                lm.floor = share;
+                lm.pose_floor = *p_x;
+            }
+            lm.last_seen = step;
+        }
+        Ok(())
+    }
 }

@@ -12,7 +12,7 @@
 //! most literal reading; [`RamfOptions::repaired`] keeps the architecture and fixes the
 //! faults RAMF.md §9 measured (weight collapse, an overconfident map).
 
-use super::amf::{AbsoluteMap, MapUpdate};
+use super::amf::{AbsoluteMap, MapUpdate, WindowConditional};
 use super::fusion::{self, PairMeasurement, Rigidity};
 use super::rmf::RelativeMap;
 use super::scan_fusion::{self, ScanPoint};
@@ -25,7 +25,7 @@ use crate::geometry::Pose2;
 use crate::jcbb::Correlations;
 use crate::models::{Control, Observation, RangeBearing};
 use crate::unscented::UnscentedParameters;
-use nalgebra::{Matrix2, Matrix3, Vector2};
+use nalgebra::{Matrix2, Matrix3, Matrix3x2, Vector2};
 use std::collections::{BTreeMap, HashMap};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
@@ -168,6 +168,20 @@ impl RamfOptions {
             crate::error::positive("fusion_gate_sigmas", g)?;
         }
         crate::error::positive("covariance_floor", self.covariance_floor)?;
+        if self.map_update == MapUpdate::Correlated {
+            // Both would overwrite a landmark or the pose without its cross-covariances.
+            let clash = match (self.pose_update, self.feedback) {
+                (PoseUpdate::Intersection, _) => Some("pose_update = \"intersection\""),
+                (_, Feedback::Replace) => Some("feedback = \"replace\""),
+                _ => None,
+            };
+            if let Some(clash) = clash {
+                return Err(Error::InvalidOption {
+                    key: "map_update".into(),
+                    message: format!("\"correlated\" cannot be combined with {clash}"),
+                });
+            }
+        }
         self.unscented.validate("unscented")?;
         let f = self.fusion_unscented;
         f.validate("fusion_unscented")?;
@@ -197,12 +211,24 @@ impl RamfOptions {
     }
 }
 
+/// The scan's readings paired with landmarks: (landmark, z), in the scan's order.
+fn sighted(scan: &[Observation], decisions: &[Decision]) -> Vec<(usize, Vector2<f64>)> {
+    scan.iter()
+        .zip(decisions)
+        .filter_map(|(obs, d)| match d {
+            Decision::Landmark(id) => Some((*id, obs.z())),
+            _ => None,
+        })
+        .collect()
+}
+
 /// Landmark estimates (mean, covariance) by id.
 type LandmarkMap = BTreeMap<usize, (Vector2<f64>, Matrix2<f64>)>;
 
 /// The UGPF's Gaussian belief and the (fused) absolute map as JCBB reads them: one pose
-/// covariance shared by every reading, each landmark with its own, none correlated (the
-/// absolute map is kept independent of the pose, RAMF.md §4).
+/// covariance shared by every reading, each landmark with its own, correlated with the pose
+/// only under `MapUpdate::Correlated` (else the absolute map is kept independent of the
+/// pose, RAMF.md §4).
 struct MapCorrelations<'a> {
     ramf: &'a Ramf,
     overlay: &'a LandmarkMap,
@@ -218,6 +244,9 @@ impl Correlations for MapCorrelations<'_> {
     }
     fn landmark_cov(&self, id: usize) -> Matrix2<f64> {
         self.ramf.estimate_of(self.overlay, id).1
+    }
+    fn pose_landmark(&self, id: usize) -> Matrix3x2<f64> {
+        self.ramf.amf.landmarks[&id].pose_cross
     }
 }
 
@@ -288,7 +317,11 @@ impl Ramf {
             name,
             noise,
             frontend: Frontend::new(options.association, setup.sensor, noise),
-            amf: AbsoluteMap::new(setup.sensor.max_range.max(1.0)),
+            amf: AbsoluteMap::new(
+                setup.sensor.max_range.max(1.0),
+                ramf.map_update,
+                ramf.loop_gap,
+            ),
             rmf: RelativeMap::new(if ramf.fusion_model == FusionModel::Scans {
                 ramf.scans_per_landmark
             } else {
@@ -484,6 +517,10 @@ impl Ramf {
         })
     }
 
+    fn correlated(&self) -> bool {
+        self.ramf.map_update == MapUpdate::Correlated
+    }
+
     /// Step 1: the scan's decisions against the map of this step. The search runs on the
     /// absolute map before the scheduled fusion (which may move it), the scores on the
     /// fused estimates, from the predicted pose belief.
@@ -509,34 +546,54 @@ impl Ramf {
             |id, z| {
                 let (f, p_f) = self.estimate_of(&overlay, id);
                 let (h_x, h_f) = sensor.jacobians(&x, &f);
-                let s = h_x * p_x * h_x.transpose() + h_f * p_f * h_f.transpose() + self.noise;
+                let cross = h_x * self.amf.landmarks[&id].pose_cross * h_f.transpose();
+                let s = h_x * p_x * h_x.transpose()
+                    + h_f * p_f * h_f.transpose()
+                    + cross
+                    + cross.transpose()
+                    + self.noise;
                 Ok((RangeBearing::residual(z, &sensor.expected(&x, &f)), s))
             },
         )
     }
 
-    /// Step 2: the UGPF's update with the associated readings, then (repaired profile) the
-    /// pose floor from the best-placed landmark seen.
-    fn correct_pose(&mut self, scan: &[Observation], decisions: &[Decision]) -> Result<()> {
-        let sightings: Vec<Sighting> = scan
-            .iter()
-            .zip(decisions)
-            .filter_map(|(obs, d)| match d {
-                Decision::Landmark(id) => {
-                    let l = &self.amf.landmarks[id];
-                    Some(Sighting {
-                        z: obs.z(),
+    /// Step 2: the UGPF's update with the associated readings, then (if set) the pose floor
+    /// from the best-placed landmark seen. Under `MapUpdate::Correlated` the readings are
+    /// weighed jointly with the window's conditional on the prior pose, returned for the map
+    /// update.
+    fn correct_pose(
+        &mut self,
+        scan: &[Observation],
+        decisions: &[Decision],
+    ) -> Result<Option<WindowConditional>> {
+        let given = if self.correlated() {
+            let sighted = sighted(scan, decisions);
+            let ids: Vec<usize> = sighted.iter().map(|(id, _)| *id).collect();
+            self.amf.refresh_window(self.step, &ids);
+            let (x, p_x) = self.ugpf.belief();
+            let given = self.amf.conditional(&x, &p_x)?;
+            let joint = given.sightings(&sighted)?;
+            self.ugpf
+                .update_joint(&self.setup.sensor, &self.noise, &joint)?;
+            Some(given)
+        } else {
+            let sightings: Vec<Sighting> = sighted(scan, decisions)
+                .into_iter()
+                .map(|(id, z)| {
+                    let l = &self.amf.landmarks[&id];
+                    Sighting {
+                        z,
                         landmark: l.mean,
                         landmark_cov: l.cov,
-                    })
-                }
-                _ => None,
-            })
-            .collect();
-        self.ugpf
-            .update(&self.setup.sensor, &self.noise, &sightings)?;
+                    }
+                })
+                .collect();
+            self.ugpf
+                .update(&self.setup.sensor, &self.noise, &sightings)?;
+            None
+        };
         if !self.ramf.pose_floor {
-            return Ok(());
+            return Ok(given);
         }
         // `last_seen` is still the sighting before this scan's (the map updates after).
         let gap = self.ramf.pose_floor_gap;
@@ -557,35 +614,54 @@ impl Ramf {
                 self.ugpf.set_belief(x, raised)?;
             }
         }
-        Ok(())
+        Ok(given)
     }
 
-    /// Step 3: the absolute map from the corrected pose belief — updates, new landmarks,
-    /// loop detection. Returns each reading's landmark.
+    /// Step 3: the absolute map from the corrected pose belief — updates (under
+    /// `MapUpdate::Correlated` the window's, `given` its conditional), new landmarks, loop
+    /// detection. Returns each reading's landmark.
     fn update_absolute_map(
         &mut self,
         scan: &[Observation],
         decisions: &[Decision],
+        given: Option<&WindowConditional>,
     ) -> Result<Vec<Option<usize>>> {
         let sensor = self.setup.sensor;
         let (x, p_x) = self.ugpf.belief();
+        if let Some(given) = given {
+            let sighted = sighted(scan, decisions);
+            for (id, _) in &sighted {
+                self.detect_loop_closure(*id);
+            }
+            self.amf.update_window(
+                &self.ramf.unscented,
+                &sensor,
+                given,
+                &x,
+                &p_x,
+                &sighted,
+                &self.noise,
+                self.step,
+            )?;
+        }
         let mut associations = vec![None; scan.len()];
         for (m, (obs, d)) in scan.iter().zip(decisions).enumerate() {
             let z = obs.z();
             associations[m] = match d {
                 Decision::Landmark(id) => {
-                    self.detect_loop_closure(*id);
-                    self.amf.update(
-                        &self.ramf.unscented,
-                        self.ramf.map_update,
-                        &sensor,
-                        &x,
-                        &p_x,
-                        *id,
-                        &z,
-                        &self.noise,
-                        self.step,
-                    )?;
+                    if given.is_none() {
+                        self.detect_loop_closure(*id);
+                        self.amf.update(
+                            &self.ramf.unscented,
+                            &sensor,
+                            &x,
+                            &p_x,
+                            *id,
+                            &z,
+                            &self.noise,
+                            self.step,
+                        )?;
+                    }
                     if let Some(l) = self.amf.landmarks.get_mut(id) {
                         l.track.seen(&self.options.tracks);
                     }
@@ -662,6 +738,11 @@ impl Estimator for Ramf {
     }
 
     fn predict(&mut self, control: &Control) -> Result<()> {
+        if self.correlated() {
+            let (x, _) = self.ugpf.belief();
+            self.amf
+                .predict(&self.setup.motion.jacobians(&x, control).0);
+        }
         self.ugpf.predict(&self.setup.motion, control)
     }
 
@@ -675,8 +756,8 @@ impl Estimator for Ramf {
             ScanSplit::Alternate => (self.step % 2 == 0, self.step % 2 == 1),
         };
         let associations = if feeds_absolute {
-            self.correct_pose(scan, &decisions)?;
-            self.update_absolute_map(scan, &decisions)?
+            let given = self.correct_pose(scan, &decisions)?;
+            self.update_absolute_map(scan, &decisions, given.as_ref())?
         } else {
             let landmark = |d: &Decision| match d {
                 Decision::Landmark(id) => Some(*id),

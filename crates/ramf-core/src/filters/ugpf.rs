@@ -4,7 +4,8 @@
 //! The pose belief is a Gaussian N(x̂, P) carried by N weighted particles.
 //! 1. Prediction: x⁽ⁱ⁾ ~ p(x_k | x⁽ⁱ⁾_{k-1}, u_k) from the retained weighted particles
 //!    (or, Kotecha's original, from a fresh draw of N(x̂, P)); x̂⁻ = Σ w x,
-//!    P⁻ = Σ w (x - x̂⁻)(x - x̂⁻)ᵀ. A set whose effective size fell below a threshold is
+//!    P⁻ = Σ w (x - x̂⁻)(x - x̂⁻)ᵀ — or (`Prediction::Unscented`) x̂⁻, P⁻ by the unscented
+//!    transform of N(x̂, P) and the control noise. A set whose effective size fell below a threshold is
 //!    redrawn from N(x̂, P) first: a collapsed set would give P⁻ ≈ 0.
 //! 2. Importance density: a UKF update of N(x̂⁻, P⁻) with the scan, each observation's
 //!    noise widened by the landmark's uncertainty, R + H_f P_f H_fᵀ: N(μ_π, Σ_π).
@@ -24,8 +25,10 @@ use crate::gaussian::{intersection_weight, raise_to, Gaussian};
 use crate::geometry::Pose2;
 use crate::models::{Control, MotionModel, RangeBearing};
 use crate::random::particle_generator;
-use crate::unscented::{unscented_transform, Angles, SigmaPoints, UnscentedParameters};
-use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
+use crate::unscented::{
+    stack, unscented_transform, Angles, SigmaPoints, Space, UnscentedParameters,
+};
+use nalgebra::{DMatrix, DVector, Matrix2, Matrix3, Vector2, Vector3, Vector6, U6};
 use rand::Rng;
 use rand_distr::StandardNormal;
 
@@ -36,6 +39,10 @@ pub enum Prediction {
     Retained,
     /// Redraw them from N(x̂, P) first, every step (Kotecha & Djurić's GPF).
     Redraw,
+    /// No particles: the predicted moments by the unscented transform of N(x̂, P) and the
+    /// control noise (deterministic sampling in place of the particles' Monte-Carlo moments,
+    /// whose noise breaks the consistency of a map correlated with the pose).
+    Unscented,
 }
 
 /// How a sighting's landmark enters the pose update.
@@ -69,6 +76,47 @@ pub struct Sighting {
     pub z: Vector2<f64>,
     pub landmark: Vector2<f64>,
     pub landmark_cov: Matrix2<f64>,
+}
+
+/// A scan's readings whose landmarks are correlated with the pose and with each other
+/// (`MapUpdate::Correlated`): stacked in the readings' order, F | x ~ N(mean + B (x − x̂⁻),
+/// Q) for the update's prior mean x̂⁻ = `anchor`.
+#[derive(Debug, Clone)]
+pub struct JointSightings {
+    pub z: Vec<Vector2<f64>>,
+    pub anchor: Pose2,
+    pub mean: DVector<f64>,
+    pub regression: DMatrix<f64>,
+    pub cov: DMatrix<f64>,
+}
+
+impl JointSightings {
+    /// h(x, E[F | x]) for every reading, stacked.
+    fn expected(&self, sensor: &RangeBearing, x: &Pose2) -> DVector<f64> {
+        let f = &self.mean + &self.regression * x.residual(&self.anchor);
+        DVector::from_iterator(
+            f.len(),
+            (0..self.z.len()).flat_map(|o| {
+                let e = sensor.expected(x, &f.fixed_rows::<2>(2 * o).into_owned());
+                [e.x, e.y]
+            }),
+        )
+    }
+
+    /// H_F Q H_Fᵀ + R: the readings' covariance given the pose x (H_F at E[F | x]).
+    fn noise(&self, sensor: &RangeBearing, x: &Pose2, r: &Matrix2<f64>) -> DMatrix<f64> {
+        let k = self.mean.len();
+        let f = &self.mean + &self.regression * x.residual(&self.anchor);
+        let mut h = DMatrix::zeros(k, k);
+        let mut noise = DMatrix::zeros(k, k);
+        for o in 0..self.z.len() {
+            let (_, h_f) = sensor.jacobians(x, &f.fixed_rows::<2>(2 * o).into_owned());
+            h.view_mut((2 * o, 2 * o), (2, 2)).copy_from(&h_f);
+            noise.view_mut((2 * o, 2 * o), (2, 2)).copy_from(r);
+        }
+        let c = &h * &self.cov * h.transpose() + noise;
+        0.5 * (&c + c.transpose())
+    }
 }
 
 /// The UGPF's state.
@@ -154,6 +202,24 @@ impl Ugpf {
     /// Step 1: prediction with the measured control.
     pub fn predict(&mut self, motion: &MotionModel, control: &Control) -> Result<()> {
         self.step += 1;
+        if self.options.prediction == Prediction::Unscented {
+            // The update draws its particles afresh: only the moments go forward.
+            let sigmas = motion.control_sigmas();
+            let q = Matrix3::from_diagonal(&sigmas.map(|s| s * s));
+            let (a, p_a) = stack::<U6>(&[
+                (self.mean.to_vector().as_slice(), self.cov.as_slice()),
+                (&[0.0; 3], q.as_slice()),
+            ]);
+            let points = SigmaPoints::new_semidefinite(&self.options.unscented, &a, &p_a)?;
+            let f = |v: &Vector6<f64>| {
+                let noise = Vector3::new(v[3], v[4], v[5]);
+                (motion.apply(&Pose2::new(v[0], v[1], v[2]), &(control + noise))).to_vector()
+            };
+            let t = unscented_transform(&points, f, &Angles(&[2]), &Angles(&[2]));
+            self.mean = Pose2::from_vector(&t.mean);
+            self.cov = self.floored(t.cov);
+            return Ok(());
+        }
         let (mut w, ess) = normalize(&self.log_weights);
         let collapsed = self
             .options
@@ -258,6 +324,12 @@ impl Ugpf {
             })
             .collect();
         self.particles = particles;
+        self.take_moments();
+        Ok(())
+    }
+
+    /// Step 4 after the weights: x̂⁺ and P⁺ from the weighted particles.
+    fn take_moments(&mut self) {
         if !self.log_weights.iter().any(|l| l.is_finite()) {
             // Every likelihood underflowed: the weights fall back to uniform, counted.
             self.weight_resets += 1;
@@ -267,6 +339,57 @@ impl Ugpf {
         let (mean, cov) = weighted_moments(&self.particles, &w);
         self.mean = mean;
         self.cov = self.floored(cov);
+    }
+
+    /// Steps 2-4 with readings whose landmarks are correlated with the pose and with each
+    /// other (`MapUpdate::Correlated`): the importance density is one UKF update with the
+    /// stacked readings, their noise H_F Q H_Fᵀ + R, and p(z | x) = N(z; h(x, E[F | x]),
+    /// H_F Q H_Fᵀ + R) jointly (H_F at μ_π for every particle, as in [`Ugpf::update`]).
+    pub fn update_joint(
+        &mut self,
+        sensor: &RangeBearing,
+        noise: &Matrix2<f64>,
+        joint: &JointSightings,
+    ) -> Result<()> {
+        if joint.z.is_empty() {
+            return Ok(());
+        }
+        let (prior_mean, prior_cov) = (self.mean, self.cov);
+        let bearings: Vec<usize> = (0..joint.z.len()).map(|o| 2 * o + 1).collect();
+        let readings = Angles(&bearings);
+        let z = DVector::from_iterator(joint.mean.len(), joint.z.iter().flat_map(|z| [z.x, z.y]));
+        let points =
+            SigmaPoints::new(&self.options.unscented, &prior_mean.to_vector(), &prior_cov)?;
+        let h = |v: &Vector3<f64>| joint.expected(sensor, &Pose2::new(v[0], v[1], v[2]));
+        let t = unscented_transform(&points, h, &Angles(&[2]), &readings);
+        let s = t.cov + joint.noise(sensor, &prior_mean, noise);
+        let chol = s
+            .clone()
+            .cholesky()
+            .ok_or(crate::Error::NotPositiveDefinite {
+                what: "UGPF innovation covariance",
+            })?;
+        let cross = DMatrix::from_column_slice(3, z.len(), t.cross_cov.as_slice());
+        let gain = chol.solve(&cross.transpose()).transpose();
+        let dx = &gain * readings.residual(&z, &t.mean);
+        let mu = prior_mean.plus(&Vector3::new(dx[0], dx[1], dx[2]));
+        let c = prior_cov - Matrix3::from_iterator((&gain * &s * gain.transpose()).iter().copied());
+        let sigma = self.floored(0.5 * (c + c.transpose()));
+        let particles = self.draw(&mu, &sigma, 2)?;
+        let prior = Gaussian::new(Vector3::zeros(), prior_cov)?;
+        let proposal = Gaussian::new(Vector3::zeros(), sigma)?;
+        let likelihood = Gaussian::new(DVector::zeros(z.len()), joint.noise(sensor, &mu, noise))?;
+        self.log_weights = particles
+            .iter()
+            .map(|x| {
+                prior.log_pdf_of_residual(&x.residual(&prior_mean))
+                    - proposal.log_pdf_of_residual(&x.residual(&mu))
+                    + likelihood
+                        .log_pdf_of_residual(&readings.residual(&z, &joint.expected(sensor, x)))
+            })
+            .collect();
+        self.particles = particles;
+        self.take_moments();
         Ok(())
     }
 
