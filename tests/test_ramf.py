@@ -192,3 +192,18 @@ def test_the_pose_floor_gap_limits_the_floor_to_reentries():
     every, reentry = run(pose_floor_gap=0), run(pose_floor_gap=20)
     np.testing.assert_array_equal(every.poses, run(pose_floor_gap=1).poses)
     assert 0 < reentry.diagnostics["pose_floor_events"] < every.diagnostics["pose_floor_events"]
+
+
+def test_the_scan_fusion_does_not_diverge_on_a_wrong_association(suite_world):
+    # Found with the correlated window on the clustered world, seed 28 (default
+    # association): the whole-map fusion of the output (Gauss-Newton over the scans kept
+    # whole) took steps that grew its objective until the fused map lay 1e14 m away, while
+    # the absolute map it started from stayed within the world. With the step control a
+    # fused map stays in the world: its aligned RMSE below the world's extent.
+    world = suite_world("clustered")
+    s = world.simulate(28)
+    r = ramf.run(
+        s, "ramf", seed=28, ramf_options={"map_update": "correlated", "prediction": "unscented"}
+    )
+    extent = np.ptp(np.asarray(s.landmarks), axis=0).max()
+    assert ramf.evaluate(r, s)["map_rmse_aligned_m"] < extent

@@ -12,8 +12,9 @@
 //! (3 × 3 blocks) by the Schur complement, leaving the landmark information matrix S,
 //! sparse over landmarks seen together, for the sparse Cholesky of [`crate::sparse`]; the
 //! fused covariances are the 2 × 2 diagonal blocks of S⁻¹ (its selected inverse).
-//! With a gate, readings whose residual exceeds the χ²₂ bound after a first solve are
-//! dropped (association errors upstream) and the solve repeated.
+//! A step that grows the objective is halved until it does not (a wrong association
+//! upstream can make the full step diverge). With a gate, readings whose residual exceeds
+//! the χ²₂ bound after a first solve are dropped and the solve repeated.
 
 use super::fusion::Fused;
 use crate::error::{Error, Result};
@@ -34,6 +35,8 @@ pub struct ScanPoint {
 const CONVERGED: f64 = 1e-6;
 /// At most this many Gauss-Newton iterations.
 const MAX_ITERATIONS: usize = 20;
+/// A step that increases the objective is halved at most this many times.
+const MAX_HALVINGS: usize = 10;
 
 /// The rigid transform (t, φ) minimizing Σ w ‖R(φ) a + t - b‖² over the (a, b, w)
 /// (closed form, 2D Procrustes).
@@ -292,22 +295,56 @@ fn gauss_newton(
         };
         let mut step = b;
         s.solve(&mut step);
-        let mut largest: f64 = 0.0;
-        for l in 0..k {
-            let d = Vector2::new(step[2 * l], step[2 * l + 1]);
-            largest = largest.max(d.amax());
-            means[l] += d;
-        }
-        for (pose, e) in poses.iter_mut().zip(&eliminated) {
-            if let (Some(pose), Some((h_inv, g_s, coupling))) = (pose.as_mut(), e) {
+        let delta_f: Vec<Vector2<f64>> = (0..k)
+            .map(|l| Vector2::new(step[2 * l], step[2 * l + 1]))
+            .collect();
+        let delta_poses: Vec<Option<Vector3<f64>>> = poses
+            .iter()
+            .zip(&eliminated)
+            .map(|(pose, e)| match (pose, e) {
                 // δT_s = -H_ss⁻¹ (g_s + H_sF δF).
-                let mut rhs = *g_s;
-                for &(l, h_ls) in coupling {
-                    rhs += h_ls.transpose() * Vector2::new(step[2 * l], step[2 * l + 1]);
+                (Some(_), Some((h_inv, g_s, coupling))) => {
+                    let mut rhs = *g_s;
+                    for &(l, h_ls) in coupling {
+                        rhs += h_ls.transpose() * delta_f[l];
+                    }
+                    Some(-(h_inv * rhs))
                 }
-                *pose -= h_inv * rhs;
+                _ => None,
+            })
+            .collect();
+        // Step control: the Gauss-Newton step, halved until the objective does not grow (a
+        // wrong association upstream can make the full step diverge); none: converged.
+        let objective = |means: &[Vector2<f64>], poses: &[Option<Vector3<f64>>]| {
+            objective(prior_means, prior, scans, information, &used, means, poses)
+        };
+        let current = objective(&means, &poses);
+        let mut scale = 1.0;
+        let mut accepted = None;
+        for _ in 0..=MAX_HALVINGS {
+            let trial_means: Vec<Vector2<f64>> = means
+                .iter()
+                .zip(&delta_f)
+                .map(|(m, d)| m + d * scale)
+                .collect();
+            let trial_poses: Vec<Option<Vector3<f64>>> = poses
+                .iter()
+                .zip(&delta_poses)
+                .map(|(p, d)| p.map(|p| p + d.map_or(Vector3::zeros(), |d| d * scale)))
+                .collect();
+            if objective(&trial_means, &trial_poses) <= current {
+                accepted = Some((trial_means, trial_poses));
+                break;
             }
+            scale *= 0.5;
         }
+        let largest = match accepted {
+            Some((m, p)) => {
+                (means, poses) = (m, p);
+                delta_f.iter().map(|d| d.amax()).fold(0.0, f64::max) * scale
+            }
+            None => 0.0,
+        };
         if largest < CONVERGED || iteration == MAX_ITERATIONS {
             let z = s.selected_inverse();
             let covs = (0..k)
@@ -321,6 +358,32 @@ fn gauss_newton(
             return Ok(Solution { means, covs, poses });
         }
     }
+}
+
+/// The objective of the module docs at (means, poses), over the readings `used`.
+#[allow(clippy::too_many_arguments)]
+fn objective(
+    prior_means: &[Vector2<f64>],
+    prior: &[Matrix2<f64>],
+    scans: &[Vec<ScanPoint>],
+    information: &[Vec<Matrix2<f64>>],
+    used: &[Vec<usize>],
+    means: &[Vector2<f64>],
+    poses: &[Option<Vector3<f64>>],
+) -> f64 {
+    let mut total = 0.0;
+    for ((m, m0), lambda) in means.iter().zip(prior_means).zip(prior) {
+        let d = m - m0;
+        total += (d.transpose() * lambda * d)[0];
+    }
+    for (si, (scan, u)) in scans.iter().zip(used).enumerate() {
+        let Some(pose) = poses[si] else { continue };
+        for &i in u {
+            let (e, _, _) = residual(&pose, &means[scan[i].landmark], &scan[i].point);
+            total += (e.transpose() * information[si][i] * e)[0];
+        }
+    }
+    total
 }
 
 /// Prior weight that only fixes the gauge. The prior pulls the shape by about this weight
