@@ -8,7 +8,9 @@ F..F+N-1, F = --first-seed); the association suite's six worlds × the same two;
 RAMF_DATA set, MR.CLAM dataset 7 robots 1-5 and Freiburg (one run each; particle filters
 seed F + 1) × the same two. A fresh --first-seed confirms a verdict on seeds it never saw.
 Estimators: UKF-SLAM, `ramf-paper`, `ramf`, and each `--variant` (a name and the
-`ramf_options` of `ramf` as JSON, e.g. `--variant 'no-pose-floor={"pose_floor": false}'`).
+`ramf_options` of `ramf` as JSON, e.g. `--variant 'no-pose-floor={"pose_floor": false}'`;
+the keys `association` and `constellation` go to the estimator's own options instead, and
+apply to the default-association cells only).
 
 Per cell: mean ATE (aligned for the recordings), mean aligned map RMSE, the median of the
 runs' median pose NEES, runs whose NEES exceeds 1e6; then the issue's tests for `ramf` and
@@ -36,6 +38,8 @@ from ramf.scenarios import load_world
 
 SUITE = ("random", "clustered", "sparse-grid-180", "long-loop", "clutter", "paper-180")
 BASE = {"ukf": ("ukf", None), "ramf-paper": ("ramf-paper", None), "ramf": ("ramf", None)}
+# A variant's keys that are the estimator's options, not RAMF's.
+ESTIMATOR_KEYS = ("association", "constellation")
 
 
 def cells(seeds: int, first: int = 0) -> list[tuple[str, str, int]]:
@@ -73,9 +77,19 @@ def one(job: tuple[str, str, int, str, str, str | None]) -> tuple[str, str, dict
     cell, source, seed, label, estimator, options = job
     s, times, reference = load(source, seed)
     known = cell.endswith("-known")
-    opts = json.loads(options) if options else None
+    opts = json.loads(options) if options else {}
+    association = {k: opts.pop(k) for k in ESTIMATOR_KEYS if k in opts and not known}
+    for k in ESTIMATOR_KEYS:
+        opts.pop(k, None)
     try:
-        r = ramf.run(s, estimator, seed=seed, known_correspondences=known, ramf_options=opts)
+        r = ramf.run(
+            s,
+            estimator,
+            seed=seed,
+            known_correspondences=known,
+            ramf_options=opts or None,
+            **association,
+        )
         m = ramf.evaluate(r, s, times=times, reference=reference)
     except ramf.errors.RamfError as e:
         return cell, label, {"error": str(e)}

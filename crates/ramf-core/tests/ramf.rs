@@ -745,3 +745,54 @@ fn the_correlated_window_keeps_the_pose_and_the_landmarks_consistent() {
         "independent: pose NEES {independent} ≤ {pose_bound}"
     );
 }
+
+#[test]
+fn landmarks_placed_from_one_pose_are_correlated_through_it() {
+    // Two landmarks placed from the same uncertain pose share its error: under the
+    // correlated window their cross-covariance is C_aᵀ P⁻¹ C_b (they depend on each other
+    // only through the pose), which JCBB reads through `Correlations::between`; under the
+    // independent rule it is zero. Checked against a Monte-Carlo estimate of Cov(f_a, f_b).
+    use ramf_core::filters::amf::{AbsoluteMap, MapUpdate};
+    let (sensor, r) = (sensor_360(30.0), sensor_360(30.0).noise_covariance(false));
+    let p_x = nalgebra::Matrix3::from_diagonal(&Vector3::new(0.3, 0.3, 2f64.to_radians().powi(2)));
+    let x = Pose2::new(1.0, 2.0, 0.3);
+    let (za, zb) = (Vector2::new(12.0, 0.4), Vector2::new(8.0, -1.9));
+    let mut map = AbsoluteMap::new(10.0, MapUpdate::Correlated, 20);
+    let a = map.initialize(&UT, &sensor, &x, &p_x, &za, &r, 0).unwrap();
+    let b = map.initialize(&UT, &sensor, &x, &p_x, &zb, &r, 0).unwrap();
+    let between = map.between(a, b);
+    let chol = p_x.cholesky().unwrap().l();
+    let mut rng = generator(6, Stream::Sensor);
+    let n = 40_000;
+    let mut samples = Vec::with_capacity(n);
+    for _ in 0..n {
+        let pose = x.plus(&(chol * Vector3::from_fn(|_, _| rng.sample(StandardNormal))));
+        let fa = sensor.inverse(&pose, &(za + reading_noise(&mut rng)));
+        let fb = sensor.inverse(&pose, &(zb + reading_noise(&mut rng)));
+        samples.push((fa, fb));
+    }
+    let (ma, mb) = samples.iter().fold(
+        (Vector2::zeros(), Vector2::zeros()),
+        |(sa, sb), (fa, fb)| (sa + fa / n as f64, sb + fb / n as f64),
+    );
+    let empirical = samples
+        .iter()
+        .map(|(fa, fb)| (fa - ma) * (fb - mb).transpose())
+        .sum::<Matrix2<f64>>()
+        / (n - 1) as f64;
+    // Monte-Carlo error of a covariance entry: about √((σ_a² σ_b² + c²) / n) ≤ 2% of the
+    // larger σ² here; 5 standard errors.
+    let scale = empirical.abs().max();
+    assert!(
+        (between - empirical).abs().max() < 0.1 * scale,
+        "between {between} against {empirical}"
+    );
+    let mut independent = AbsoluteMap::new(10.0, MapUpdate::Independent, 20);
+    let a = independent
+        .initialize(&UT, &sensor, &x, &p_x, &za, &r, 0)
+        .unwrap();
+    let b = independent
+        .initialize(&UT, &sensor, &x, &p_x, &zb, &r, 0)
+        .unwrap();
+    assert_eq!(independent.between(a, b), Matrix2::zeros());
+}

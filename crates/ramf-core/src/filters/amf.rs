@@ -414,6 +414,16 @@ impl AbsoluteMap {
         }
     }
 
+    /// P_ab of two landmarks: their block of the window's covariance, zero unless both
+    /// are in it (`Correlated`; the other rules keep the landmarks independent).
+    pub fn between(&self, a: usize, b: usize) -> Matrix2<f64> {
+        let w = &self.window;
+        match (w.position(a), w.position(b)) {
+            (Some(i), Some(j)) => w.cov.fixed_view::<2, 2>(2 * i, 2 * j).into_owned(),
+            _ => Matrix2::zeros(),
+        }
+    }
+
     /// `Correlated`: the motion x' = f(x, u) with Jacobian F_x takes C to F_x C.
     pub fn predict(&mut self, f_x: &Matrix3<f64>) {
         self.window.cross = f_x * &self.window.cross;

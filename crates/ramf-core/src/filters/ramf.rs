@@ -248,6 +248,9 @@ impl Correlations for MapCorrelations<'_> {
     fn pose_landmark(&self, id: usize) -> Matrix3x2<f64> {
         self.ramf.amf.landmarks[&id].pose_cross
     }
+    fn between(&self, a: usize, b: usize) -> Matrix2<f64> {
+        self.ramf.amf.between(a, b)
+    }
 }
 
 /// What a fusion of some landmarks gave.
