@@ -18,15 +18,14 @@ import argparse
 import os
 import sys
 from concurrent.futures import ProcessPoolExecutor
-from importlib import resources
 from math import comb
 
 import numpy as np
 
 import ramf
-from ramf.scenarios import PAPER_SCENARIOS, scenario_by_name
+from ramf.scenarios import PAPER_SCENARIOS, scenario_by_name, suite_worlds
 
-SUITE = ("random", "clustered", "sparse-grid-180", "long-loop", "clutter", "paper-180")
+SUITE = tuple(suite_worlds())
 WORLDS = (*SUITE, "paper-sim1", "paper-sim2")
 FILTERS = ("ekf", "ukf", "fastslam1", "fastslam2", "ramf-paper", "ramf")
 ARMS = ("off", "on", "ids")
@@ -34,9 +33,9 @@ ARMS = ("off", "on", "ids")
 
 def scenario(world: str, seed: int) -> ramf.Scenario:
     """A paper world or one of the suite's by name, simulated with `seed`."""
-    suite = resources.files("ramf") / "sweeps" / "suite"
-    name = world if world in PAPER_SCENARIOS else str(suite / f"{world}.toml")
-    return scenario_by_name(name, seed)
+    if world in PAPER_SCENARIOS:
+        return scenario_by_name(world, seed)
+    return suite_worlds()[world].simulate(seed)
 
 
 def measure(world: str, name: str, arm: str, seed: int) -> tuple[float, float]:

@@ -27,16 +27,15 @@ import math
 import os
 import statistics
 from concurrent.futures import ProcessPoolExecutor
-from importlib import resources
 from pathlib import Path
 
 from paper_claim import scenario
 
 import ramf
 from ramf.datasets import load_freiburg, load_mrclam
-from ramf.scenarios import load_world
+from ramf.scenarios import suite_worlds
 
-SUITE = ("random", "clustered", "sparse-grid-180", "long-loop", "clutter", "paper-180")
+SUITE = tuple(suite_worlds())
 BASE = {"ukf": ("ukf", None), "ramf-paper": ("ramf-paper", None), "ramf": ("ramf", None)}
 # A variant's keys that are the estimator's options, not RAMF's.
 ESTIMATOR_KEYS = ("association", "constellation")
@@ -66,8 +65,7 @@ def load(source: str, seed: int) -> tuple[ramf.Scenario, object, object]:
         sim, fov = rest.split(":")
         return scenario(int(sim), seed, float(fov)), None, None
     if kind == "suite":
-        path = resources.files("ramf") / "sweeps" / "suite" / f"{rest}.toml"
-        return load_world(str(path)).simulate(seed), None, None
+        return suite_worlds()[rest].simulate(seed), None, None
     rec = load_mrclam(data / "mrclam-dataset7", int(rest)) if kind == "mrclam" else None
     rec = rec or load_freiburg(data / "freiburg-course")
     return rec.scenario, rec.times, rec.reference

@@ -20,22 +20,20 @@ import argparse
 import os
 import sys
 from concurrent.futures import ProcessPoolExecutor
-from importlib import resources
 
 import numpy as np
 
 import ramf
-from ramf.scenarios import PAPER_SCENARIOS, world_by_name
+from ramf.scenarios import PAPER_SCENARIOS, suite_worlds, world_by_name
 
 FILTERS = ("ekf", "ukf", "fastslam1", "fastslam2", "ramf-paper", "ramf")
 PAPER = ("paper-sim1", "paper-sim2")
-SUITE = ("random", "clustered", "sparse-grid-180", "long-loop", "clutter", "paper-180")
+SUITE = tuple(suite_worlds())
 
 
 def world(name: str) -> ramf.World:
     """A paper world or one of the suite's by name."""
-    suite = resources.files("ramf") / "sweeps" / "suite"
-    return world_by_name(name if name in PAPER_SCENARIOS else str(suite / f"{name}.toml"))
+    return world_by_name(name) if name in PAPER_SCENARIOS else suite_worlds()[name]
 
 
 def measure(

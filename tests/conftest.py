@@ -38,15 +38,10 @@ class FakeScenario:
 
 @pytest.fixture
 def suite_world():
-    """The loader of the association suite's worlds (python/ramf/sweeps/suite/), by name."""
-    from importlib import resources
+    """The loader of the association suite's worlds (``ramf.scenarios.suite_worlds``), by name."""
+    from ramf.scenarios import suite_worlds
 
-    from ramf.scenarios import load_world
-
-    def load(name: str):
-        return load_world(str(resources.files("ramf") / "sweeps" / "suite" / f"{name}.toml"))
-
-    return load
+    return suite_worlds().__getitem__
 
 
 @pytest.fixture

@@ -12,6 +12,7 @@ import pytest
 from scipy import stats
 
 import ramf
+from ramf.scenarios import suite_worlds
 
 SEEDS = range(20)
 
@@ -93,7 +94,7 @@ def test_ramf_is_no_worse_than_the_printed_method_with_its_default_association()
         assert mean(runs["ramf"], key) <= mean(runs["ramf-paper"], key), key
 
 
-SUITE = ("random", "clustered", "sparse-grid-180", "long-loop", "clutter", "paper-180")
+SUITE = tuple(suite_worlds())
 
 
 def test_ramf_is_not_significantly_worse_than_the_printed_method_on_the_suite(suite_world):

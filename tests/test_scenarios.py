@@ -186,3 +186,19 @@ def test_a_scan_at_the_start_makes_the_paper_sim2_filters_consistent():
                 medians[observed].append(ramf.evaluate(r, s)["nees_pose_median"])
         assert np.median(medians[True]) < bound, (name, medians[True])
         assert np.median(medians[False]) > bound, (name, medians[False])
+
+
+def test_the_suite_lists_every_world_file():
+    # suite_worlds() reads the sweep's own list (sweeps/suite.toml): a world file added to
+    # sweeps/suite/ but not listed would silently leave the suite, its tests and experiments.
+    from importlib import resources
+
+    from ramf.scenarios import suite_worlds
+
+    folder = resources.files("ramf") / "sweeps" / "suite"
+    files = sorted(
+        p.name.removesuffix(".toml") for p in folder.iterdir() if p.name.endswith(".toml")
+    )
+    worlds = suite_worlds()
+    assert sorted(worlds) == files
+    assert all(w.simulate(0).steps > 0 for w in worlds.values())

@@ -47,6 +47,7 @@ import tomllib
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path as FilePath
 from typing import Any
 
@@ -408,6 +409,15 @@ def load_scenario(path: str | FilePath, seed: int = 0) -> _core.Scenario:
         return world.simulate(seed)
     except InputError as e:
         raise ScenarioError(str(e), source=str(path)) from None
+
+
+def suite_worlds() -> dict[str, _core.World]:
+    """The association suite's worlds (``ramf sweep suite``, ``sweeps/suite.toml`` in the
+    package) by name, the file's stem (``"random"``, ``"clustered"``, ...), in the sweep's
+    order."""
+    sweeps = resources.files("ramf") / "sweeps"
+    listed = tomllib.loads((sweeps / "suite.toml").read_text())["scenarios"]
+    return {FilePath(p).stem: load_world(str(sweeps / p)) for p in listed}
 
 
 def world_by_name(name: str) -> _core.World:
