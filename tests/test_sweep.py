@@ -174,6 +174,32 @@ def test_an_existing_result_needs_resume(tmp_path):
         S.run_sweep(sweep, tmp_path / "out", workers=0, progress=False)
 
 
+def test_resume_refuses_runs_made_under_other_defaults(tmp_path):
+    # A run key holds only the parameters the sweep sets: after a default changed, resuming
+    # would silently mix rows of the old and the new defaults. Each row stores a digest
+    # of its estimator's defaults, and a resume with another one stored is refused.
+    sweep = S.load_sweep(write(tmp_path, SMALL))
+    out = tmp_path / "out"
+    S.run_sweep(sweep, out, workers=0, progress=False)
+    rows = S.read_rows(out / S.RESULTS)
+    assert all(r["defaults_id"] == S.defaults_id(r["estimator"]) for r in rows)
+    # The digest sees RAMF's own settings, not only the estimator options.
+    assert S.defaults_id("ramf") != S.defaults_id("ramf-paper")
+    rows[0]["defaults_id"] = "0" * 16  # as if written before a default changed
+    store = S.ResultStore(out / S.RESULTS, rows)
+    store.dirty = True
+    store.flush()
+    with pytest.raises(InputError, match="other defaults"):
+        S.run_sweep(sweep, out, workers=0, resume=True, progress=False)
+    # Rows from before the digest was stored carry none and are not checked.
+    for r in rows:
+        r["defaults_id"] = None
+    store = S.ResultStore(out / S.RESULTS, rows)
+    store.dirty = True
+    store.flush()
+    assert S.run_sweep(sweep, out, workers=0, resume=True, progress=False).new == 0
+
+
 def test_resume_after_an_interruption_adds_only_the_missing_rows(tmp_path):
     sweep = S.load_sweep(write(tmp_path, SMALL))
     out = tmp_path / "out"

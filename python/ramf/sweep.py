@@ -29,11 +29,14 @@ The seed seeds the simulation and every estimator, as in ``ramf run``. A run tha
 is stored with its error message in the ``error`` column and the sweep goes on. Rows are
 written in atomic batches (a temporary file renamed over ``results.parquet``), so an
 interrupted sweep keeps every finished row and ``--resume`` runs only the missing ones.
+Each row stores a digest of its estimator's defaults (``defaults_id``); ``--resume`` refuses
+a file whose rows were made under other defaults than the installed version's.
 """
 
 from __future__ import annotations
 
 import fcntl
+import hashlib
 import itertools
 import json
 import math
@@ -52,7 +55,7 @@ from .config import read_toml
 from .errors import InputError
 from .metrics import evaluate
 from .output import replacing
-from .runner import check_options, option_defaults, run
+from .runner import check_options, option_defaults, ramf_defaults, run
 from .scenarios import world_by_name
 
 RESULTS = "results.parquet"
@@ -134,6 +137,18 @@ def run_defaults(estimator: str) -> dict[str, Any]:
     """What ramf.run uses for a parameter the sweep leaves alone (stored in its row)."""
     defaults = option_defaults(estimator)
     return {n: defaults[n] for n in RUN_PARAMETERS}
+
+
+def defaults_id(estimator: str) -> str:
+    """A digest of every default ``estimator`` runs with: its options and, for a RAMF
+    profile, its settings with and without ids. Stored in each row, so that ``--resume``
+    refuses to complete a sweep with runs made under other defaults (a changed default
+    leaves the run keys, which hold only the parameters the sweep sets, unchanged)."""
+    defaults: dict[str, Any] = {"options": option_defaults(estimator)}
+    if estimator in ("ramf", "ramf-paper"):
+        defaults["ramf"] = [ramf_defaults(estimator, known) for known in (False, True)]
+    text = json.dumps(defaults, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 MOTION_PARAMETERS = ("sigma_distance", "sigma_turn_deg")
@@ -411,6 +426,7 @@ def run_one(
         **dict.fromkeys(METRICS),
         "error": None,
         "ramf_version": __version__,
+        "defaults_id": defaults_id(spec.estimator),
         "host": os.uname().nodename,
     }
     try:
@@ -482,6 +498,7 @@ def schema() -> Any:
         *((k, types[t]) for k, t in METRICS.items()),
         ("error", pa.string()),
         ("ramf_version", pa.string()),
+        ("defaults_id", pa.string()),
         ("host", pa.string()),
         ("wall_s", pa.float64()),
     ]
@@ -607,6 +624,26 @@ LOCK = ".lock"
 """The lock file of a sweep folder (fcntl.flock: released when its holder exits)."""
 
 
+def _check_defaults(path: Path, rows: Iterable[dict[str, Any]]) -> None:
+    """Refuses stored rows made under other defaults than today's (rows written before
+    the digest was stored carry none and are not checked)."""
+    current: dict[str, str] = {}
+    stale: dict[str, int] = {}
+    for r in rows:
+        stored = r.get("defaults_id")
+        if stored is None:
+            continue
+        name = r["estimator"]
+        if stored != current.setdefault(name, defaults_id(name)):
+            stale[name] = stale.get(name, 0) + 1
+    if stale:
+        which = ", ".join(f"{n} ({k} runs)" for n, k in sorted(stale.items()))
+        raise InputError(
+            f"{path}: runs of {which} were made with other defaults than this version's; "
+            "resuming would mix the two: write the sweep to another --out"
+        )
+
+
 def _run_locked(
     sweep: Sweep,
     path: Path,
@@ -620,6 +657,7 @@ def _run_locked(
         raise InputError(f"{path} exists: pass --resume to complete it, or another --out")
     store = ResultStore(path, read_rows(path) if resume else ())
     specs = sweep.runs()
+    _check_defaults(path, store.rows.values())
     todo = [s for s in specs if s.key not in store.rows]
     started = time.perf_counter()
     new_rows: list[dict[str, Any]] = []
