@@ -13,7 +13,7 @@
 //! better than that pose. [`MapUpdate::Intersection`] bounds the correlation instead
 //! (split covariance intersection, Julier & Uhlmann 2007). [`MapUpdate::Correlated`] keeps
 //! it, locally: the landmarks sighted in the last `window` steps share one joint Gaussian with
-//! the pose — EKF-SLAM's covariance over the pose and those landmarks ([`Window`]) — and
+//! the pose — EKF-SLAM's covariance over the pose and those landmarks (`Window`) — and
 //! the others stay independent of the pose, as in the paper. With the pose block P, the
 //! window's cross-covariance C = P_x,F and its own covariance P_FF, the window given the
 //! pose is F | x ~ N(F̂ + B (x − x̂), Q), B = Cᵀ P⁻¹ (a pseudo-inverse), Q = P_FF − B C:
@@ -164,7 +164,8 @@ impl AbsoluteMap {
         Ok(id)
     }
 
-    /// The UKF update of landmark `id` with z from the pose belief N(x, P).
+    /// The UKF update of landmark `id` with z from the pose belief N(x, P) (every rule but
+    /// `Correlated`, whose landmarks update through [`AbsoluteMap::update_window`]).
     #[allow(clippy::too_many_arguments)]
     pub fn update(
         &mut self,
@@ -184,7 +185,8 @@ impl AbsoluteMap {
         let rule = self.rule;
         if rule == MapUpdate::Correlated {
             return Err(Error::Internal(
-                "absolute map: a correlated landmark is updated given its conditional".into(),
+                "absolute map: under the correlated rule landmarks update through the window"
+                    .into(),
             ));
         }
         // The intersection's update with blockdiag(P_j/ω, P/(1 − ω)) and R, done as the
