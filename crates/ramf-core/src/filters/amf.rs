@@ -377,12 +377,17 @@ impl WindowConditional {
             .ok_or_else(|| Error::Internal(format!("correlated window: no landmark {id}")))
     }
 
-    /// The UGPF's view of the readings `sighted` (landmark, z), in order.
-    pub fn sightings(&self, sighted: &[(usize, Vector2<f64>)]) -> Result<JointSightings> {
-        let rows: Vec<usize> = sighted
+    /// The first row in the stack of each reading's landmark.
+    fn rows(&self, sighted: &[(usize, Vector2<f64>)]) -> Result<Vec<usize>> {
+        sighted
             .iter()
             .map(|(id, _)| self.position(*id).map(|k| 2 * k))
-            .collect::<Result<_>>()?;
+            .collect()
+    }
+
+    /// The UGPF's view of the readings `sighted` (landmark, z), in order.
+    pub fn sightings(&self, sighted: &[(usize, Vector2<f64>)]) -> Result<JointSightings> {
+        let rows = self.rows(sighted)?;
         let pick = |o: usize| rows[o / 2] + o % 2;
         let k = 2 * rows.len();
         Ok(JointSightings {
@@ -499,10 +504,7 @@ impl AbsoluteMap {
         step: u64,
     ) -> Result<()> {
         let (n, k) = (given.mean.len(), 2 * sighted.len());
-        let rows: Vec<usize> = sighted
-            .iter()
-            .map(|(id, _)| given.position(*id).map(|p| 2 * p))
-            .collect::<Result<_>>()?;
+        let rows = given.rows(sighted)?;
         let at_mean = given.at(x);
         let mut h = DMatrix::zeros(k, n);
         let mut noise = DMatrix::zeros(k, k);

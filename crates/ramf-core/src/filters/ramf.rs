@@ -566,23 +566,21 @@ impl Ramf {
     /// update.
     fn correct_pose(
         &mut self,
-        scan: &[Observation],
-        decisions: &[Decision],
+        sighted: &[(usize, Vector2<f64>)],
     ) -> Result<Option<WindowConditional>> {
         let given = if self.correlated() {
-            let sighted = sighted(scan, decisions);
             let ids: Vec<usize> = sighted.iter().map(|(id, _)| *id).collect();
             self.amf.refresh_window(self.step, &ids);
             let (x, p_x) = self.ugpf.belief();
             let given = self.amf.conditional(&x, &p_x)?;
-            let joint = given.sightings(&sighted)?;
+            let joint = given.sightings(sighted)?;
             self.ugpf
                 .update_joint(&self.setup.sensor, &self.noise, &joint)?;
             Some(given)
         } else {
-            let sightings: Vec<Sighting> = sighted(scan, decisions)
-                .into_iter()
-                .map(|(id, z)| {
+            let sightings: Vec<Sighting> = sighted
+                .iter()
+                .map(|&(id, z)| {
                     let l = &self.amf.landmarks[&id];
                     Sighting {
                         z,
@@ -600,12 +598,9 @@ impl Ramf {
         }
         // `last_seen` is still the sighting before this scan's (the map updates after).
         let gap = self.ramf.pose_floor_gap;
-        let floor = decisions
+        let floor = sighted
             .iter()
-            .filter_map(|d| match d {
-                Decision::Landmark(id) => Some(&self.amf.landmarks[id]),
-                _ => None,
-            })
+            .map(|(id, _)| &self.amf.landmarks[id])
             .filter(|l| l.last_seen + gap <= self.step)
             .map(|l| l.pose_floor)
             .min_by(|a, b| a.trace().total_cmp(&b.trace()));
@@ -627,13 +622,13 @@ impl Ramf {
         &mut self,
         scan: &[Observation],
         decisions: &[Decision],
+        sighted: &[(usize, Vector2<f64>)],
         given: Option<&WindowConditional>,
     ) -> Result<Vec<Option<usize>>> {
         let sensor = self.setup.sensor;
         let (x, p_x) = self.ugpf.belief();
         if let Some(given) = given {
-            let sighted = sighted(scan, decisions);
-            for (id, _) in &sighted {
+            for (id, _) in sighted {
                 self.detect_loop_closure(*id);
             }
             self.amf.update_window(
@@ -642,7 +637,7 @@ impl Ramf {
                 given,
                 &x,
                 &p_x,
-                &sighted,
+                sighted,
                 &self.noise,
                 self.step,
             )?;
@@ -759,8 +754,9 @@ impl Estimator for Ramf {
             ScanSplit::Alternate => (self.step % 2 == 0, self.step % 2 == 1),
         };
         let associations = if feeds_absolute {
-            let given = self.correct_pose(scan, &decisions)?;
-            self.update_absolute_map(scan, &decisions, given.as_ref())?
+            let sighted = sighted(scan, &decisions);
+            let given = self.correct_pose(&sighted)?;
+            self.update_absolute_map(scan, &decisions, &sighted, given.as_ref())?
         } else {
             let landmark = |d: &Decision| match d {
                 Decision::Landmark(id) => Some(*id),

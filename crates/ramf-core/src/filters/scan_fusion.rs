@@ -235,9 +235,13 @@ fn gauss_newton(
         // S = H_FF - Σ_s H_Fs H_ss⁻¹ H_sF and b = -g_F + Σ_s H_Fs H_ss⁻¹ g_s.
         let mut blocks = Blocks::new(k);
         let mut b = vec![0.0; 2 * k];
+        // The objective at the linearization point, summed as [`objective`] sums it.
+        let mut current = 0.0;
         for l in 0..k {
             blocks.add(l, l, &prior[l]);
-            let g = prior[l] * (means[l] - prior_means[l]);
+            let d = means[l] - prior_means[l];
+            current += (d.transpose() * prior[l] * d)[0];
+            let g = prior[l] * d;
             b[2 * l] -= g.x;
             b[2 * l + 1] -= g.y;
         }
@@ -255,6 +259,7 @@ fn gauss_newton(
                 let s = &scan[i];
                 let lambda = information[si][i];
                 let (e, j_f, j_s) = residual(pose, &means[s.landmark], &s.point);
+                current += (e.transpose() * lambda * e)[0];
                 let l = s.landmark;
                 blocks.add(l, l, &(j_f.transpose() * lambda * j_f));
                 let g = j_f.transpose() * lambda * e;
@@ -315,10 +320,9 @@ fn gauss_newton(
             .collect();
         // Step control: the Gauss-Newton step, halved until the objective does not grow (a
         // wrong association upstream can make the full step diverge); none: converged.
-        let objective = |means: &[Vector2<f64>], poses: &[Option<Vector3<f64>>]| {
+        let objective_at = |means: &[Vector2<f64>], poses: &[Option<Vector3<f64>>]| {
             objective(prior_means, prior, scans, information, &used, means, poses)
         };
-        let current = objective(&means, &poses);
         let mut scale = 1.0;
         let mut accepted = None;
         for _ in 0..=MAX_HALVINGS {
@@ -332,7 +336,7 @@ fn gauss_newton(
                 .zip(&delta_poses)
                 .map(|(p, d)| p.map(|p| p + d.map_or(Vector3::zeros(), |d| d * scale)))
                 .collect();
-            if objective(&trial_means, &trial_poses) <= current {
+            if objective_at(&trial_means, &trial_poses) <= current {
                 accepted = Some((trial_means, trial_poses));
                 break;
             }
