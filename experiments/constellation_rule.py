@@ -25,7 +25,7 @@ import numpy as np
 import ramf
 from ramf.scenarios import PAPER_SCENARIOS, scenario_by_name, suite_worlds
 
-SUITE = tuple(suite_worlds())
+SUITE = suite_worlds()  # by name, loaded once
 WORLDS = (*SUITE, "paper-sim1", "paper-sim2")
 FILTERS = ("ekf", "ukf", "fastslam1", "fastslam2", "ramf-paper", "ramf")
 ARMS = ("off", "on", "ids")
@@ -35,7 +35,7 @@ def scenario(world: str, seed: int) -> ramf.Scenario:
     """A paper world or one of the suite's by name, simulated with `seed`."""
     if world in PAPER_SCENARIOS:
         return scenario_by_name(world, seed)
-    return suite_worlds()[world].simulate(seed)
+    return SUITE[world].simulate(seed)
 
 
 def measure(world: str, name: str, arm: str, seed: int) -> tuple[float, float]:

@@ -35,7 +35,7 @@ import ramf
 from ramf.datasets import load_freiburg, load_mrclam
 from ramf.scenarios import suite_worlds
 
-SUITE = tuple(suite_worlds())
+SUITE = suite_worlds()  # by name, loaded once
 BASE = {"ukf": ("ukf", None), "ramf-paper": ("ramf-paper", None), "ramf": ("ramf", None)}
 # A variant's keys that are the estimator's options, not RAMF's.
 ESTIMATOR_KEYS = ("association", "constellation")
@@ -65,7 +65,7 @@ def load(source: str, seed: int) -> tuple[ramf.Scenario, object, object]:
         sim, fov = rest.split(":")
         return scenario(int(sim), seed, float(fov)), None, None
     if kind == "suite":
-        return suite_worlds()[rest].simulate(seed), None, None
+        return SUITE[rest].simulate(seed), None, None
     rec = load_mrclam(data / "mrclam-dataset7", int(rest)) if kind == "mrclam" else None
     rec = rec or load_freiburg(data / "freiburg-course")
     return rec.scenario, rec.times, rec.reference
@@ -76,9 +76,9 @@ def one(job: tuple[str, str, int, str, str, str | None]) -> tuple[str, str, dict
     s, times, reference = load(source, seed)
     known = cell.endswith("-known")
     opts = json.loads(options) if options else {}
-    association = {k: opts.pop(k) for k in ESTIMATOR_KEYS if k in opts and not known}
-    for k in ESTIMATOR_KEYS:
-        opts.pop(k, None)
+    estimator_options = {k: opts.pop(k) for k in ESTIMATOR_KEYS if k in opts}
+    if known:  # known ids: no association to choose
+        estimator_options = {}
     try:
         r = ramf.run(
             s,
@@ -86,7 +86,7 @@ def one(job: tuple[str, str, int, str, str, str | None]) -> tuple[str, str, dict
             seed=seed,
             known_correspondences=known,
             ramf_options=opts or None,
-            **association,
+            **estimator_options,
         )
         m = ramf.evaluate(r, s, times=times, reference=reference)
     except ramf.errors.RamfError as e:

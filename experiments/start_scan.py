@@ -28,12 +28,12 @@ from ramf.scenarios import PAPER_SCENARIOS, suite_worlds, world_by_name
 
 FILTERS = ("ekf", "ukf", "fastslam1", "fastslam2", "ramf-paper", "ramf")
 PAPER = ("paper-sim1", "paper-sim2")
-SUITE = tuple(suite_worlds())
+SUITE = suite_worlds()  # by name, loaded once
 
 
 def world(name: str) -> ramf.World:
     """A paper world or one of the suite's by name."""
-    return world_by_name(name) if name in PAPER_SCENARIOS else suite_worlds()[name]
+    return world_by_name(name) if name in PAPER_SCENARIOS else SUITE[name]
 
 
 def measure(

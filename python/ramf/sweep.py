@@ -36,6 +36,7 @@ a file whose rows were made under other defaults than the installed version's.
 from __future__ import annotations
 
 import fcntl
+import functools
 import hashlib
 import itertools
 import json
@@ -139,11 +140,13 @@ def run_defaults(estimator: str) -> dict[str, Any]:
     return {n: defaults[n] for n in RUN_PARAMETERS}
 
 
+@functools.cache
 def defaults_id(estimator: str) -> str:
     """A digest of every default ``estimator`` runs with: its options and, for a RAMF
     profile, its settings with and without ids. Stored in each row, so that ``--resume``
     refuses to complete a sweep with runs made under other defaults (a changed default
-    leaves the run keys, which hold only the parameters the sweep sets, unchanged)."""
+    leaves the run keys, which hold only the parameters the sweep sets, unchanged). Cached:
+    the defaults are the installed build's."""
     defaults: dict[str, Any] = {"options": option_defaults(estimator)}
     if estimator in ("ramf", "ramf-paper"):
         defaults["ramf"] = [ramf_defaults(estimator, known) for known in (False, True)]
@@ -627,14 +630,10 @@ LOCK = ".lock"
 def _check_defaults(path: Path, rows: Iterable[dict[str, Any]]) -> None:
     """Refuses stored rows made under other defaults than today's (rows written before
     the digest was stored carry none and are not checked)."""
-    current: dict[str, str] = {}
     stale: dict[str, int] = {}
     for r in rows:
-        stored = r.get("defaults_id")
-        if stored is None:
-            continue
-        name = r["estimator"]
-        if stored != current.setdefault(name, defaults_id(name)):
+        stored, name = r.get("defaults_id"), r["estimator"]
+        if stored is not None and stored != defaults_id(name):
             stale[name] = stale.get(name, 0) + 1
     if stale:
         which = ", ".join(f"{n} ({k} runs)" for n, k in sorted(stale.items()))
