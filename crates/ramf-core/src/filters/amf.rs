@@ -26,7 +26,7 @@
 //!   P_jF = C_jᵀ P⁻¹ C; a landmark unseen for `window` steps leaves (its correlations
 //!   dropped), one seen again rejoins independent of the pose.
 
-use super::ugpf::JointSightings;
+use super::ugpf::{stacked_jacobian, JointSightings};
 use crate::error::{Error, Result};
 use crate::gaussian::{intersection_weight, raise_to};
 use crate::geometry::Pose2;
@@ -505,15 +505,7 @@ impl AbsoluteMap {
     ) -> Result<()> {
         let (n, k) = (given.mean.len(), 2 * sighted.len());
         let rows = given.rows(sighted)?;
-        let at_mean = given.at(x);
-        let mut h = DMatrix::zeros(k, n);
-        let mut noise = DMatrix::zeros(k, k);
-        for (o, &row) in rows.iter().enumerate() {
-            let f = at_mean.fixed_rows::<2>(row).into_owned();
-            let (_, h_f) = sensor.jacobians(x, &f);
-            h.view_mut((2 * o, row), (2, 2)).copy_from(&h_f);
-            noise.view_mut((2 * o, 2 * o), (2, 2)).copy_from(r);
-        }
+        let (h, noise) = stacked_jacobian(sensor, x, &given.at(x), &rows, r);
         let s = &h * &given.cov * h.transpose() + &noise;
         let chol = s.clone().cholesky().ok_or(Error::NotPositiveDefinite {
             what: "AMF: the correlated window's innovation covariance",

@@ -91,9 +91,14 @@ pub struct JointSightings {
 }
 
 impl JointSightings {
+    /// E[F | x].
+    fn at(&self, x: &Pose2) -> DVector<f64> {
+        &self.mean + &self.regression * x.residual(&self.anchor)
+    }
+
     /// h(x, E[F | x]) for every reading, stacked.
     fn expected(&self, sensor: &RangeBearing, x: &Pose2) -> DVector<f64> {
-        let f = &self.mean + &self.regression * x.residual(&self.anchor);
+        let f = self.at(x);
         DVector::from_iterator(
             f.len(),
             (0..self.z.len()).flat_map(|o| {
@@ -105,18 +110,31 @@ impl JointSightings {
 
     /// H_F Q H_Fᵀ + R: the readings' covariance given the pose x (H_F at E[F | x]).
     fn noise(&self, sensor: &RangeBearing, x: &Pose2, r: &Matrix2<f64>) -> DMatrix<f64> {
-        let k = self.mean.len();
-        let f = &self.mean + &self.regression * x.residual(&self.anchor);
-        let mut h = DMatrix::zeros(k, k);
-        let mut noise = DMatrix::zeros(k, k);
-        for o in 0..self.z.len() {
-            let (_, h_f) = sensor.jacobians(x, &f.fixed_rows::<2>(2 * o).into_owned());
-            h.view_mut((2 * o, 2 * o), (2, 2)).copy_from(&h_f);
-            noise.view_mut((2 * o, 2 * o), (2, 2)).copy_from(r);
-        }
+        let rows: Vec<usize> = (0..self.z.len()).map(|o| 2 * o).collect();
+        let (h, noise) = stacked_jacobian(sensor, x, &self.at(x), &rows, r);
         let c = &h * &self.cov * h.transpose() + noise;
         0.5 * (&c + c.transpose())
     }
+}
+
+/// The stacked landmark Jacobian H_F of readings whose landmarks start at `rows` of the
+/// stacked landmark coordinates `f` (taken from the pose x), and blockdiag(R) of their noise.
+pub fn stacked_jacobian(
+    sensor: &RangeBearing,
+    x: &Pose2,
+    f: &DVector<f64>,
+    rows: &[usize],
+    r: &Matrix2<f64>,
+) -> (DMatrix<f64>, DMatrix<f64>) {
+    let k = 2 * rows.len();
+    let mut h = DMatrix::zeros(k, f.len());
+    let mut noise = DMatrix::zeros(k, k);
+    for (o, &row) in rows.iter().enumerate() {
+        let (_, h_f) = sensor.jacobians(x, &f.fixed_rows::<2>(row).into_owned());
+        h.view_mut((2 * o, row), (2, 2)).copy_from(&h_f);
+        noise.view_mut((2 * o, 2 * o), (2, 2)).copy_from(r);
+    }
+    (h, noise)
 }
 
 /// The UGPF's state.
@@ -204,11 +222,9 @@ impl Ugpf {
         self.step += 1;
         if self.options.prediction == Prediction::Unscented {
             // The update draws its particles afresh: only the moments go forward.
-            let sigmas = motion.control_sigmas();
-            let q = Matrix3::from_diagonal(&sigmas.map(|s| s * s));
             let (a, p_a) = stack::<U6>(&[
                 (self.mean.to_vector().as_slice(), self.cov.as_slice()),
-                (&[0.0; 3], q.as_slice()),
+                (&[0.0; 3], motion.control_covariance().as_slice()),
             ]);
             let points = SigmaPoints::new_semidefinite(&self.options.unscented, &a, &p_a)?;
             let f = |v: &Vector6<f64>| {
