@@ -159,6 +159,8 @@ def test_ramf_runs_with_association_and_reports_diagnostics():
         ({"fusion_every": 0}, "fusion_every"),
         ({"redraw_below": 1.5}, "redraw_below"),
         ({"pose_floor_gap": -1}, "pose_floor_gap"),
+        ({"window_steps": -1}, "window_steps"),
+        ({"window_steps": "all"}, "window_steps"),
         ({"map_update": "joint"}, "'joint' is not one of"),
         ({"pose_update": "ci"}, "'ci' is not one of"),
         ({"prediction": "kalman"}, "'kalman' is not one of"),
@@ -193,6 +195,21 @@ def test_the_pose_floor_gap_limits_the_floor_to_reentries():
     every, reentry = run(pose_floor_gap=0), run(pose_floor_gap=20)
     np.testing.assert_array_equal(every.poses, run(pose_floor_gap=1).poses)
     assert 0 < reentry.diagnostics["pose_floor_events"] < every.diagnostics["pose_floor_events"]
+
+
+def test_an_unbounded_window_keeps_the_correlations_a_revisit_needs():
+    # Sim I's lap returns to landmarks unseen for far more than 20 steps: a 20-step window
+    # has dropped their correlations by then and an unbounded one (None) has not, so the
+    # runs part; a window longer than the run is the unbounded one, to the bit.
+    s = ramf.paper_scenario(1, 0)
+
+    def run(steps):
+        opts = {"map_update": "correlated", "prediction": "unscented", "window_steps": steps}
+        return ramf.run(s, "ramf", seed=1, known_correspondences=True, ramf_options=opts).poses
+
+    unbounded = run(None)
+    np.testing.assert_array_equal(unbounded, run(10 * s.steps))
+    assert not np.array_equal(unbounded, run(20))
 
 
 def test_the_scan_fusion_does_not_diverge_on_a_wrong_association(suite_world):

@@ -94,15 +94,15 @@ impl OptionValue for bool {
     }
 }
 
-impl OptionValue for Option<f64> {
+impl<T: OptionValue> OptionValue for Option<T> {
     fn read(key: &str, v: &Value) -> Result<Self> {
         match v {
             Value::None => Ok(None),
-            _ => f64::read(key, v).map(Some),
+            _ => T::read(key, v).map(Some),
         }
     }
     fn value(&self) -> Value {
-        self.map_or(Value::None, Value::Float)
+        self.as_ref().map_or(Value::None, T::value)
     }
 }
 
@@ -344,11 +344,18 @@ pub const RAMF_FIELDS: &[Field<RamfOptions>] = &[
         "'independent' (each landmark from the pose belief alone, the paper), 'floor' \
          (a landmark's covariance kept above the pose share of its best sighting) or \
          'intersection' (split covariance intersection: consistent whatever the \
-         pose-landmark correlation) or 'correlated' (each landmark keeps its \
-         cross-covariance with the pose, carried through motion and pose updates: \
-         EKF-SLAM's pose-landmark blocks without its landmark-landmark ones; not with \
+         pose-landmark correlation) or 'correlated' (the landmarks of the window_steps \
+         window share one joint Gaussian with the pose, EKF-SLAM's covariance over them, \
+         carried through motion and pose updates; the others stay independent; not with \
          pose_update = 'intersection' or feedback = 'replace').",
         map_update
+    ),
+    field!(
+        "window_steps",
+        "Under map_update = 'correlated', a landmark unseen for this many steps leaves \
+         the window (its correlations dropped); None keeps every landmark in it (a \
+         scan's update then costs O(K^2) in the map's K landmarks).",
+        window_steps
     ),
     field!(
         "pose_update",

@@ -540,7 +540,7 @@ fn covariance_intersection_keeps_a_landmark_consistent_under_the_pose_correlatio
             let reading = |rng: &mut rand_chacha::ChaCha8Rng| {
                 sensor.expected(&truth, &landmark) + reading_noise(rng)
             };
-            let mut map = AbsoluteMap::new(10.0, rule, 20);
+            let mut map = AbsoluteMap::new(10.0, rule, Some(20));
             let id = map
                 .initialize(&UT, &sensor, &x_hat, &p_x, &reading(&mut rng), &r, 0)
                 .unwrap();
@@ -669,7 +669,7 @@ fn the_correlated_window_keeps_the_pose_and_the_landmarks_consistent() {
             };
             let mut ugpf = Ugpf::new(options, trial as u64, x_hat);
             ugpf.set_belief(x_hat, p_x).unwrap();
-            let mut map = AbsoluteMap::new(10.0, rule, 20);
+            let mut map = AbsoluteMap::new(10.0, rule, Some(20));
             let ids: Vec<usize> = landmarks
                 .iter()
                 .map(|f| {
@@ -746,29 +746,66 @@ fn the_correlated_window_keeps_the_pose_and_the_landmarks_consistent() {
     );
 }
 
+/// Two landmarks seen from one uncertain pose N(x, P_x): the sensor and the readings.
+struct TwoReadings {
+    sensor: RangeBearing,
+    p_x: nalgebra::Matrix3<f64>,
+    x: Pose2,
+    za: Vector2<f64>,
+    zb: Vector2<f64>,
+}
+
+impl TwoReadings {
+    fn new() -> Self {
+        Self {
+            sensor: sensor_360(30.0),
+            p_x: nalgebra::Matrix3::from_diagonal(&Vector3::new(
+                0.3,
+                0.3,
+                2f64.to_radians().powi(2),
+            )),
+            x: Pose2::new(1.0, 2.0, 0.3),
+            za: Vector2::new(12.0, 0.4),
+            zb: Vector2::new(8.0, -1.9),
+        }
+    }
+
+    /// A map with the two landmarks placed at step 0, and their ids.
+    fn place(
+        &self,
+        rule: ramf_core::filters::amf::MapUpdate,
+        window_steps: Option<u64>,
+    ) -> (ramf_core::filters::amf::AbsoluteMap, usize, usize) {
+        let r = self.sensor.noise_covariance(false);
+        let mut map = ramf_core::filters::amf::AbsoluteMap::new(10.0, rule, window_steps);
+        let mut place = |z| {
+            map.initialize(&UT, &self.sensor, &self.x, &self.p_x, z, &r, 0)
+                .unwrap()
+        };
+        let (a, b) = (place(&self.za), place(&self.zb));
+        (map, a, b)
+    }
+}
+
 #[test]
 fn landmarks_placed_from_one_pose_are_correlated_through_it() {
     // Two landmarks placed from the same uncertain pose share its error: under the
     // correlated window their cross-covariance is C_aᵀ P⁻¹ C_b (they depend on each other
     // only through the pose), which JCBB reads through `Correlations::between`; under the
     // independent rule it is zero. Checked against a Monte-Carlo estimate of Cov(f_a, f_b).
-    use ramf_core::filters::amf::{AbsoluteMap, MapUpdate};
-    let (sensor, r) = (sensor_360(30.0), sensor_360(30.0).noise_covariance(false));
-    let p_x = nalgebra::Matrix3::from_diagonal(&Vector3::new(0.3, 0.3, 2f64.to_radians().powi(2)));
-    let x = Pose2::new(1.0, 2.0, 0.3);
-    let (za, zb) = (Vector2::new(12.0, 0.4), Vector2::new(8.0, -1.9));
-    let mut map = AbsoluteMap::new(10.0, MapUpdate::Correlated, 20);
-    let a = map.initialize(&UT, &sensor, &x, &p_x, &za, &r, 0).unwrap();
-    let b = map.initialize(&UT, &sensor, &x, &p_x, &zb, &r, 0).unwrap();
+    use ramf_core::filters::amf::MapUpdate;
+    let t = TwoReadings::new();
+    let (map, a, b) = t.place(MapUpdate::Correlated, Some(20));
     let between = map.between(a, b);
-    let chol = p_x.cholesky().unwrap().l();
+    let chol = t.p_x.cholesky().unwrap().l();
     let mut rng = generator(6, Stream::Sensor);
     let n = 40_000;
     let mut samples = Vec::with_capacity(n);
     for _ in 0..n {
-        let pose = x.plus(&(chol * Vector3::from_fn(|_, _| rng.sample(StandardNormal))));
-        let fa = sensor.inverse(&pose, &(za + reading_noise(&mut rng)));
-        let fb = sensor.inverse(&pose, &(zb + reading_noise(&mut rng)));
+        let pose =
+            t.x.plus(&(chol * Vector3::from_fn(|_, _| rng.sample(StandardNormal))));
+        let fa = t.sensor.inverse(&pose, &(t.za + reading_noise(&mut rng)));
+        let fb = t.sensor.inverse(&pose, &(t.zb + reading_noise(&mut rng)));
         samples.push((fa, fb));
     }
     let (ma, mb) = samples.iter().fold(
@@ -787,12 +824,33 @@ fn landmarks_placed_from_one_pose_are_correlated_through_it() {
         (between - empirical).abs().max() < 0.1 * scale,
         "between {between} against {empirical}"
     );
-    let mut independent = AbsoluteMap::new(10.0, MapUpdate::Independent, 20);
-    let a = independent
-        .initialize(&UT, &sensor, &x, &p_x, &za, &r, 0)
-        .unwrap();
-    let b = independent
-        .initialize(&UT, &sensor, &x, &p_x, &zb, &r, 0)
-        .unwrap();
+    let (independent, a, b) = t.place(MapUpdate::Independent, Some(20));
     assert_eq!(independent.between(a, b), Matrix2::zeros());
+}
+
+#[test]
+fn a_landmark_leaves_the_window_after_window_steps_unseen_unless_the_window_is_unbounded() {
+    // `window_steps`: a landmark unseen for more than that many steps drops its
+    // correlations (independent of the pose and of the others from then on); None keeps
+    // every landmark in the window, as EKF-SLAM keeps its whole map.
+    use ramf_core::filters::amf::MapUpdate;
+    let t = TwoReadings::new();
+    let between_after = |window_steps: Option<u64>, step: u64| {
+        let (mut map, a, b) = t.place(MapUpdate::Correlated, window_steps);
+        let placed = map.between(a, b);
+        map.refresh_window(step, &[b]); // only b sighted again
+        (placed, map.between(a, b))
+    };
+    let (placed, kept) = between_after(Some(20), 20);
+    assert!(placed.abs().max() > 0.0, "placed from one pose: correlated");
+    assert_eq!(
+        kept, placed,
+        "unseen for 20 steps: still in a 20-step window"
+    );
+    assert_eq!(
+        between_after(Some(20), 21).1,
+        Matrix2::zeros(),
+        "unseen for 21: left"
+    );
+    assert_eq!(between_after(None, 10_000).1, placed, "unbounded: kept");
 }

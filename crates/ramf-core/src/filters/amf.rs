@@ -12,7 +12,7 @@
 //! above G_x P G_xᵀ of its best sighting: a landmark placed from a pose cannot be known
 //! better than that pose. [`MapUpdate::Intersection`] bounds the correlation instead
 //! (split covariance intersection, Julier & Uhlmann 2007). [`MapUpdate::Correlated`] keeps
-//! it, locally: the landmarks sighted in the last `window` steps share one joint Gaussian with
+//! it, locally: the landmarks sighted in the last `window_steps` steps share one joint Gaussian with
 //! the pose — EKF-SLAM's covariance over the pose and those landmarks (`Window`) — and
 //! the others stay independent of the pose, as in the paper. With the pose block P, the
 //! window's cross-covariance C = P_x,F and its own covariance P_FF, the window given the
@@ -23,7 +23,7 @@
 //!   by the readings gives m(x_s), and the moments of m give F̂, P_FF and C (the landmarks
 //!   not sighted move with the pose: [`AbsoluteMap::update_window`]);
 //! - a new landmark joins with C_j = Cov(x, g(x, z + v)) from the transform of its mean and
-//!   P_jF = C_jᵀ P⁻¹ C; a landmark unseen for `window` steps leaves (its correlations
+//!   P_jF = C_jᵀ P⁻¹ C; a landmark unseen for `window_steps` steps leaves (its correlations
 //!   dropped), one seen again rejoins independent of the pose.
 
 use super::ugpf::{stacked_jacobian, JointSightings};
@@ -93,8 +93,9 @@ pub struct AbsoluteMap {
 
 impl AbsoluteMap {
     /// An empty map whose landmarks are updated by `rule`; under `Correlated`, the
-    /// landmarks sighted in the last `window_steps` steps are correlated with the pose.
-    pub fn new(cell_size: f64, rule: MapUpdate, window_steps: u64) -> Self {
+    /// landmarks sighted in the last `window_steps` steps (every landmark: None) are
+    /// correlated with the pose.
+    pub fn new(cell_size: f64, rule: MapUpdate, window_steps: Option<u64>) -> Self {
         Self {
             landmarks: BTreeMap::new(),
             rule,
@@ -269,10 +270,11 @@ fn pose_share(
 }
 
 /// `Correlated`: the joint Gaussian block of the pose and the landmarks sighted in the last
-/// `steps` steps; each landmark's own blocks are kept in sync in [`AbsoluteLandmark`].
+/// `steps` steps (None: every landmark); each landmark's own blocks are kept in sync in
+/// [`AbsoluteLandmark`].
 #[derive(Debug, Clone)]
 struct Window {
-    steps: u64,
+    steps: Option<u64>,
     ids: Vec<usize>,
     /// C = P_x,F (3 × 2m).
     cross: Matrix3xX<f64>,
@@ -281,7 +283,7 @@ struct Window {
 }
 
 impl Window {
-    fn new(steps: u64) -> Self {
+    fn new(steps: Option<u64>) -> Self {
         Self {
             steps,
             ids: Vec::new(),
@@ -440,11 +442,13 @@ impl AbsoluteMap {
     /// `Correlated`, before a scan: the landmarks unseen for the window's steps leave it
     /// (independent of the pose from then on); `sighted` ones outside it rejoin as such.
     pub fn refresh_window(&mut self, step: u64, sighted: &[usize]) {
-        let steps = self.window.steps;
-        let stale: Vec<usize> = (self.window.ids.iter())
-            .filter(|id| !sighted.contains(id) && self.landmarks[id].last_seen + steps < step)
-            .copied()
-            .collect();
+        let stale: Vec<usize> = match self.window.steps {
+            Some(steps) => (self.window.ids.iter())
+                .filter(|id| !sighted.contains(id) && self.landmarks[id].last_seen + steps < step)
+                .copied()
+                .collect(),
+            None => Vec::new(),
+        };
         for id in stale {
             self.window.leave(id);
             if let Some(lm) = self.landmarks.get_mut(&id) {

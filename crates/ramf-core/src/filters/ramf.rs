@@ -105,6 +105,9 @@ pub struct RamfOptions {
     pub fusion_every: u64,
     /// A landmark unseen for this many steps and seen again closes a loop.
     pub loop_gap: u64,
+    /// Under `MapUpdate::Correlated`, a landmark unseen for this many steps leaves the
+    /// window; None keeps every landmark in it.
+    pub window_steps: Option<u64>,
     pub feedback: Feedback,
     /// UKF scaling of the fusion (n = 2K states: α small keeps the points near the mean).
     pub fusion_unscented: UnscentedParameters,
@@ -133,6 +136,7 @@ impl RamfOptions {
             scans_per_landmark: 50,
             fusion_every: 5,
             loop_gap: 20,
+            window_steps: Some(20),
             feedback: Feedback::Retain,
             fusion_unscented: UnscentedParameters {
                 alpha: 1e-3,
@@ -323,7 +327,7 @@ impl Ramf {
             amf: AbsoluteMap::new(
                 setup.sensor.max_range.max(1.0),
                 ramf.map_update,
-                ramf.loop_gap,
+                ramf.window_steps,
             ),
             rmf: RelativeMap::new(if ramf.fusion_model == FusionModel::Scans {
                 ramf.scans_per_landmark
