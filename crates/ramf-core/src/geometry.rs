@@ -7,7 +7,7 @@
 use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 use std::f64::consts::{PI, TAU};
 
-/// The largest coordinate a pose may have [m]: a million kilometres, far past any planar
+/// The largest coordinate a pose may have \[m\]: a million kilometres, far past any planar
 /// world, and small enough that covariances of such poses (products of squares, 1e36)
 /// stay far from float64 overflow (1e308). A control that leaves it is refused.
 pub const MAX_COORDINATE: f64 = 1e9;

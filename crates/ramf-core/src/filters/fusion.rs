@@ -10,7 +10,7 @@
 //! [`fuse`] exploits the block-diagonal Pa: each sigma point moves one landmark, so its
 //! deviation δᵢ = Z_i - Z₀ is sparse, and P_zz = A + u uᵀ with A = diag(Pr) + Σ Wᵢ δᵢδᵢᵀ
 //! sparse (nonzero where two pairs share a landmark) and u = √(β - α²) m, m = ẑ - Z₀.
-//! Woodbury's identity moves the solve to landmark space: with V = √W [δᵢ], A = R + V Vᵀ and
+//! Woodbury's identity moves the solve to landmark space: with V = √W \[δᵢ\], A = R + V Vᵀ and
 //! the core C = I + Vᵀ R⁻¹ V is sparse over the landmarks that share a pair (a planar-like
 //! graph), factored by a supernodal sparse Cholesky under a fill-reducing ordering
 //! ([`crate::sparse`]); Sherman-Morrison adds u uᵀ, and each landmark's marginal needs

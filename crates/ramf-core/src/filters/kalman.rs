@@ -2,7 +2,7 @@
 //! states `cols` (the pose and one landmark, in SLAM).
 //!
 //! EKF (linearized): S = H P_aa Hᵀ + R, K = P_{:,a} Hᵀ S⁻¹.
-//! UKF (unscented, local): sigma points over the states a = x[cols] give ẑ, P_zz and P_az;
+//! UKF (unscented, local): sigma points over the states a = x\[cols\] give ẑ, P_zz and P_az;
 //! the cross-covariance of z with every state follows by Gaussian regression on a,
 //! P_{:,z} = P_{:,a} P_aa⁺ P_az — what a UT over the whole state gives (its sigma points
 //! off the block move nothing that h reads), without 2n sigma points. S = P_zz + R.
@@ -50,7 +50,7 @@ pub fn apply_gain(
 }
 
 /// EKF update with the Jacobian block `h` (m × |cols|) of the measurement with respect to
-/// x[cols], the innovation ν = z ⊖ h(x) and the noise R.
+/// x\[cols\], the innovation ν = z ⊖ h(x) and the noise R.
 pub fn ekf_update(
     mean: &mut DVector<f64>,
     cov: &mut DMatrix<f64>,
@@ -78,8 +78,8 @@ pub struct Innovation {
     pub repaired: bool,
 }
 
-/// The unscented innovation of z = h(x[cols]) + v.
-/// `local_angles` index angles within x[cols]; `z_angles` within z.
+/// The unscented innovation of z = h(x\[cols\]) + v.
+/// `local_angles` index angles within x\[cols\]; `z_angles` within z.
 #[allow(clippy::too_many_arguments)]
 pub fn unscented_innovation(
     params: &UnscentedParameters,
@@ -107,7 +107,7 @@ pub fn unscented_innovation(
 }
 
 /// UKF update: the innovation of [`unscented_innovation`], spread to every state by
-/// regression on x[cols], then the gain applied. Returns whether P_aa was repaired.
+/// regression on x\[cols\], then the gain applied. Returns whether P_aa was repaired.
 #[allow(clippy::too_many_arguments)]
 pub fn unscented_update(
     params: &UnscentedParameters,
@@ -128,7 +128,7 @@ pub fn unscented_update(
 }
 
 /// P_{:,y} = P_{:,a} P_aa⁺ P_ay: the covariance of every state with y, given that of the
-/// states a = x[cols] with y.
+/// states a = x\[cols\] with y.
 pub fn regress(cov: &DMatrix<f64>, cols: &[usize], p_ay: &DMatrix<f64>) -> Result<DMatrix<f64>> {
     let coefficients = psd_solve("regression block", &block(cov, cols, cols), p_ay)?;
     Ok(columns(cov, cols) * coefficients)

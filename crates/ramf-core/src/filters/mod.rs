@@ -295,7 +295,7 @@ pub struct RunResult {
     pub associations: Vec<Vec<Option<usize>>>,
     /// The final estimate (pose and map).
     pub last: Estimate,
-    /// Wall time of each step (predict + update) [s].
+    /// Wall time of each step (predict + update) \[s\].
     pub step_seconds: Vec<f64>,
     /// The estimator's diagnostics at the end ([`Estimator::diagnostics`]).
     pub diagnostics: Vec<(&'static str, f64)>,

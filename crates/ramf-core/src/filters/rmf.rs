@@ -13,9 +13,9 @@ use std::collections::{BTreeMap, HashMap};
 /// One pair's distance estimate.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Distance {
-    /// d_ij [m].
+    /// d_ij \[m\].
     pub mean: f64,
-    /// P_ij [m²].
+    /// P_ij \[m²\].
     pub var: f64,
     /// Scans that measured it.
     pub count: u32,

@@ -20,9 +20,9 @@ pub type Control = Vector3<f64>;
 /// The paper's step model: x' = x + d cos θ, y' = y + d sin θ, θ' = θ + α.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PaperStep {
-    /// σ_d: standard deviation of the travelled distance per step [m].
+    /// σ_d: standard deviation of the travelled distance per step \[m\].
     pub sigma_distance: f64,
-    /// σ_α: standard deviation of the turn per step [rad].
+    /// σ_α: standard deviation of the turn per step \[rad\].
     pub sigma_turn: f64,
 }
 
@@ -41,9 +41,9 @@ pub struct Unicycle {
 /// x' = x + δ_t cos(θ + δ_r1), y' = y + δ_t sin(θ + δ_r1), θ' = θ + δ_r1 + δ_r2.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Odometry {
-    /// σ of each rotation δ_r1, δ_r2 [rad].
+    /// σ of each rotation δ_r1, δ_r2 \[rad\].
     pub sigma_rotation: f64,
-    /// σ of the translation δ_t [m].
+    /// σ of the translation δ_t \[m\].
     pub sigma_translation: f64,
 }
 
@@ -53,17 +53,17 @@ pub struct Odometry {
 /// y' = y + Δt (v_c sin φ + k (a cos φ - b sin φ)), φ' = φ + Δt k.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Ackermann {
-    /// L: wheel base [m].
+    /// L: wheel base \[m\].
     pub wheelbase: f64,
-    /// H: lateral offset of the encoder wheel from the centre line [m].
+    /// H: lateral offset of the encoder wheel from the centre line \[m\].
     pub encoder_offset: f64,
-    /// a: laser offset forward of the rear axle [m].
+    /// a: laser offset forward of the rear axle \[m\].
     pub laser_forward: f64,
-    /// b: laser offset left of the centre line [m].
+    /// b: laser offset left of the centre line \[m\].
     pub laser_left: f64,
     /// σ of the encoder speed v_e [m/s].
     pub sigma_speed: f64,
-    /// σ of the steering angle α [rad].
+    /// σ of the steering angle α \[rad\].
     pub sigma_steering: f64,
 }
 
@@ -118,7 +118,7 @@ impl Odometry {
 }
 
 impl Ackermann {
-    /// The Victoria Park utility car's (L, H, a, b) [m] (Guivant & Nebot 2001, `info.txt`
+    /// The Victoria Park utility car's (L, H, a, b) \[m\] (Guivant & Nebot 2001, `info.txt`
     /// and `car.bmp`): wheel base 2.83, encoder 0.76 off the centre line, and the laser
     /// a = 2.83 + 0.95 = 3.78 ahead of the rear axle (`car.bmp` gives 0.95 from the FRONT
     /// axle; 0.95 from the rear put every sighting 2.83 m behind the laser: EKF-SLAM 49.7 m

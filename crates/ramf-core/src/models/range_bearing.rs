@@ -16,9 +16,9 @@ use std::f64::consts::{SQRT_2, TAU};
 /// One range-bearing observation, with the true landmark index when it is known.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Observation {
-    /// r [m]
+    /// r \[m\]
     pub range: f64,
-    /// b [rad], in the sensor frame, wrapped to (-π, π]
+    /// b \[rad\], in the sensor frame, wrapped to (-π, π]
     pub bearing: f64,
     /// Index of the observed landmark in the ground truth, if known. Estimators use it
     /// only in known-correspondence mode.
@@ -38,17 +38,17 @@ pub const MAX_CLUTTER_RATE: f64 = 1e4;
 /// A range-bearing sensor: geometry, noise and beam quantization.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RangeBearing {
-    /// Farthest range seen [m].
+    /// Farthest range seen \[m\].
     pub max_range: f64,
-    /// Nearest range seen [m]; landmarks closer are not reported.
+    /// Nearest range seen \[m\]; landmarks closer are not reported.
     pub min_range: f64,
-    /// Full angular field of view [rad], centred on the sensor's heading; 2π = all around.
+    /// Full angular field of view \[rad\], centred on the sensor's heading; 2π = all around.
     pub field_of_view: f64,
-    /// Angle between beams [rad]; 0 for a continuous bearing.
+    /// Angle between beams \[rad\]; 0 for a continuous bearing.
     pub beam_resolution: f64,
-    /// σ_r [m].
+    /// σ_r \[m\].
     pub sigma_range: f64,
-    /// σ_b [rad].
+    /// σ_b \[rad\].
     pub sigma_bearing: f64,
     /// Mounting pose o of the sensor in the robot frame.
     pub offset: Pose2,
@@ -215,7 +215,7 @@ impl RangeBearing {
         (g_x, g_z)
     }
 
-    /// R = diag(σ_r², σ_b² + res²/12 · [quantization]) — the noise an estimator assumes.
+    /// R = diag(σ_r², σ_b² + res²/12 · \[quantization\]) — the noise an estimator assumes.
     pub fn noise_covariance(&self, include_quantization: bool) -> Matrix2<f64> {
         let q = if include_quantization {
             self.beam_resolution.powi(2) / 12.0
