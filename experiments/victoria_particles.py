@@ -9,11 +9,16 @@ aligned ATE over the seeds, the landmarks kept (≈ 150 trees; EKF-SLAM keeps 15
 seconds a run, so the docs can say what count a user needs and what it costs.
 
     RAMF_DATA=DIR python experiments/victoria_particles.py [--seeds 8] [--particles 100,200,400,800]
+        [--filters ...] [--variant NAME=JSON ...]
+
+A variant is `ramf` with those `ramf_options` (the keys `association` and `constellation`
+go to the estimator's options, as in ramf_grid.py). Ends with each seed's ATE.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 import time
@@ -21,6 +26,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
+from ramf_grid import ESTIMATOR_KEYS
 
 import ramf
 from ramf import datasets as D
@@ -29,11 +35,17 @@ from ramf.metrics import reference_ate
 FILTERS = ("fastslam1", "fastslam2", "ramf-paper", "ramf")
 
 
-def measure(directory: str, name: str, particles: int, seed: int) -> tuple[float, int, float]:
-    """(aligned ATE against GPS, landmarks, seconds) of one run."""
+def measure(
+    directory: str, name: str, options: str | None, particles: int, seed: int
+) -> tuple[float, int, float]:
+    """(aligned ATE against GPS, landmarks, seconds) of one run; `options` a variant's JSON."""
     rec = D.load_victoria(directory)
+    ramf_options = json.loads(options) if options else None
+    estimator = {k: ramf_options.pop(k) for k in ESTIMATOR_KEYS if k in (ramf_options or {})}
     start = time.perf_counter()
-    r = ramf.run(rec.scenario, name, seed=seed, particles=particles)
+    r = ramf.run(
+        rec.scenario, name, seed=seed, particles=particles, ramf_options=ramf_options, **estimator
+    )
     seconds = time.perf_counter() - start
     ate = reference_ate(r.poses, rec.times, rec.reference)
     return float("nan") if ate is None else ate, len(r.landmark_ids), seconds
@@ -44,6 +56,7 @@ def main() -> int:
     parser.add_argument("--seeds", type=int, default=8)
     parser.add_argument("--particles", default="100,200,400,800")
     parser.add_argument("--filters", default=",".join(FILTERS))
+    parser.add_argument("--variant", action="append", default=[], metavar="NAME=JSON")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     args = parser.parse_args()
     data = os.environ.get("RAMF_DATA")
@@ -52,11 +65,16 @@ def main() -> int:
         return 2
     directory = str(Path(data) / "victoria-park")
     counts = [int(c) for c in args.particles.split(",")]
-    filters = args.filters.split(",")
+    runs: dict[str, tuple[str, str | None]] = {f: (f, None) for f in args.filters.split(",")}
+    for v in args.variant:
+        label, _, options = v.partition("=")
+        runs[label] = ("ramf", options)
+    filters = list(runs)
     seeds = range(1, args.seeds + 1)
-    jobs = [(name, n, s) for name in filters for n in counts for s in seeds]
+    jobs = [(label, n, s) for label in filters for n in counts for s in seeds]
+    calls = [(directory, *runs[label], n, s) for label, n, s in jobs]
     with ProcessPoolExecutor(args.workers) as pool:
-        results = list(pool.map(measure, *zip(*[(directory, *j) for j in jobs], strict=True)))
+        results = list(pool.map(measure, *zip(*calls, strict=True)))
     by_cell: dict[tuple[str, int], list[tuple[float, int, float]]] = {}
     for (name, n, _), r in zip(jobs, results, strict=True):
         by_cell.setdefault((name, n), []).append(r)
@@ -71,6 +89,9 @@ def main() -> int:
             cell = f"{ate.mean():.1f} ({ate.max():.1f}) · {lms.mean():.0f} · {secs.mean():.0f}"
             cells.append(cell)
         print(f"| {name} | " + " | ".join(cells) + " |")
+    print(f"\nEach seed's ATE vs GPS m, seeds 1-{args.seeds}:\n")
+    for (name, n), runs_ in by_cell.items():
+        print(f"{name}, {n} particles: " + ", ".join(f"{ate:.1f}" for ate, _, _ in runs_))
     return 0
 
 
