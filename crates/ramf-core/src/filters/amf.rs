@@ -507,14 +507,15 @@ impl AbsoluteMap {
         r: &Matrix2<f64>,
         step: u64,
     ) -> Result<()> {
-        let (n, k) = (given.mean.len(), 2 * sighted.len());
+        let k = 2 * sighted.len();
         let rows = given.rows(sighted)?;
         let (h, noise) = stacked_jacobian(sensor, x, &given.at(x), &rows, r);
-        let s = &h * &given.cov * h.transpose() + &noise;
+        let hq = &h * &given.cov;
+        let s = &hq * h.transpose() + &noise;
         let chol = s.clone().cholesky().ok_or(Error::NotPositiveDefinite {
             what: "AMF: the correlated window's innovation covariance",
         })?;
-        let gain = chol.solve(&(&h * &given.cov)).transpose();
+        let gain = chol.solve(&hq).transpose();
         let innovation = |pose: &Pose2, f: &DVector<f64>| {
             DVector::from_iterator(
                 k,
@@ -537,9 +538,10 @@ impl AbsoluteMap {
             &Angles(&[2]),
             &EUCLIDEAN,
         );
-        // (I − K H) Q (I − K H)ᵀ + K R Kᵀ: the Joseph form keeps it symmetric semidefinite.
-        let i_kh = DMatrix::identity(n, n) - &gain * &h;
-        let q_post = &i_kh * &given.cov * i_kh.transpose() + &gain * &noise * gain.transpose();
+        // The Joseph form (I − K H) Q (I − K H)ᵀ + K R Kᵀ, expanded for the k readings:
+        // Q − K G − Gᵀ Kᵀ + K S Kᵀ with G = H Q, O(n² k) instead of O(n³).
+        let kg = &gain * &hq;
+        let q_post = &given.cov - &kg - kg.transpose() + &gain * &s * gain.transpose();
         let cov = t.cov + q_post;
         self.window.cov = 0.5 * (&cov + cov.transpose());
         self.window.cross = t.cross_cov;
