@@ -6,19 +6,18 @@ the share of readings on the right cluster (the resolvable level: the six cluste
         [--variant NAME=JSON ...] [--new-landmark-probability P] [--sensor SIGMA_R,SIGMA_B_DEG]
 
 A variant is `ramf` with those `ramf_options` (the keys `association` and `constellation`
-go to the estimator's options, as in ramf_grid.py); `--sensor` replaces the calibrated
+go to the estimator's options: variants.py); `--sensor` replaces the calibrated
 reading noise (ramf.datasets.MRCLAM_SENSOR) for every run. Particle filters at seed 1.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 from pathlib import Path
 
-from ramf_grid import ESTIMATOR_KEYS
+import variants
 
 import ramf
 import ramf.datasets
@@ -35,10 +34,8 @@ def main() -> None:
         sigma_r, sigma_b = (float(v) for v in args.sensor.split(","))
         ramf.datasets.MRCLAM_SENSOR = (sigma_r, math.radians(sigma_b))
     runs = {name: (name, {}, None) for name in args.estimators.split(",")}
-    for v in args.variant:
-        name, _, options = v.partition("=")
-        opts = json.loads(options)
-        runs[name] = ("ramf", {k: opts.pop(k) for k in ESTIMATOR_KEYS if k in opts}, opts)
+    for name, options in variants.parse(args.variant).items():
+        runs[name] = ("ramf", *variants.split(options))
     common = {}
     if args.new_landmark_probability is not None:
         common["new_landmark_probability"] = args.new_landmark_probability

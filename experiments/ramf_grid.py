@@ -22,13 +22,13 @@ keys of the rule that chooses `ramf`'s defaults (docs/ramf.md), in its order.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import statistics
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+import variants
 from paper_claim import scenario
 
 import ramf
@@ -37,8 +37,6 @@ from ramf.scenarios import suite_worlds
 
 SUITE = suite_worlds()  # by name, loaded once
 BASE = {"ukf": ("ukf", None), "ramf-paper": ("ramf-paper", None), "ramf": ("ramf", None)}
-# A variant's keys that are the estimator's options, not RAMF's.
-ESTIMATOR_KEYS = ("association", "constellation")
 
 
 def cells(seeds: int, first: int = 0) -> list[tuple[str, str, int]]:
@@ -75,8 +73,7 @@ def one(job: tuple[str, str, int, str, str, str | None]) -> tuple[str, str, dict
     cell, source, seed, label, estimator, options = job
     s, times, reference = load(source, seed)
     known = cell.endswith("-known")
-    opts = json.loads(options) if options else {}
-    estimator_options = {k: opts.pop(k) for k in ESTIMATOR_KEYS if k in opts}
+    estimator_options, ramf_options = variants.split(options)
     if known:  # known ids: no association to choose
         estimator_options = {}
     try:
@@ -85,7 +82,7 @@ def one(job: tuple[str, str, int, str, str, str | None]) -> tuple[str, str, dict
             estimator,
             seed=seed,
             known_correspondences=known,
-            ramf_options=opts or None,
+            ramf_options=ramf_options,
             **estimator_options,
         )
         m = ramf.evaluate(r, s, times=times, reference=reference)
@@ -123,8 +120,7 @@ def main() -> None:
     p.add_argument("--variant", action="append", default=[], metavar="NAME=JSON")
     args = p.parse_args()
     estimators = dict(BASE)
-    for v in args.variant:
-        name, _, options = v.partition("=")
+    for name, options in variants.parse(args.variant).items():
         estimators[name] = ("ramf", options)
     jobs = [
         (cell, source, seed, label, est, opts)

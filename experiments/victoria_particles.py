@@ -12,13 +12,12 @@ seconds a run, so the docs can say what count a user needs and what it costs.
         [--filters ...] [--variant NAME=JSON ...]
 
 A variant is `ramf` with those `ramf_options` (the keys `association` and `constellation`
-go to the estimator's options, as in ramf_grid.py). Ends with each seed's ATE.
+go to the estimator's options: variants.py). Ends with each seed's ATE.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import time
@@ -26,7 +25,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
-from ramf_grid import ESTIMATOR_KEYS
+import variants
 
 import ramf
 from ramf import datasets as D
@@ -40,8 +39,7 @@ def measure(
 ) -> tuple[float, int, float]:
     """(aligned ATE against GPS, landmarks, seconds) of one run; `options` a variant's JSON."""
     rec = D.load_victoria(directory)
-    ramf_options = json.loads(options) if options else None
-    estimator = {k: ramf_options.pop(k) for k in ESTIMATOR_KEYS if k in (ramf_options or {})}
+    estimator, ramf_options = variants.split(options)
     start = time.perf_counter()
     r = ramf.run(
         rec.scenario, name, seed=seed, particles=particles, ramf_options=ramf_options, **estimator
@@ -66,8 +64,7 @@ def main() -> int:
     directory = str(Path(data) / "victoria-park")
     counts = [int(c) for c in args.particles.split(",")]
     runs: dict[str, tuple[str, str | None]] = {f: (f, None) for f in args.filters.split(",")}
-    for v in args.variant:
-        label, _, options = v.partition("=")
+    for label, options in variants.parse(args.variant).items():
         runs[label] = ("ramf", options)
     filters = list(runs)
     seeds = range(1, args.seeds + 1)
