@@ -1,6 +1,6 @@
 //! Criterion benchmarks of the core kernels (not tests):
 //!
-//!     cargo bench -p ramf-core --bench kernels
+//!     cargo bench -p ramf-bench --bench kernels
 //!
 //! - the unscented transform of a 5-state Gaussian through the range-bearing model (the
 //!   size of RAMF's and UKF-SLAM's per-observation transforms);
