@@ -540,7 +540,7 @@ fn covariance_intersection_keeps_a_landmark_consistent_under_the_pose_correlatio
             let reading = |rng: &mut rand_chacha::ChaCha8Rng| {
                 sensor.expected(&truth, &landmark) + reading_noise(rng)
             };
-            let mut map = AbsoluteMap::new(10.0, rule, Some(20));
+            let mut map = AbsoluteMap::new(10.0, rule, Some(20), Pose2::new(0.0, 0.0, 0.0));
             let id = map
                 .initialize(&UT, &sensor, &x_hat, &p_x, &reading(&mut rng), &r, 0)
                 .unwrap();
@@ -638,7 +638,7 @@ fn covariance_intersection_keeps_the_pose_consistent_under_the_map_correlation()
 #[test]
 fn the_correlated_window_keeps_the_pose_and_the_landmarks_consistent() {
     // The same fault as the two tests above, removed by keeping the correlation instead of
-    // bounding it (`MapUpdate::Correlated` with `Prediction::Unscented`): two landmarks are
+    // bounding it (`MapUpdate::Correlated`, with either prediction): two landmarks are
     // placed from a pose estimate with error e ~ N(0, P), then the robot moves 10 noisy
     // steps and re-sights both at each. Averaged over the trials, the final pose NEES must
     // stay within the χ²₃ bound and the landmarks' within the χ²₂ bound of a consistent
@@ -654,14 +654,14 @@ fn the_correlated_window_keeps_the_pose_and_the_landmarks_consistent() {
     let trials = 200;
     let (pose_bound, landmark_bound) = (mean_chi2_bound(3, trials), mean_chi2_bound(2, 2 * trials));
     let mut rng = generator(5, Stream::Sensor);
-    let mut nees = |rule: MapUpdate| {
+    let mut nees = |rule: MapUpdate, prediction: Prediction| {
         let (mut pose, mut map_total) = (0.0, 0.0);
         for trial in 0..trials {
             let mut truth = Pose2::new(0.0, 0.0, 0.0);
             let x_hat = truth.plus(&(chol * Vector3::from_fn(|_, _| rng.sample(StandardNormal))));
             let options = UgpfOptions {
                 particles: 1000,
-                prediction: Prediction::Unscented,
+                prediction,
                 redraw_below: None,
                 covariance_floor: 1e-12,
                 unscented: UT,
@@ -669,7 +669,7 @@ fn the_correlated_window_keeps_the_pose_and_the_landmarks_consistent() {
             };
             let mut ugpf = Ugpf::new(options, trial as u64, x_hat);
             ugpf.set_belief(x_hat, p_x).unwrap();
-            let mut map = AbsoluteMap::new(10.0, rule, Some(20));
+            let mut map = AbsoluteMap::new(10.0, rule, Some(20), Pose2::new(0.0, 0.0, 0.0));
             let ids: Vec<usize> = landmarks
                 .iter()
                 .map(|f| {
@@ -686,7 +686,7 @@ fn the_correlated_window_keeps_the_pose_and_the_landmarks_consistent() {
                 );
                 truth = motion.apply(&truth, &(u + noise));
                 if rule == MapUpdate::Correlated {
-                    map.predict(&motion.jacobians(&ugpf.belief().0, &u).0);
+                    map.predict(&motion, &u);
                 }
                 ugpf.predict(&motion, &u).unwrap();
                 let sighted: Vec<(usize, Vector2<f64>)> = ids
@@ -694,10 +694,9 @@ fn the_correlated_window_keeps_the_pose_and_the_landmarks_consistent() {
                     .zip(&landmarks)
                     .map(|(id, f)| (*id, sensor.expected(&truth, f) + reading_noise(&mut rng)))
                     .collect();
-                let (x, p) = ugpf.belief();
                 if rule == MapUpdate::Correlated {
                     map.refresh_window(step, &ids);
-                    let given = map.conditional(&x, &p).unwrap();
+                    let given = map.conditional().unwrap();
                     ugpf.update_joint(&sensor, &r, &given.sightings(&sighted).unwrap())
                         .unwrap();
                     let (x, p) = ugpf.belief();
@@ -730,16 +729,20 @@ fn the_correlated_window_keeps_the_pose_and_the_landmarks_consistent() {
         }
         (pose / trials as f64, map_total / (2 * trials) as f64)
     };
-    let (pose, map) = nees(MapUpdate::Correlated);
-    assert!(
-        pose <= pose_bound,
-        "correlated: pose NEES {pose} > {pose_bound}"
-    );
-    assert!(
-        map <= landmark_bound,
-        "correlated: landmark NEES {map} > {landmark_bound}"
-    );
-    let (independent, _) = nees(MapUpdate::Independent);
+    // The particles' own predicted moments too: the window regresses on its own pose belief,
+    // so their Monte-Carlo error cannot break the shared error's cancellation.
+    for prediction in [Prediction::Unscented, Prediction::Retained] {
+        let (pose, map) = nees(MapUpdate::Correlated, prediction);
+        assert!(
+            pose <= pose_bound,
+            "correlated, {prediction:?}: pose NEES {pose} > {pose_bound}"
+        );
+        assert!(
+            map <= landmark_bound,
+            "correlated, {prediction:?}: landmark NEES {map} > {landmark_bound}"
+        );
+    }
+    let (independent, _) = nees(MapUpdate::Independent, Prediction::Unscented);
     assert!(
         independent > pose_bound,
         "independent: pose NEES {independent} ≤ {pose_bound}"
@@ -777,7 +780,7 @@ impl TwoReadings {
         window_steps: Option<u64>,
     ) -> (ramf_core::filters::amf::AbsoluteMap, usize, usize) {
         let r = self.sensor.noise_covariance(false);
-        let mut map = ramf_core::filters::amf::AbsoluteMap::new(10.0, rule, window_steps);
+        let mut map = ramf_core::filters::amf::AbsoluteMap::new(10.0, rule, window_steps, self.x);
         let mut place = |z| {
             map.initialize(&UT, &self.sensor, &self.x, &self.p_x, z, &r, 0)
                 .unwrap()

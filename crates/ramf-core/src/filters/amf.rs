@@ -14,14 +14,19 @@
 //! (split covariance intersection, Julier & Uhlmann 2007). [`MapUpdate::Correlated`] keeps
 //! it, locally: the landmarks sighted in the last `window_steps` steps share one joint Gaussian with
 //! the pose — EKF-SLAM's covariance over the pose and those landmarks (`Window`) — and
-//! the others stay independent of the pose, as in the paper. With the pose block P, the
-//! window's cross-covariance C = P_x,F and its own covariance P_FF, the window given the
-//! pose is F | x ~ N(F̂ + B (x − x̂), Q), B = Cᵀ P⁻¹ (a pseudo-inverse), Q = P_FF − B C:
-//! - motion x' = f(x, u): C ← F_x C ([`AbsoluteMap::predict`]);
+//! the others stay independent of the pose, as in the paper. The window keeps its own pose
+//! belief N(x̂_w, P_w) — the UGPF's posterior at the last scan, propagated by the linearized
+//! motion — so that with its cross-covariance C = P_x,F and its covariance P_FF it is one
+//! semidefinite joint Gaussian; the window given the pose is F | x ~ N(F̂ + B (x − x̂_w), Q),
+//! B = Cᵀ P_w⁻¹ (a pseudo-inverse), Q = P_FF − B C, the Schur complement (no repair; the
+//! particles' own moments would not agree with C):
+//! - motion x' = f(x, u) + w: x̂_w ← f(x̂_w, u), P_w ← F_x P_w F_xᵀ + W, C ← F_x C
+//!   ([`AbsoluteMap::predict`]);
 //! - a scan: the UGPF weighs its readings with F | x ([`AbsoluteMap::conditional`]); then,
 //!   at each sigma point x_s of the pose posterior N(x̂⁺, P⁺), the Kalman update of F | x_s
 //!   by the readings gives m(x_s), and the moments of m give F̂, P_FF and C (the landmarks
-//!   not sighted move with the pose: [`AbsoluteMap::update_window`]);
+//!   not sighted move with the pose), and N(x̂⁺, P⁺) becomes the window's pose
+//!   ([`AbsoluteMap::update_window`]);
 //! - a new landmark joins with C_j = Cov(x, g(x, z + v)) from the transform of its mean and
 //!   P_jF = C_jᵀ P⁻¹ C; a landmark unseen for `window_steps` steps leaves (its correlations
 //!   dropped), one seen again rejoins independent of the pose.
@@ -31,7 +36,7 @@ use crate::error::{Error, Result};
 use crate::gaussian::{intersection_weight, raise_to};
 use crate::geometry::Pose2;
 use crate::map::Track;
-use crate::models::RangeBearing;
+use crate::models::{Control, MotionModel, RangeBearing};
 use crate::spatial::Grid;
 use crate::unscented::{
     stack, unscented_transform, Angles, SigmaPoints, UnscentedParameters, EUCLIDEAN,
@@ -95,11 +100,11 @@ impl AbsoluteMap {
     /// An empty map whose landmarks are updated by `rule`; under `Correlated`, the
     /// landmarks sighted in the last `window_steps` steps (every landmark: None) are
     /// correlated with the pose.
-    pub fn new(cell_size: f64, rule: MapUpdate, window_steps: Option<u64>) -> Self {
+    pub fn new(cell_size: f64, rule: MapUpdate, window_steps: Option<u64>, x0: Pose2) -> Self {
         Self {
             landmarks: BTreeMap::new(),
             rule,
-            window: Window::new(window_steps),
+            window: Window::new(window_steps, x0),
             grid: Grid::new(cell_size),
             next_id: 0,
             max_trace: 0.0,
@@ -160,6 +165,11 @@ impl AbsoluteMap {
             },
         );
         if self.rule == MapUpdate::Correlated {
+            // The window's pose is the belief landmarks are placed from (`update_window` set
+            // it this scan); an empty window takes it up.
+            if self.window.ids.is_empty() {
+                (self.window.pose, self.window.pose_cov) = (*x, *p_x);
+            }
             self.window.join_correlated(id, &pose_cross, &cov, p_x);
         }
         Ok(id)
@@ -275,6 +285,11 @@ fn pose_share(
 #[derive(Debug, Clone)]
 struct Window {
     steps: Option<u64>,
+    /// The window's own pose belief N(x̂_w, P_w): the UGPF's posterior at the last scan,
+    /// propagated since by the linearized motion. The joint [P_w C; Cᵀ P_FF] is then
+    /// semidefinite by construction, as the UGPF's particle moments are not with C.
+    pose: Pose2,
+    pose_cov: Matrix3<f64>,
     ids: Vec<usize>,
     /// C = P_x,F (3 × 2m).
     cross: Matrix3xX<f64>,
@@ -283,9 +298,11 @@ struct Window {
 }
 
 impl Window {
-    fn new(steps: Option<u64>) -> Self {
+    fn new(steps: Option<u64>, pose: Pose2) -> Self {
         Self {
             steps,
+            pose,
+            pose_cov: Matrix3::zeros(),
             ids: Vec::new(),
             cross: Matrix3xX::zeros(0),
             cov: DMatrix::zeros(0, 0),
@@ -433,9 +450,15 @@ impl AbsoluteMap {
         }
     }
 
-    /// `Correlated`: the motion x' = f(x, u) with Jacobian F_x takes C to F_x C.
-    pub fn predict(&mut self, f_x: &Matrix3<f64>) {
-        self.window.cross = f_x * &self.window.cross;
+    /// `Correlated`: the motion x' = f(x, u) + w, linearized at the window's pose, takes
+    /// x̂_w to f(x̂_w, u), P_w to F_x P_w F_xᵀ + W and C to F_x C.
+    pub fn predict(&mut self, motion: &MotionModel, control: &Control) {
+        let w = &mut self.window;
+        let (f_x, j_u) = motion.jacobians(&w.pose, control);
+        w.pose = motion.apply(&w.pose, control);
+        let p = f_x * w.pose_cov * f_x.transpose() + motion.process_noise(&j_u);
+        w.pose_cov = 0.5 * (p + p.transpose());
+        w.cross = f_x * &w.cross;
         self.sync_window(None);
     }
 
@@ -465,15 +488,13 @@ impl AbsoluteMap {
         }
     }
 
-    /// `Correlated`: the window given the pose belief N(x̂, P).
-    pub fn conditional(&self, x: &Pose2, p_x: &Matrix3<f64>) -> Result<WindowConditional> {
+    /// `Correlated`: the window given the pose, regressed on the window's own pose belief
+    /// (the Schur complement Q = P_FF − Cᵀ P_w⁺ C of a semidefinite joint: no repair).
+    pub fn conditional(&self) -> Result<WindowConditional> {
         let w = &self.window;
-        let b = w.cross.transpose() * pose_pseudo_inverse(p_x);
-        // P from the particles and C from the transforms can disagree by a little: Q is
-        // clipped to semidefinite (the joint covariance repaired), counted.
+        let b = w.cross.transpose() * pose_pseudo_inverse(&w.pose_cov);
         let q = &w.cov - &b * &w.cross;
-        let n = q.nrows();
-        let q = raise_to(&q, &DMatrix::zeros(n, n));
+        let q = 0.5 * (&q + q.transpose());
         let mean = DVector::from_iterator(
             2 * w.ids.len(),
             w.ids.iter().flat_map(|id| {
@@ -482,7 +503,7 @@ impl AbsoluteMap {
             }),
         );
         Ok(WindowConditional {
-            anchor: *x,
+            anchor: w.pose,
             ids: w.ids.clone(),
             mean,
             regression: b,
@@ -545,6 +566,8 @@ impl AbsoluteMap {
         let cov = t.cov + q_post;
         self.window.cov = 0.5 * (&cov + cov.transpose());
         self.window.cross = t.cross_cov;
+        self.window.pose = *x;
+        self.window.pose_cov = *p_x;
         self.sync_window(Some(&t.mean));
         for (id, z) in sighted {
             let share = pose_share(sensor, x, p_x, z);

@@ -328,6 +328,7 @@ impl Ramf {
                 setup.sensor.max_range.max(1.0),
                 ramf.map_update,
                 ramf.window_steps,
+                setup.initial_pose,
             ),
             rmf: RelativeMap::new(if ramf.fusion_model == FusionModel::Scans {
                 ramf.scans_per_landmark
@@ -575,8 +576,7 @@ impl Ramf {
         let given = if self.correlated() {
             let ids: Vec<usize> = sighted.iter().map(|(id, _)| *id).collect();
             self.amf.refresh_window(self.step, &ids);
-            let (x, p_x) = self.ugpf.belief();
-            let given = self.amf.conditional(&x, &p_x)?;
+            let given = self.amf.conditional()?;
             let joint = given.sightings(sighted)?;
             self.ugpf
                 .update_joint(&self.setup.sensor, &self.noise, &joint)?;
@@ -741,9 +741,7 @@ impl Estimator for Ramf {
 
     fn predict(&mut self, control: &Control) -> Result<()> {
         if self.correlated() {
-            let (x, _) = self.ugpf.belief();
-            self.amf
-                .predict(&self.setup.motion.jacobians(&x, control).0);
+            self.amf.predict(&self.setup.motion, control);
         }
         self.ugpf.predict(&self.setup.motion, control)
     }
