@@ -35,6 +35,7 @@ use super::ugpf::{stacked_jacobian, JointSightings};
 use crate::error::{Error, Result};
 use crate::gaussian::{intersection_weight, raise_to};
 use crate::geometry::Pose2;
+use crate::linalg::symmetrize;
 use crate::map::Track;
 use crate::models::{Control, MotionModel, RangeBearing};
 use crate::spatial::Grid;
@@ -493,8 +494,9 @@ impl AbsoluteMap {
     pub fn conditional(&self) -> Result<WindowConditional> {
         let w = &self.window;
         let b = w.cross.transpose() * pose_pseudo_inverse(&w.pose_cov);
-        let q = &w.cov - &b * &w.cross;
-        let q = 0.5 * (&q + q.transpose());
+        let mut q = w.cov.clone();
+        q.gemm(-1.0, &b, &w.cross, 1.0);
+        symmetrize(&mut q);
         let mean = DVector::from_iterator(
             2 * w.ids.len(),
             w.ids.iter().flat_map(|id| {
@@ -562,9 +564,13 @@ impl AbsoluteMap {
         // The Joseph form (I − K H) Q (I − K H)ᵀ + K R Kᵀ, expanded for the k readings:
         // Q − K G − Gᵀ Kᵀ + K S Kᵀ with G = H Q, O(n² k) instead of O(n³).
         let kg = &gain * &hq;
-        let q_post = &given.cov - &kg - kg.transpose() + &gain * &s * gain.transpose();
-        let cov = t.cov + q_post;
-        self.window.cov = 0.5 * (&cov + cov.transpose());
+        let mut cov = t.cov;
+        cov += &given.cov;
+        cov -= &kg;
+        cov -= kg.transpose();
+        cov.gemm(1.0, &gain, &(&s * gain.transpose()), 1.0);
+        symmetrize(&mut cov);
+        self.window.cov = cov;
         self.window.cross = t.cross_cov;
         self.window.pose = *x;
         self.window.pose_cov = *p_x;
