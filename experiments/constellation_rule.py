@@ -9,7 +9,8 @@ discordant runs (broken in one arm only) pooled over the worlds gives p < 0.05, 
 gains more than 2 broken runs, and no world's mean ATE or mean map loses by more than 2
 paired standard errors.
 
-    python experiments/constellation_rule.py [--seeds 100] [--workers 2]   (≈ 8 minutes)
+    python experiments/constellation_rule.py [--seeds 100] [--workers 2] [--filters ekf,ukf]
+    (FastSLAM 2.0 alone, 100 seeds: 12 minutes on 2 cores)
 """
 
 from __future__ import annotations
@@ -50,15 +51,17 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=100)
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--filters", default=",".join(FILTERS), help="comma-separated")
     args = parser.parse_args()
-    jobs = [(w, n, a, s) for w in WORLDS for n in FILTERS for a in ARMS for s in range(args.seeds)]
+    filters = args.filters.split(",")
+    jobs = [(w, n, a, s) for w in WORLDS for n in filters for a in ARMS for s in range(args.seeds)]
     with ProcessPoolExecutor(args.workers) as pool:
         out = list(pool.map(measure, *zip(*jobs, strict=True), chunksize=8))
-    runs = np.array(out).reshape(len(WORLDS), len(FILTERS), len(ARMS), args.seeds, 2)
+    runs = np.array(out).reshape(len(WORLDS), len(filters), len(ARMS), args.seeds, 2)
     print("| filter | broken runs off → on, by world | discordant: fixed / broken | p |", end="")
     print(" worst world | losing cells | verdict |")
     print("| --- | --- | --- | --- | --- | --- | --- |")
-    for j, name in enumerate(FILTERS):
+    for j, name in enumerate(filters):
         per, fixed, broke, worst, losing = [], 0, 0, -len(WORLDS), []
         for i, world in enumerate(WORLDS):
             off, on, ids = runs[i, j]
