@@ -22,6 +22,7 @@
 //! |d - ẑ| exceeds `gate_sigmas` √(P_zz)_pp is left out (an association error upstream).
 
 use crate::error::{Error, Result};
+use crate::linalg::symmetrize;
 use crate::sparse::SparseCholesky;
 use crate::unscented::UnscentedParameters;
 use nalgebra::{DMatrix, DVector, Matrix2, Matrix2x4, Matrix4, Vector2, Vector4};
@@ -289,8 +290,9 @@ pub fn fuse_dense(
             what: "fusion P_zz",
         })?;
         let gain = chol.solve(&p_fz.transpose()).transpose();
-        let pa_new = &pa - &gain * p_fz.transpose();
-        (&f + &gain * nu, 0.5 * (&pa_new + pa_new.transpose()))
+        let mut pa_new = &pa - &gain * p_fz.transpose();
+        symmetrize(&mut pa_new);
+        (&f + &gain * nu, pa_new)
     };
     let fused = Fused {
         means: (0..k)

@@ -23,6 +23,7 @@ use super::particles::{normalize, weighted_moments};
 use crate::error::Result;
 use crate::gaussian::{intersection_weight, raise_to, Gaussian};
 use crate::geometry::Pose2;
+use crate::linalg::symmetrize;
 use crate::models::{Control, MotionModel, RangeBearing};
 use crate::random::particle_generator;
 use crate::unscented::{
@@ -112,8 +113,9 @@ impl JointSightings {
     fn noise(&self, sensor: &RangeBearing, x: &Pose2, r: &Matrix2<f64>) -> DMatrix<f64> {
         let rows: Vec<usize> = (0..self.z.len()).map(|o| 2 * o).collect();
         let (h, noise) = stacked_jacobian(sensor, x, &self.at(x), &rows, r);
-        let c = &h * &self.cov * h.transpose() + noise;
-        0.5 * (&c + c.transpose())
+        let mut c = &h * &self.cov * h.transpose() + noise;
+        symmetrize(&mut c);
+        c
     }
 }
 
