@@ -54,7 +54,9 @@ def main() -> int:
     parser.add_argument("--robots", default="1,2,3,4,5")
     parser.add_argument("--every", type=int, default=200, help="steps between causal solves")
     args = parser.parse_args()
-    data = Path(os.environ.get("RAMF_DATA", "../shared/datasets")) / "mrclam-dataset7"
+    if not os.environ.get("RAMF_DATA"):
+        sys.exit(__doc__)
+    data = Path(os.environ["RAMF_DATA"]) / "mrclam-dataset7"
     print(
         "| robot | poses compared | smoother | smoother, past only (÷ smoother) | "
         + " | ".join(f"{f} (÷ smoother, ÷ past only)" for f in FILTERS)

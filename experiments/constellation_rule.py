@@ -51,9 +51,15 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=100)
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
-    parser.add_argument("--filters", default=",".join(FILTERS), help="comma-separated")
+    parser.add_argument(
+        "--filters", default=",".join(FILTERS), help="comma-separated, default every filter"
+    )
     args = parser.parse_args()
     filters = args.filters.split(",")
+    if unknown := set(filters) - set(FILTERS):
+        parser.error(
+            f"--filters: unknown {', '.join(sorted(unknown))}; choose from {', '.join(FILTERS)}"
+        )
     jobs = [(w, n, a, s) for w in WORLDS for n in filters for a in ARMS for s in range(args.seeds)]
     with ProcessPoolExecutor(args.workers) as pool:
         out = list(pool.map(measure, *zip(*jobs, strict=True), chunksize=8))
