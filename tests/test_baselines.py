@@ -97,6 +97,7 @@ def test_step_interface_runs_slam():
     [
         ({"gate_probability": 1.5}, "gate_probability"),
         ({"new_landmark_probability": 0.5}, "new_landmark_probability"),
+        ({"known_gate_probability": 1.0}, "known_gate_probability"),
         ({"resample_threshold": 0.0}, "resample_threshold"),
         ({"confirm_after": 0}, "confirm_after"),
         ({"unscented": (0.0, 2.0, 0.0)}, "alpha"),

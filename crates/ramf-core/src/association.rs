@@ -68,6 +68,12 @@ pub struct AssociationOptions {
     pub new_landmark_probability: f64,
     /// Use the observations' true landmark ids instead of matching.
     pub known_correspondences: bool,
+    /// With known ids, a reading whose innovation lies beyond this χ² gate (2 dof) of
+    /// its labelled landmark is discarded as a mislabel (counted as `known_rejected`);
+    /// None: every labelled reading is used. Off by default (docs/datasets.md: MR.CLAM's
+    /// misread barcodes; it suits filters whose S holds the pose uncertainty, not a
+    /// FastSLAM particle's).
+    pub known_gate_probability: Option<f64>,
     /// Match a scan whose readings mostly fell between the gates as a rigid constellation
     /// ([`Frontend`]'s `constellation`, [`crate::constellation`]).
     pub constellation: bool,
@@ -81,6 +87,7 @@ impl Default for AssociationOptions {
             gate_probability: 0.99,
             new_landmark_probability: 0.9999,
             known_correspondences: false,
+            known_gate_probability: None,
             constellation: false,
         }
     }
@@ -105,6 +112,15 @@ impl AssociationOptions {
                 value: q,
                 reason: "must be in [gate_probability, 1)",
             });
+        }
+        if let Some(k) = self.known_gate_probability {
+            if !(k > 0.0 && k < 1.0) {
+                return Err(Error::InvalidParameter {
+                    name: "known_gate_probability",
+                    value: k,
+                    reason: "must be in (0, 1)",
+                });
+            }
         }
         Ok(())
     }
@@ -308,6 +324,8 @@ pub struct AssociationCounters {
     pub jcbb_fallbacks: AtomicU64,
     /// Scans whose decisions a constellation match replaced.
     pub constellation_matches: AtomicU64,
+    /// Labelled readings beyond `known_gate_probability`'s gate, discarded.
+    pub known_rejected: AtomicU64,
 }
 
 /// The association and track front end every SLAM filter calls (RAMF.md §3, §5): the
@@ -390,12 +408,18 @@ impl Frontend {
     }
 
     /// The counters as diagnostics: JCBB's with JCBB, the constellation matches with
-    /// `constellation`; none with known ids, where nothing is counted.
+    /// `constellation`; with known ids the rejected readings with `known_gate_probability`.
     pub fn diagnostics(&self) -> Vec<(&'static str, f64)> {
-        if self.known_correspondences() {
-            return Vec::new();
-        }
         let c = &self.counters;
+        if self.known_correspondences() {
+            let rejected = c.known_rejected.load(Relaxed) as f64;
+            return self
+                .options
+                .known_gate_probability
+                .map(|_| ("known_rejected", rejected))
+                .into_iter()
+                .collect();
+        }
         let jcbb = [
             ("jcbb_scans", &c.jcbb_scans),
             ("jcbb_nodes", &c.jcbb_nodes),
@@ -482,7 +506,11 @@ impl Frontend {
     ) -> Result<Vec<Decision>> {
         if self.known_correspondences() {
             let ids: Vec<Option<usize>> = scan.iter().map(|z| z.landmark).collect();
-            return Ok(known(&ids, |t| truth.landmark_of(t)));
+            let mut decisions = known(&ids, |t| truth.landmark_of(t));
+            if let Some(p) = self.options.known_gate_probability {
+                self.reject_mislabels(scan, &mut decisions, chi2_2dof_quantile(p), innovation)?;
+            }
+            return Ok(decisions);
         }
         let mut candidates = Vec::with_capacity(scan.len());
         for (obs, ids) in scan.iter().zip(near) {
@@ -505,6 +533,28 @@ impl Frontend {
             Some(gates) => self.constellation(scan, &candidates, correlations, decisions, gates),
             None => decisions,
         })
+    }
+
+    /// Known ids checked: a labelled reading whose d² = νᵀ S⁻¹ ν against its landmark
+    /// exceeds `gate` is discarded (a misread label, not a reading of that landmark).
+    fn reject_mislabels(
+        &self,
+        scan: &[Observation],
+        decisions: &mut [Decision],
+        gate: f64,
+        innovation: &mut impl FnMut(usize, &Vector2<f64>) -> Result<Innovation>,
+    ) -> Result<()> {
+        for (decision, obs) in decisions.iter_mut().zip(scan) {
+            if let Decision::Landmark(id) = *decision {
+                let (nu, s) = innovation(id, &obs.z())?;
+                let beyond = Candidate::new(id, &nu, &s).is_some_and(|c| c.d2 > gate);
+                if beyond {
+                    *decision = Decision::Discard;
+                    self.counters.known_rejected.fetch_add(1, Relaxed);
+                }
+            }
+        }
+        Ok(())
     }
 
     /// A scan with at least two readings discarded between the gates and more discarded

@@ -211,6 +211,16 @@ pub const ESTIMATOR_FIELDS: &[Field<EstimatorOptions>] = &[
         association.known_correspondences
     ),
     field!(
+        "known_gate_probability",
+        "(known_correspondences) Check the given ids: a reading whose innovation against \
+         its labelled landmark lies beyond this chi-square gate (2 dof) is discarded as a \
+         mislabel, counted in the diagnostics as known_rejected. None (the default): \
+         every labelled reading is used. On MR.CLAM dataset 7 (misread barcodes, robot 5) \
+         0.999999 helps EKF/UKF-SLAM and RAMF, whose S holds the pose uncertainty; it \
+         breaks FastSLAM, whose particles' S does not (docs/datasets.md).",
+        association.known_gate_probability
+    ),
+    field!(
         "association",
         "How readings are matched to landmarks without known ids: 'ml' (individual \
          compatibility, the most likely gated pairs first, each landmark once a scan) or \

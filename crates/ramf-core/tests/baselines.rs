@@ -138,6 +138,62 @@ fn ekf_and_ukf_slam_are_consistent_at_low_noise() {
 }
 
 #[test]
+fn a_known_id_gate_discards_a_mislabelled_reading_and_no_other() {
+    // At this noise EKF/UKF-SLAM are consistent (the test above), so a correctly labelled
+    // reading lies beyond χ²₂(1 − 10⁻⁶) once in 10⁶: over the run's few hundred readings
+    // the gate rejects the one relabelled to a mapped landmark ≥ 10 m from the seen one,
+    // and nothing else; without the gate that reading is fused and nothing is counted.
+    let s = low_noise_world().simulate(0).unwrap();
+    let seen_before = |k: usize| -> Vec<usize> {
+        s.scans[..k]
+            .iter()
+            .flatten()
+            .filter_map(|o| o.landmark)
+            .collect()
+    };
+    let mut bad = s.clone();
+    let (k, m, wrong) = (36..s.steps())
+        .find_map(|k| {
+            let before = seen_before(k);
+            s.scans[k].iter().enumerate().find_map(|(m, o)| {
+                let seen = o.landmark?;
+                let far = |&b: &usize| (s.landmarks[b] - s.landmarks[seen]).norm() >= 10.0;
+                before
+                    .contains(&seen)
+                    .then(|| before.iter().copied().find(far))?
+                    .map(|b| (k, m, b))
+            })
+        })
+        .unwrap();
+    bad.scans[k][m].landmark = Some(wrong);
+    for name in ["ekf", "ukf"] {
+        for gate in [None, Some(1.0 - 1e-6)] {
+            let association = ramf_core::association::AssociationOptions {
+                known_correspondences: true,
+                known_gate_probability: gate,
+                ..Default::default()
+            };
+            let options = EstimatorOptions {
+                association,
+                ..Default::default()
+            };
+            let mut f = build(name, &Setup::of(&bad), &options).unwrap();
+            let r = run(f.as_mut(), &bad).unwrap();
+            let rejected = r
+                .diagnostics
+                .iter()
+                .find(|(key, _)| *key == "known_rejected");
+            match gate {
+                None => assert!(rejected.is_none(), "{name}: counted without the gate"),
+                Some(_) => assert_eq!(rejected.map(|x| x.1), Some(1.0), "{name}"),
+            }
+            let used = r.associations[k + 1][m].is_some(); // [0] is the start scan
+            assert_eq!(used, gate.is_none(), "{name}: the mislabel used: {used}");
+        }
+    }
+}
+
+#[test]
 fn fastslam_particles_own_their_maps_after_resampling() {
     let s = paper_world(PaperSim::One).simulate(2).unwrap();
     let options = EstimatorOptions {
