@@ -30,16 +30,19 @@ def spread(x: np.ndarray) -> tuple[float, float]:
     return float(np.std(x)), float(1.4826 * np.median(np.abs(x - np.median(x))))
 
 
+def forward_steps(poses: np.ndarray) -> np.ndarray:
+    """Each step's displacement along the heading it started from (Vicon)."""
+    d = np.diff(poses[:, :2], axis=0)
+    return d[:, 0] * np.cos(poses[:-1, 2]) + d[:, 1] * np.sin(poses[:-1, 2])
+
+
 def main(directory: str) -> None:
+    scenarios = {robot: load_mrclam(directory, robot).scenario for robot in range(1, 6)}
     print("robot | σ_v m/s (std, MAD) | σ_ω deg/s | σ_r m | σ_b deg")
-    for robot in range(1, 6):
-        rec = load_mrclam(directory, robot)
-        s = rec.scenario
+    for robot, s in scenarios.items():
         poses, controls = s.true_poses, s.controls
         dt = controls[:, 2]
-        d = np.diff(poses[:, :2], axis=0)
-        heading = poses[:-1, 2]
-        forward = d[:, 0] * np.cos(heading) + d[:, 1] * np.sin(heading)
+        forward = forward_steps(poses)
         turn = np.mod(np.diff(poses[:, 2]) + math.pi, 2 * math.pi) - math.pi
         full = dt > 0.05  # the regular steps (short ones end at a sighting)
         ev = spread((forward / dt - controls[:, 0])[full])
@@ -55,17 +58,15 @@ def main(directory: str) -> None:
         cells = [f"{a:.3g}, {m:.3g}" for a, m in (ev, ew, er, eb)]
         print(f"{robot} | " + " | ".join(cells))
     print("robot | speed scale | turn scale | along-track RMS m over 1, 5, 10 s (white σ_v)")
-    for robot in range(1, 6):
-        print(f"{robot} | " + windows(load_mrclam(directory, robot).scenario))
+    for robot, s in scenarios.items():
+        print(f"{robot} | " + windows(s))
 
 
 def windows(s) -> str:
     """The commanded motion against Vicon over windows of 1-10 s (module docs)."""
     poses, u = s.true_poses, s.controls
     t = np.concatenate([[0.0], np.cumsum(u[:, 2])])
-    d = np.diff(poses[:, :2], axis=0)
-    forward = d[:, 0] * np.cos(poses[:-1, 2]) + d[:, 1] * np.sin(poses[:-1, 2])
-    along = np.concatenate([[0.0], np.cumsum(forward)])
+    along = np.concatenate([[0.0], np.cumsum(forward_steps(poses))])
     along_commanded = np.concatenate([[0.0], np.cumsum(u[:, 0] * u[:, 2])])
     heading = np.unwrap(poses[:, 2])
     heading_commanded = np.concatenate([[0.0], np.cumsum(u[:, 1] * u[:, 2])])

@@ -17,6 +17,7 @@ the rule in docs/datasets.md ("The odometry model over longer windows").
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import sys
 from concurrent.futures import ProcessPoolExecutor
@@ -51,10 +52,16 @@ def varied(s: ramf.Scenario, speed: float, turn: float, sigma_v: float) -> ramf.
     )
 
 
+@functools.cache
+def recording(data: Path, robot: int) -> ramf.Scenario:
+    """A robot's recording, parsed once per worker process."""
+    return load_mrclam(data, robot).scenario
+
+
 def aligned_ate(job: tuple) -> float:
     """One run's aligned ATE against Vicon: (data, robot, arm, filter, seed, known ids)."""
     data, robot, arm, name, seed, known = job
-    s = load_mrclam(data, robot).scenario
+    s = recording(data, robot)
     v = varied(s, *arm)
     if name == "gtsam":
         poses = smooth(v, marginals=False).poses
@@ -103,13 +110,13 @@ def main() -> int:
     print("| --- " * (len(FILTERS) + 4) + "|")
     for name, values in arms:
         r = results[name]
+        label = f"{name} {values}"
         for known in (True, False):
             cells = [" ".join(f"{r[(f, k, known)]:.3f}" for k in range(1, 6)) for f in FILTERS]
             ratios = np.array(
                 [r[(f, k, known)] / base[(f, k, known)] for f in FILTERS for k in range(1, 6)]
             )
             keys = f"{np.exp(np.mean(np.log(ratios))):.3f} | {ratios.max():.2f}"
-            label = f"{name} {values}"
             print(
                 f"| {label} | {'ids' if known else 'default'} | "
                 + " | ".join(cells)

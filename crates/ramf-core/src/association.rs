@@ -13,7 +13,7 @@
 use crate::constellation::{
     fit_residual, inside_prior, rigid_fit, unique_rigid_set, Pair, MIN_PAIRINGS,
 };
-use crate::error::{at_least_one, Error, Result};
+use crate::error::{at_least_one, probability, Error, Result};
 use crate::geometry::Pose2;
 use crate::jcbb::{joint_compatibility, Correlations, Pairing};
 use crate::map::{Track, TrackPolicy};
@@ -97,14 +97,7 @@ impl AssociationOptions {
     /// Checks 0 < p_gate ≤ p_new < 1 and a positive node budget.
     pub fn validate(&self) -> Result<()> {
         at_least_one("jcbb_max_nodes", self.jcbb_max_nodes)?;
-        let p = self.gate_probability;
-        if !(p > 0.0 && p < 1.0) {
-            return Err(Error::InvalidParameter {
-                name: "gate_probability",
-                value: p,
-                reason: "must be in (0, 1)",
-            });
-        }
+        let p = probability("gate_probability", self.gate_probability)?;
         let q = self.new_landmark_probability;
         if !(q >= p && q < 1.0) {
             return Err(Error::InvalidParameter {
@@ -114,13 +107,7 @@ impl AssociationOptions {
             });
         }
         if let Some(k) = self.known_gate_probability {
-            if !(k > 0.0 && k < 1.0) {
-                return Err(Error::InvalidParameter {
-                    name: "known_gate_probability",
-                    value: k,
-                    reason: "must be in (0, 1)",
-                });
-            }
+            probability("known_gate_probability", k)?;
         }
         Ok(())
     }

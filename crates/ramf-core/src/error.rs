@@ -94,3 +94,15 @@ pub fn positive(name: &'static str, value: f64) -> Result<f64> {
     }
     Ok(value)
 }
+
+/// Checks that a probability lies in (0, 1) (NaN fails): the rule for gate masses.
+pub fn probability(name: &'static str, value: f64) -> Result<f64> {
+    if !(value > 0.0 && value < 1.0) {
+        return Err(Error::InvalidParameter {
+            name,
+            value,
+            reason: "must be in (0, 1)",
+        });
+    }
+    Ok(value)
+}
