@@ -137,6 +137,20 @@ def test_missed_detections_and_clutter_from_the_file(tmp_path):
         assert e.value.key == f"[sensor] {edit.split()[0]}"
 
 
+def test_a_huber_threshold_from_the_file_reaches_the_estimators_not_the_data(tmp_path):
+    text = VALID.replace("sigma_bearing_deg = 1", "sigma_bearing_deg = 1\nhuber_threshold = 1.856")
+    robust = ramf.load_scenario(write(tmp_path, text), seed=2)
+    plain = ramf.load_scenario(write(tmp_path, VALID), seed=2)
+    assert robust.sensor.huber_threshold == 1.856 and plain.sensor.huber_threshold is None
+    np.testing.assert_array_equal(robust.observations, plain.observations)
+    a, b = (ramf.run(s, "ekf", known_correspondences=True).poses for s in (robust, plain))
+    assert not np.array_equal(a, b)  # some reading lies beyond k = 1.856 (18 % of them)
+    bad = VALID.replace("sigma_bearing_deg = 1", "sigma_bearing_deg = 1\nhuber_threshold = 0")
+    with pytest.raises(ScenarioError, match="> 0") as e:
+        ramf.load_scenario(write(tmp_path, bad))
+    assert e.value.key == "[sensor] huber_threshold"
+
+
 def test_a_scan_at_the_start_from_the_file(tmp_path):
     plain = ramf.load_scenario(write(tmp_path, VALID), seed=3)
     observed = ramf.load_scenario(write(tmp_path, "scan_at_start = true\n" + VALID), seed=3)

@@ -165,6 +165,12 @@ SCHEMA: dict[str, dict[str, Key]] = {
             positive=True,
         ),
         "clutter_rate": _num("false detections per scan (Poisson mean, uniform in view)", 0.0),
+        "huber_threshold": Key(
+            "number",
+            positive=True,
+            doc="k: the estimators weigh a reading whose innovation's Mahalanobis norm d "
+            "exceeds k with R d/k (Huber); unset: Gaussian. The simulated noise stays Gaussian",
+        ),
     },
 }
 
@@ -373,6 +379,7 @@ def _world(data: dict[str, Any], source: str, default_name: str) -> _core.World:
             offset=[offset[0], offset[1], math.radians(offset[2])],
             detection_probability=s["detection_probability"],
             clutter_rate=s["clutter_rate"],
+            huber_threshold=s["huber_threshold"],
         )
     name = top["name"] or default_name
     return _core.World(

@@ -244,6 +244,7 @@ pub fn paper_world(sim: PaperSim) -> World {
             offset: Pose2::default(),
             detection_probability: 1.0,
             clutter_rate: 0.0,
+            huber_threshold: None,
         },
         steps: None,
         scan_at_start: false,

@@ -143,29 +143,8 @@ fn a_known_id_gate_discards_a_mislabelled_reading_and_no_other() {
     // reading lies beyond χ²₂(1 − 10⁻⁶) once in 10⁶: over the run's few hundred readings
     // the gate rejects the one relabelled to a mapped landmark ≥ 10 m from the seen one,
     // and nothing else; without the gate that reading is fused and nothing is counted.
-    let s = low_noise_world().simulate(0).unwrap();
-    let seen_before = |k: usize| -> Vec<usize> {
-        s.scans[..k]
-            .iter()
-            .flatten()
-            .filter_map(|o| o.landmark)
-            .collect()
-    };
-    let mut bad = s.clone();
-    let (k, m, wrong) = (36..s.steps())
-        .find_map(|k| {
-            let before = seen_before(k);
-            s.scans[k].iter().enumerate().find_map(|(m, o)| {
-                let seen = o.landmark?;
-                let far = |&b: &usize| (s.landmarks[b] - s.landmarks[seen]).norm() >= 10.0;
-                before
-                    .contains(&seen)
-                    .then(|| before.iter().copied().find(far))?
-                    .map(|b| (k, m, b))
-            })
-        })
-        .unwrap();
-    bad.scans[k][m].landmark = Some(wrong);
+    let mut bad = low_noise_world().simulate(0).unwrap();
+    let (k, m) = mislabel(&mut bad);
     for name in ["ekf", "ukf"] {
         for gate in [None, Some(1.0 - 1e-6)] {
             let association = ramf_core::association::AssociationOptions {
@@ -321,4 +300,143 @@ fn joint_filters_refuse_scans_past_their_limit() {
     };
     let mut fastslam = build("fastslam1", &Setup::of(&scenario), &options).unwrap();
     assert!(fastslam.update(&scan).is_ok());
+}
+
+#[test]
+fn the_huber_update_bounds_a_gross_readings_pull_on_the_joint_state() {
+    // With S' = S·d/k the update moves the state by δ = P Hᵀ S'⁻¹ ν, and
+    // δᵀ P⁻¹ δ = (k/d)² νᵀ S⁻¹ H P Hᵀ S⁻¹ ν ≤ (k/d)² d² = k² (H P Hᵀ ⪯ S): a reading pulls
+    // the prior at most k of its standard deviations, however far off it is (UKF-SLAM's
+    // sample H P Hᵀ is also ⪯ S here). The mislabelled reading, alone in its scan, is that
+    // reading; without the threshold it pulls far beyond k.
+    use ramf_core::filters::{ekf::ekf_slam, ukf::ukf_slam};
+    let k = ramf_core::models::HUBER_THRESHOLD_2D;
+    let mut s = low_noise_world().simulate(0).unwrap();
+    let (step, m) = mislabel(&mut s);
+    s.scans[step] = vec![s.scans[step][m]];
+    let options = EstimatorOptions {
+        association: ramf_core::association::AssociationOptions {
+            known_correspondences: true,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    for threshold in [None, Some(k)] {
+        let mut s = s.clone();
+        s.sensor = s.sensor.with_huber_threshold(threshold).unwrap();
+        let setup = Setup::of(&s);
+        let pulls = [
+            (
+                "ekf",
+                pull(ekf_slam(setup, options.clone()).unwrap(), &s, step),
+            ),
+            (
+                "ukf",
+                pull(ukf_slam(setup, options.clone()).unwrap(), &s, step),
+            ),
+        ];
+        for (name, pull) in pulls {
+            match threshold {
+                Some(k) => assert!(pull <= k * k * (1.0 + 1e-6), "{name}: δᵀP⁻¹δ = {pull}"),
+                None => assert!(pull > 100.0 * k * k, "{name}: δᵀP⁻¹δ = {pull} ungated"),
+            }
+        }
+    }
+}
+
+/// δᵀ P⁻¹ δ of the joint state's update with scan `step` of `s` (P the prior).
+fn pull<L: ramf_core::filters::joint::Linearization>(
+    mut f: ramf_core::filters::joint::JointSlam<L>,
+    s: &ramf_core::sim::Scenario,
+    step: usize,
+) -> f64 {
+    if !s.start_scan.is_empty() {
+        f.update(&s.start_scan).unwrap();
+    }
+    for (u, scan) in s.controls.iter().zip(&s.scans).take(step) {
+        f.predict(u).unwrap();
+        f.update(scan).unwrap();
+    }
+    f.predict(&s.controls[step]).unwrap();
+    let (before, p) = (f.state().mean.clone(), f.state().cov.clone());
+    f.update(&s.scans[step]).unwrap();
+    let delta = f.state().mean.rows(0, before.len()) - &before;
+    (delta.transpose() * p.cholesky().unwrap().solve(&delta))[0]
+}
+
+#[test]
+fn every_filter_loses_less_to_a_gross_reading_with_the_huber_update() {
+    // One reading a run relabelled to a landmark ≥ 10 m away (50 runs of the low-noise
+    // world, ids known): the Huber update must cut the pose error the mislabel causes, by
+    // more than three standard errors of the paired difference, in every filter but
+    // FastSLAM 1.0, and be no worse by three there. FastSLAM 1.0's weights already reject
+    // most of it (the mislabel costs it 0.27 m RMS against 10-94 m for the others; the
+    // update gains 0.19 ± 0.08 m of that).
+    let runs = 50;
+    let world = low_noise_world();
+    let options = EstimatorOptions {
+        association: ramf_core::association::AssociationOptions {
+            known_correspondences: true,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    for name in ["ekf", "ukf", "fastslam1", "fastslam2", "ramf", "ramf-paper"] {
+        let differences: Vec<f64> = (0..runs)
+            .map(|seed| {
+                let mut s = world.simulate(seed).unwrap();
+                mislabel(&mut s);
+                let rms = |threshold| {
+                    let mut s = s.clone();
+                    s.sensor = s.sensor.with_huber_threshold(threshold).unwrap();
+                    let mut f = build(name, &Setup::of(&s), &options).unwrap();
+                    let r = run(f.as_mut(), &s).unwrap();
+                    let e = r.poses.iter().zip(&s.true_poses);
+                    let e = e.map(|(p, t)| (p.position() - t.position()).norm_squared());
+                    (e.sum::<f64>() / r.poses.len() as f64).sqrt()
+                };
+                rms(None) - rms(Some(ramf_core::models::HUBER_THRESHOLD_2D))
+            })
+            .collect();
+        let mean = differences.iter().sum::<f64>() / runs as f64;
+        let var = differences.iter().map(|d| (d - mean).powi(2)).sum::<f64>() / (runs - 1) as f64;
+        let se = (var / runs as f64).sqrt();
+        let least = if name == "fastslam1" {
+            -3.0 * se
+        } else {
+            3.0 * se
+        };
+        eprintln!("{name}: the update gains {mean:.3} m ± {se:.3} (s.e.)");
+        assert!(
+            mean > least,
+            "{name}: the update gains {mean} m ± {se} (s.e.)"
+        );
+    }
+}
+
+/// Relabels the first reading from step 36 on whose landmark was seen before to a landmark
+/// seen before and at least 10 m from it; returns (step, reading).
+fn mislabel(s: &mut ramf_core::sim::Scenario) -> (usize, usize) {
+    let seen_before = |k: usize| -> Vec<usize> {
+        s.scans[..k]
+            .iter()
+            .flatten()
+            .filter_map(|o| o.landmark)
+            .collect()
+    };
+    let (k, m, wrong) = (36..s.steps())
+        .find_map(|k| {
+            let before = seen_before(k);
+            s.scans[k].iter().enumerate().find_map(|(m, o)| {
+                let seen = o.landmark?;
+                let far = |&b: &usize| (s.landmarks[b] - s.landmarks[seen]).norm() >= 10.0;
+                before
+                    .contains(&seen)
+                    .then(|| before.iter().copied().find(far))?
+                    .map(|b| (k, m, b))
+            })
+        })
+        .unwrap();
+    s.scans[k][m].landmark = Some(wrong);
+    (k, m)
 }

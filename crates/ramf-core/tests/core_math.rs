@@ -476,3 +476,32 @@ mod landmark_existence {
         assert!((out - 0.158_655_253_931_457).abs() < 1e-9);
     }
 }
+
+#[test]
+fn the_huber_noise_is_hubers_weight_on_the_whitened_innovation() {
+    use ramf_core::models::{RangeBearing, HUBER_THRESHOLD_2D};
+    // The 2-D threshold keeps the share of Gaussian readings that 1.345 keeps in 1-D.
+    let k = HUBER_THRESHOLD_2D;
+    let kept_1d = statrs::function::erf::erf(1.345 / 2f64.sqrt());
+    assert!((1.0 - (-0.5 * k * k).exp() - kept_1d).abs() < 5e-4);
+    let sensor = RangeBearing::new(10.0, 0.0, 6.0, 0.0, 0.1, 0.02, Pose2::default()).unwrap();
+    let r = Matrix2::new(0.01, 0.0, 0.0, 4e-4);
+    let hph = Matrix2::new(0.3, 0.1, 0.1, 0.05);
+    let s = hph + r;
+    let whitened = |nu: &Vector2<f64>| (nu.transpose() * s.try_inverse().unwrap() * nu)[0].sqrt();
+    let inside = Vector2::new(0.5, 0.1);
+    let outside = inside * (3.0 * k / whitened(&inside));
+    assert_eq!(sensor.robust_noise(&r, &outside, &s), r, "no threshold: R");
+    let robust = sensor.with_huber_threshold(Some(k)).unwrap();
+    let d = whitened(&outside);
+    assert!(whitened(&inside) < k && (d - 3.0 * k).abs() < 1e-9);
+    assert_eq!(robust.robust_noise(&r, &inside, &s), r, "d ≤ k: R");
+    let inflated = hph + robust.robust_noise(&r, &outside, &s);
+    assert!((inflated - s * (d / k)).amax() < 1e-12, "d > k: S' = S·d/k");
+    for bad in [0.0, -1.0, f64::NAN] {
+        assert!(
+            sensor.with_huber_threshold(Some(bad)).is_err(),
+            "{bad} accepted"
+        );
+    }
+}

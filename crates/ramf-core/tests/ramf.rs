@@ -7,6 +7,7 @@ use ramf_core::filters::fusion::{fuse, fuse_dense, rigidity, PairMeasurement};
 use ramf_core::filters::kalman::unscented_update;
 use ramf_core::filters::rmf::{scan_distance, RelativeMap};
 use ramf_core::filters::ugpf::{PoseUpdate, Prediction, Sighting, Ugpf, UgpfOptions};
+use ramf_core::filters::Paired;
 use ramf_core::geometry::Pose2;
 use ramf_core::models::{MotionModel, PaperStep, RangeBearing};
 use ramf_core::random::{generator, Stream};
@@ -120,9 +121,10 @@ fn ugpf_agrees_with_the_ukf_on_a_near_linear_problem() {
                 z: *z,
                 landmark: *f,
                 landmark_cov: Matrix2::zeros(),
+                noise: r,
             })
             .collect();
-        ugpf.update(&sensor, &r, &sightings).unwrap();
+        ugpf.update(&sensor, &sightings).unwrap();
         ukf_step(&motion, &sensor, &r, &mut mean, &mut cov, &u, &zs);
     }
     let (m, p) = ugpf.belief();
@@ -162,10 +164,10 @@ fn relative_map_is_the_scalar_kalman_filter() {
                 )
         };
         let (z1, z2) = (noisy(&f1, &mut rng), noisy(&f2, &mut rng));
-        let (d, var) = scan_distance(&z1, &z2, &r);
+        let (d, var) = scan_distance((&z1, &r), (&z2, &r));
         info += 1.0 / var;
         weighted += d / var;
-        rmf.observe(&[(3, z1), (8, z2)], &r);
+        rmf.observe(&[paired(3, z1, r), paired(8, z2, r)]);
     }
     let pair = rmf.pairs[&(3, 8)];
     assert_eq!(pair.count, 400);
@@ -181,7 +183,7 @@ fn scan_distance_variance_matches_monte_carlo() {
     // linearization (σ_b r / d ≈ 2%, its effect second order).
     let r = Matrix2::new(0.2f64.powi(2), 0.0, 0.0, 1f64.to_radians().powi(2));
     let (zm, zn) = (Vector2::new(15.0, 0.4), Vector2::new(8.0, -1.2));
-    let (d0, var) = scan_distance(&zm, &zn, &r);
+    let (d0, var) = scan_distance((&zm, &r), (&zn, &r));
     let mut rng = generator(1, Stream::Sensor);
     let n = 100_000;
     let ds: Vec<f64> = (0..n)
@@ -192,7 +194,7 @@ fn scan_distance_variance_matches_monte_carlo() {
                     1f64.to_radians() * rng.sample::<f64, _>(StandardNormal),
                 )
             };
-            scan_distance(&e(&zm, &mut rng), &e(&zn, &mut rng), &r).0
+            scan_distance((&e(&zm, &mut rng), &r), (&e(&zn, &mut rng), &r)).0
         })
         .collect();
     let mean = ds.iter().sum::<f64>() / n as f64;
@@ -463,10 +465,10 @@ fn the_relative_map_keeps_the_newest_scans_of_each_landmark() {
     let z = |d: f64| Vector2::new(5.0 + d, 0.1 * d);
     let mut map = RelativeMap::new(3);
     // One early scan is the only one of landmarks 5 and 6; then 1,000 of 0-1 and 1-2.
-    map.observe(&[(5, z(0.0)), (6, z(1.0))], &r);
+    map.observe(&[paired(5, z(0.0), r), paired(6, z(1.0), r)]);
     for k in 0..1000 {
         let pair = if k % 2 == 0 { [0, 1] } else { [1, 2] };
-        map.observe(&[(pair[0], z(0.0)), (pair[1], z(2.0))], &r);
+        map.observe(&[paired(pair[0], z(0.0), r), paired(pair[1], z(2.0), r)]);
     }
     let readings: usize = map.scans.iter().map(Vec::len).sum();
     // Pruning runs when the readings double (from 64): at most 128 remain, not 2,002.
@@ -484,6 +486,11 @@ fn the_relative_map_keeps_the_newest_scans_of_each_landmark() {
     }
     // The distances are kept in full either way.
     assert_eq!(map.pairs[&(0, 1)].count, 500);
+}
+
+/// Reading z of landmark `landmark` with noise r.
+fn paired(landmark: usize, z: Vector2<f64>, noise: Matrix2<f64>) -> Paired {
+    Paired { landmark, z, noise }
 }
 
 /// A 360° sensor with σ_r = 0.2 m, σ_b = 1°.
@@ -616,9 +623,10 @@ fn covariance_intersection_keeps_the_pose_consistent_under_the_map_correlation()
                         z: sensor.expected(&truth, f) + reading_noise(&mut rng),
                         landmark: *mean,
                         landmark_cov: *cov,
+                        noise: r,
                     })
                     .collect();
-                ugpf.update(&sensor, &r, &sightings).unwrap();
+                ugpf.update(&sensor, &sightings).unwrap();
             }
             let (mean, cov) = ugpf.belief();
             let d = mean.residual(&truth);
@@ -689,32 +697,36 @@ fn the_correlated_window_keeps_the_pose_and_the_landmarks_consistent() {
                     map.predict(&motion, &u);
                 }
                 ugpf.predict(&motion, &u).unwrap();
-                let sighted: Vec<(usize, Vector2<f64>)> = ids
+                let sighted: Vec<Paired> = ids
                     .iter()
                     .zip(&landmarks)
-                    .map(|(id, f)| (*id, sensor.expected(&truth, f) + reading_noise(&mut rng)))
+                    .map(|(id, f)| {
+                        paired(*id, sensor.expected(&truth, f) + reading_noise(&mut rng), r)
+                    })
                     .collect();
                 if rule == MapUpdate::Correlated {
                     map.refresh_window(step, &ids);
                     let given = map.conditional().unwrap();
-                    ugpf.update_joint(&sensor, &r, &given.sightings(&sighted).unwrap())
+                    ugpf.update_joint(&sensor, &given.sightings(&sighted).unwrap())
                         .unwrap();
                     let (x, p) = ugpf.belief();
-                    map.update_window(&UT, &sensor, &given, &x, &p, &sighted, &r, step)
+                    map.update_window(&UT, &sensor, &given, &x, &p, &sighted, step)
                         .unwrap();
                 } else {
                     let sightings: Vec<Sighting> = sighted
                         .iter()
-                        .map(|(id, z)| Sighting {
-                            z: *z,
-                            landmark: map.landmarks[id].mean,
-                            landmark_cov: map.landmarks[id].cov,
+                        .map(|s| Sighting {
+                            z: s.z,
+                            landmark: map.landmarks[&s.landmark].mean,
+                            landmark_cov: map.landmarks[&s.landmark].cov,
+                            noise: r,
                         })
                         .collect();
-                    ugpf.update(&sensor, &r, &sightings).unwrap();
+                    ugpf.update(&sensor, &sightings).unwrap();
                     let (x, p) = ugpf.belief();
-                    for (id, z) in &sighted {
-                        map.update(&UT, &sensor, &x, &p, *id, z, &r, step).unwrap();
+                    for s in &sighted {
+                        map.update(&UT, &sensor, &x, &p, s.landmark, &s.z, &r, step)
+                            .unwrap();
                     }
                 }
             }

@@ -282,7 +282,7 @@ struct PySensor(RangeBearing);
 #[pymethods]
 impl PySensor {
     #[new]
-    #[pyo3(signature = (*, max_range, sigma_range, sigma_bearing, min_range=0.0, field_of_view=std::f64::consts::TAU, beam_resolution=0.0, offset=[0.0, 0.0, 0.0], detection_probability=1.0, clutter_rate=0.0))]
+    #[pyo3(signature = (*, max_range, sigma_range, sigma_bearing, min_range=0.0, field_of_view=std::f64::consts::TAU, beam_resolution=0.0, offset=[0.0, 0.0, 0.0], detection_probability=1.0, clutter_rate=0.0, huber_threshold=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         max_range: f64,
@@ -294,6 +294,7 @@ impl PySensor {
         offset: [f64; 3],
         detection_probability: f64,
         clutter_rate: f64,
+        huber_threshold: Option<f64>,
     ) -> PyResult<Self> {
         Ok(Self(
             RangeBearing::new(
@@ -306,6 +307,7 @@ impl PySensor {
                 pose_of(offset),
             )
             .and_then(|s| s.with_detection(detection_probability, clutter_rate))
+            .and_then(|s| s.with_huber_threshold(huber_threshold))
             .py()?,
         ))
     }
@@ -319,6 +321,11 @@ impl PySensor {
     #[getter]
     fn clutter_rate(&self) -> f64 {
         self.0.clutter_rate
+    }
+    /// k: the estimators' Huber threshold on a reading's whitened innovation (None: Gaussian).
+    #[getter]
+    fn huber_threshold(&self) -> Option<f64> {
+        self.0.huber_threshold
     }
 
     #[getter]

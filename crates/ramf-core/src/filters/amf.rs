@@ -32,6 +32,7 @@
 //!   dropped), one seen again rejoins independent of the pose.
 
 use super::ugpf::{stacked_jacobian, JointSightings};
+use super::Paired;
 use crate::error::{Error, Result};
 use crate::gaussian::{intersection_weight, raise_to};
 use crate::geometry::Pose2;
@@ -398,20 +399,21 @@ impl WindowConditional {
     }
 
     /// The first row in the stack of each reading's landmark.
-    fn rows(&self, sighted: &[(usize, Vector2<f64>)]) -> Result<Vec<usize>> {
+    fn rows(&self, sighted: &[Paired]) -> Result<Vec<usize>> {
         sighted
             .iter()
-            .map(|(id, _)| self.position(*id).map(|k| 2 * k))
+            .map(|p| self.position(p.landmark).map(|k| 2 * k))
             .collect()
     }
 
-    /// The UGPF's view of the readings `sighted` (landmark, z), in order.
-    pub fn sightings(&self, sighted: &[(usize, Vector2<f64>)]) -> Result<JointSightings> {
+    /// The UGPF's view of the readings `sighted`, in order.
+    pub fn sightings(&self, sighted: &[Paired]) -> Result<JointSightings> {
         let rows = self.rows(sighted)?;
         let pick = |o: usize| rows[o / 2] + o % 2;
         let k = 2 * rows.len();
         Ok(JointSightings {
-            z: sighted.iter().map(|(_, z)| *z).collect(),
+            z: sighted.iter().map(|p| p.z).collect(),
+            noise: sighted.iter().map(|p| p.noise).collect(),
             anchor: self.anchor,
             mean: DVector::from_fn(k, |o, _| self.mean[pick(o)]),
             regression: DMatrix::from_fn(k, 3, |o, c| self.regression[(pick(o), c)]),
@@ -513,7 +515,7 @@ impl AbsoluteMap {
         })
     }
 
-    /// `Correlated`: the window after the scan's readings `sighted` (landmark, z), `given`
+    /// `Correlated`: the window after the scan's readings `sighted`, `given`
     /// its conditional on the prior pose and the pose posterior N(x, P) (already updated
     /// with them): the Kalman gain K of F | x by the readings, linearized at x̂; at each
     /// sigma point x_s of N(x, P), m(x_s) = E[F | x_s] + K (z − h(x_s, E[F | x_s])); F̂, C
@@ -526,13 +528,13 @@ impl AbsoluteMap {
         given: &WindowConditional,
         x: &Pose2,
         p_x: &Matrix3<f64>,
-        sighted: &[(usize, Vector2<f64>)],
-        r: &Matrix2<f64>,
+        sighted: &[Paired],
         step: u64,
     ) -> Result<()> {
         let k = 2 * sighted.len();
         let rows = given.rows(sighted)?;
-        let (h, noise) = stacked_jacobian(sensor, x, &given.at(x), &rows, r);
+        let r: Vec<Matrix2<f64>> = sighted.iter().map(|p| p.noise).collect();
+        let (h, noise) = stacked_jacobian(sensor, x, &given.at(x), &rows, &r);
         let hq = &h * &given.cov;
         let s = &hq * h.transpose() + &noise;
         let chol = s.clone().cholesky().ok_or(Error::NotPositiveDefinite {
@@ -542,9 +544,9 @@ impl AbsoluteMap {
         let innovation = |pose: &Pose2, f: &DVector<f64>| {
             DVector::from_iterator(
                 k,
-                sighted.iter().zip(&rows).flat_map(|((_, z), &row)| {
+                sighted.iter().zip(&rows).flat_map(|(p, &row)| {
                     let e = sensor.expected(pose, &f.fixed_rows::<2>(row).into_owned());
-                    let nu = RangeBearing::residual(z, &e);
+                    let nu = RangeBearing::residual(&p.z, &e);
                     [nu.x, nu.y]
                 }),
             )
@@ -575,9 +577,9 @@ impl AbsoluteMap {
         self.window.pose = *x;
         self.window.pose_cov = *p_x;
         self.sync_window(Some(&t.mean));
-        for (id, z) in sighted {
-            let share = pose_share(sensor, x, p_x, z);
-            let lm = self.landmarks.get_mut(id).expect("sighted landmark exists");
+        for p in sighted {
+            let share = pose_share(sensor, x, p_x, &p.z);
+            let lm = (self.landmarks.get_mut(&p.landmark)).expect("sighted landmark exists");
             if share.trace() < lm.floor.trace() {
                 lm.floor = share;
                 lm.pose_floor = *p_x;

@@ -12,6 +12,10 @@
 //! f = g(x⁽ⁱ⁾, z), P_f = G_z R G_zᵀ with the likelihood p₀ of an observation at the new
 //! landmark gate, and resample (low variance) when N_eff = 1 / Σ w² < threshold · N.
 //!
+//! With the sensor's Huber threshold each reading's R is inflated from its innovation under
+//! that particle's S (or L), in the landmark update, the weight and 2.0's proposal alike
+//! ([`crate::models::RangeBearing::robust_noise`]).
+//!
 //! Maps are persistent trees (`imbl`): resampling copies a particle in O(1) and a
 //! landmark update copies O(log K) nodes, yet no two particles share a mutable landmark.
 
@@ -310,8 +314,9 @@ impl FastSlam {
             if let Decision::Landmark(id) = d {
                 let lm = &p.landmarks[id];
                 let (h_x, h_f) = sensor.jacobians(&mu, &lm.mean);
-                let l = h_x * sigma * h_x.transpose() + h_f * lm.cov * h_f.transpose() + self.noise;
+                let q = h_x * sigma * h_x.transpose() + h_f * lm.cov * h_f.transpose();
                 let nu = RangeBearing::residual(&obs.z(), &sensor.expected(&mu, &lm.mean));
+                let l = q + sensor.robust_noise(&self.noise, &nu, &(q + self.noise));
                 let l_inv = l.try_inverse().ok_or(Error::NotPositiveDefinite {
                     what: "FastSLAM 2.0 L",
                 })?;
@@ -342,8 +347,9 @@ impl FastSlam {
             .get_mut(&id)
             .expect("associated landmark exists");
         let (_, h_f) = sensor.jacobians(&x, &lm.mean);
-        let s = h_f * lm.cov * h_f.transpose() + self.noise;
+        let q = h_f * lm.cov * h_f.transpose();
         let nu = RangeBearing::residual(z, &sensor.expected(&x, &lm.mean));
+        let s = q + sensor.robust_noise(&self.noise, &nu, &(q + self.noise));
         if self.proposal == Proposal::Motion {
             p.log_weight += log_gaussian(&nu, &s).unwrap_or(f64::NEG_INFINITY);
         }

@@ -466,6 +466,9 @@ fn woodbury_update(
     // v[p]: pair p's nonzero entries of V, (core column, value).
     let mut v: Vec<Vec<(usize, f64)>> = vec![Vec::new(); pairs.len()];
     for (point, delta) in points.deltas.iter().enumerate() {
+        if index[point / 4] == usize::MAX {
+            continue; // a landmark whose every pair the gate left out: no entry of V
+        }
         let column = 4 * index[point / 4] + point % 4;
         for &(p, value) in delta.iter().filter(|(p, _)| keep[*p]) {
             v[p].push((column, sw * value));

@@ -3,7 +3,9 @@
 //!
 //! Everything EKF-SLAM and UKF-SLAM share lives here: the state and its bookkeeping,
 //! landmark augmentation and removal, data association and track management. They differ
-//! only in how they linearize, which a [`Linearization`] supplies.
+//! only in how they linearize, which a [`Linearization`] supplies. Each associated reading
+//! enters with R, or with the sensor's Huber inflation of it from its innovation now
+//! ([`crate::models::RangeBearing::robust_noise`]).
 
 use super::{Estimate, Estimator, EstimatorOptions, LandmarkEstimate, Setup, UpdateReport};
 use crate::association::{Decision, Frontend};
@@ -263,6 +265,18 @@ impl<L: Linearization> JointSlam<L> {
         )
     }
 
+    /// R for reading z of the landmark in `slot`, robust to the sensor's tails
+    /// ([`crate::models::RangeBearing::robust_noise`]) from its innovation now.
+    fn reading_noise(&self, slot: usize, z: &Vector2<f64>) -> Result<Matrix2<f64>> {
+        if self.setup.sensor.huber_threshold.is_none() {
+            return Ok(self.noise);
+        }
+        let (nu, s) =
+            self.linearization
+                .innovation(&self.state, &self.setup, slot, z, &self.noise)?;
+        Ok(self.setup.sensor.robust_noise(&self.noise, &nu, &s))
+    }
+
     fn reindex(&mut self) {
         self.slot_of = self
             .state
@@ -303,13 +317,10 @@ impl<L: Linearization> Estimator for JointSlam<L> {
         for (m, d) in decisions.iter().enumerate() {
             if let Decision::Landmark(id) = d {
                 let slot = self.slot_of[id];
-                self.linearization.update(
-                    &mut self.state,
-                    &self.setup,
-                    slot,
-                    &scan[m].z(),
-                    &self.noise,
-                )?;
+                let z = scan[m].z();
+                let noise = self.reading_noise(slot, &z)?;
+                self.linearization
+                    .update(&mut self.state, &self.setup, slot, &z, &noise)?;
                 self.state.slots[slot].track.seen(&self.options.tracks);
                 seen[slot] = true;
                 associations[m] = Some(*id);

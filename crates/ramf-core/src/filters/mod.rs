@@ -32,6 +32,15 @@ use crate::unscented::UnscentedParameters;
 use nalgebra::{Matrix2, Matrix3, Vector2};
 use std::time::Instant;
 
+/// A reading paired with a map landmark: the landmark's id, z, and the noise R the reading
+/// enters the update with (the sensor's, or its robust inflation).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Paired {
+    pub landmark: usize,
+    pub z: Vector2<f64>,
+    pub noise: Matrix2<f64>,
+}
+
 /// One landmark of an estimated map.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LandmarkEstimate {

@@ -6,7 +6,9 @@
 //! with the relative map for the landmarks in view every `fusion_every` steps, and as a
 //! whole when a loop closes); the UGPF corrects the pose with the associated readings; the
 //! absolute map is updated from the corrected pose belief; every pair of readings of the
-//! scan updates the relative map. The output map is the whole-map fusion.
+//! scan updates the relative map. The output map is the whole-map fusion. With the
+//! sensor's Huber threshold a reading enters all of these with the R its association's
+//! innovation gives ([`crate::models::RangeBearing::robust_noise`]).
 //!
 //! Two profiles: [`RamfOptions::paper`] is the method as printed, each open point at its
 //! most literal reading; [`RamfOptions::repaired`] keeps the architecture and fixes the
@@ -17,7 +19,7 @@ use super::fusion::{self, PairMeasurement, Rigidity};
 use super::rmf::RelativeMap;
 use super::scan_fusion::{self, ScanPoint};
 use super::ugpf::{PoseUpdate, Prediction, Sighting, Ugpf, UgpfOptions};
-use super::{Estimate, Estimator, EstimatorOptions, LandmarkEstimate, Setup, UpdateReport};
+use super::{Estimate, Estimator, EstimatorOptions, LandmarkEstimate, Paired, Setup, UpdateReport};
 use crate::association::{Decision, Frontend};
 use crate::error::{Error, Result};
 use crate::gaussian::raise_to;
@@ -215,12 +217,16 @@ impl RamfOptions {
     }
 }
 
-/// The scan's readings paired with landmarks: (landmark, z), in the scan's order.
-fn sighted(scan: &[Observation], decisions: &[Decision]) -> Vec<(usize, Vector2<f64>)> {
+/// The scan's readings paired with landmarks, in the scan's order, each with its noise.
+fn sighted(scan: &[Observation], decisions: &[Decision], noise: &[Matrix2<f64>]) -> Vec<Paired> {
     scan.iter()
-        .zip(decisions)
-        .filter_map(|(obs, d)| match d {
-            Decision::Landmark(id) => Some((*id, obs.z())),
+        .zip(decisions.iter().zip(noise))
+        .filter_map(|(obs, (d, noise))| match d {
+            Decision::Landmark(id) => Some(Paired {
+                landmark: *id,
+                z: obs.z(),
+                noise: *noise,
+            }),
             _ => None,
         })
         .collect()
@@ -529,10 +535,11 @@ impl Ramf {
         self.ramf.map_update == MapUpdate::Correlated
     }
 
-    /// Step 1: the scan's decisions against the map of this step. The search runs on the
-    /// absolute map before the scheduled fusion (which may move it), the scores on the
-    /// fused estimates, from the predicted pose belief.
-    fn associate(&mut self, scan: &[Observation]) -> Result<Vec<Decision>> {
+    /// Step 1: the scan's decisions against the map of this step, and the noise each
+    /// reading enters with (the sensor's R, robust to its tails from the same innovation).
+    /// The search runs on the absolute map before the scheduled fusion (which may move it),
+    /// the scores on the fused estimates, from the predicted pose belief.
+    fn associate(&mut self, scan: &[Observation]) -> Result<(Vec<Decision>, Vec<Matrix2<f64>>)> {
         let (x, p_x) = self.ugpf.belief();
         let near = self
             .frontend
@@ -546,55 +553,64 @@ impl Ramf {
             overlay: &overlay,
             pose: (x, p_x),
         };
-        self.frontend.decide(
+        let innovation = |id: usize, z: &Vector2<f64>| {
+            let (f, p_f) = self.estimate_of(&overlay, id);
+            let (h_x, h_f) = sensor.jacobians(&x, &f);
+            let cross = h_x * self.amf.landmarks[&id].pose_cross * h_f.transpose();
+            let s = h_x * p_x * h_x.transpose()
+                + h_f * p_f * h_f.transpose()
+                + cross
+                + cross.transpose()
+                + self.noise;
+            (RangeBearing::residual(z, &sensor.expected(&x, &f)), s)
+        };
+        let decisions = self.frontend.decide(
             scan,
             &self.landmark_of_truth,
             &near,
             &correlations,
-            |id, z| {
-                let (f, p_f) = self.estimate_of(&overlay, id);
-                let (h_x, h_f) = sensor.jacobians(&x, &f);
-                let cross = h_x * self.amf.landmarks[&id].pose_cross * h_f.transpose();
-                let s = h_x * p_x * h_x.transpose()
-                    + h_f * p_f * h_f.transpose()
-                    + cross
-                    + cross.transpose()
-                    + self.noise;
-                Ok((RangeBearing::residual(z, &sensor.expected(&x, &f)), s))
-            },
-        )
+            |id, z| Ok(innovation(id, z)),
+        )?;
+        let noise = scan
+            .iter()
+            .zip(&decisions)
+            .map(|(obs, d)| match d {
+                Decision::Landmark(id) if sensor.huber_threshold.is_some() => {
+                    let (nu, s) = innovation(*id, &obs.z());
+                    sensor.robust_noise(&self.noise, &nu, &s)
+                }
+                _ => self.noise,
+            })
+            .collect();
+        Ok((decisions, noise))
     }
 
     /// Step 2: the UGPF's update with the associated readings, then (if set) the pose floor
     /// from the best-placed landmark seen. Under `MapUpdate::Correlated` the readings are
     /// weighed jointly with the window's conditional on the prior pose, returned for the map
     /// update.
-    fn correct_pose(
-        &mut self,
-        sighted: &[(usize, Vector2<f64>)],
-    ) -> Result<Option<WindowConditional>> {
+    fn correct_pose(&mut self, sighted: &[Paired]) -> Result<Option<WindowConditional>> {
         let given = if self.correlated() {
-            let ids: Vec<usize> = sighted.iter().map(|(id, _)| *id).collect();
+            let ids: Vec<usize> = sighted.iter().map(|p| p.landmark).collect();
             self.amf.refresh_window(self.step, &ids);
             let given = self.amf.conditional()?;
             let joint = given.sightings(sighted)?;
-            self.ugpf
-                .update_joint(&self.setup.sensor, &self.noise, &joint)?;
+            self.ugpf.update_joint(&self.setup.sensor, &joint)?;
             Some(given)
         } else {
             let sightings: Vec<Sighting> = sighted
                 .iter()
-                .map(|&(id, z)| {
-                    let l = &self.amf.landmarks[&id];
+                .map(|p| {
+                    let l = &self.amf.landmarks[&p.landmark];
                     Sighting {
-                        z,
+                        z: p.z,
                         landmark: l.mean,
                         landmark_cov: l.cov,
+                        noise: p.noise,
                     }
                 })
                 .collect();
-            self.ugpf
-                .update(&self.setup.sensor, &self.noise, &sightings)?;
+            self.ugpf.update(&self.setup.sensor, &sightings)?;
             None
         };
         if !self.ramf.pose_floor {
@@ -604,7 +620,7 @@ impl Ramf {
         let gap = self.ramf.pose_floor_gap;
         let floor = sighted
             .iter()
-            .map(|(id, _)| &self.amf.landmarks[id])
+            .map(|p| &self.amf.landmarks[&p.landmark])
             .filter(|l| l.last_seen + gap <= self.step)
             .map(|l| l.pose_floor)
             .min_by(|a, b| a.trace().total_cmp(&b.trace()));
@@ -626,14 +642,15 @@ impl Ramf {
         &mut self,
         scan: &[Observation],
         decisions: &[Decision],
-        sighted: &[(usize, Vector2<f64>)],
+        noise: &[Matrix2<f64>],
+        sighted: &[Paired],
         given: Option<&WindowConditional>,
     ) -> Result<Vec<Option<usize>>> {
         let sensor = self.setup.sensor;
         let (x, p_x) = self.ugpf.belief();
         if let Some(given) = given {
-            for (id, _) in sighted {
-                self.detect_loop_closure(*id);
+            for p in sighted {
+                self.detect_loop_closure(p.landmark);
             }
             self.amf.update_window(
                 &self.ramf.unscented,
@@ -642,7 +659,6 @@ impl Ramf {
                 &x,
                 &p_x,
                 sighted,
-                &self.noise,
                 self.step,
             )?;
         }
@@ -660,7 +676,7 @@ impl Ramf {
                             &p_x,
                             *id,
                             &z,
-                            &self.noise,
+                            &noise[m],
                             self.step,
                         )?;
                     }
@@ -750,15 +766,15 @@ impl Estimator for Ramf {
     /// UGPF's pose update, the absolute map, the relative map, the tracks.
     fn update(&mut self, scan: &[Observation]) -> Result<UpdateReport> {
         self.step += 1;
-        let decisions = self.associate(scan)?;
+        let (decisions, noise) = self.associate(scan)?;
         let (feeds_absolute, feeds_relative) = match self.ramf.scan_split {
             ScanSplit::Shared => (true, true),
             ScanSplit::Alternate => (self.step % 2 == 0, self.step % 2 == 1),
         };
         let associations = if feeds_absolute {
-            let sighted = sighted(scan, &decisions);
+            let sighted = sighted(scan, &decisions, &noise);
             let given = self.correct_pose(&sighted)?;
-            self.update_absolute_map(scan, &decisions, &sighted, given.as_ref())?
+            self.update_absolute_map(scan, &decisions, &noise, &sighted, given.as_ref())?
         } else {
             let landmark = |d: &Decision| match d {
                 Decision::Landmark(id) => Some(*id),
@@ -767,12 +783,18 @@ impl Estimator for Ramf {
             decisions.iter().map(landmark).collect()
         };
         if feeds_relative {
-            let readings: Vec<(usize, Vector2<f64>)> = scan
+            let readings: Vec<Paired> = scan
                 .iter()
-                .zip(&associations)
-                .filter_map(|(obs, a)| a.map(|id| (id, obs.z())))
+                .zip(associations.iter().zip(&noise))
+                .filter_map(|(obs, (a, noise))| {
+                    a.map(|landmark| Paired {
+                        landmark,
+                        z: obs.z(),
+                        noise: *noise,
+                    })
+                })
                 .collect();
-            self.rmf.observe(&readings, &self.noise);
+            self.rmf.observe(&readings);
         }
         self.drop_unseen(&associations);
         Ok(UpdateReport { associations })

@@ -2,11 +2,12 @@
 //! filter per landmark pair on their distance d_ij, which no pose error touches.
 //!
 //! From one scan, observations m, n of landmarks i, j: p = r (cos b, sin b) in the sensor
-//! frame, d = ‖p_m - p_n‖, σ² = J blockdiag(R, R) Jᵀ with J = ∂d/∂(r_m, b_m, r_n, b_n).
+//! frame, d = ‖p_m - p_n‖, σ² = J blockdiag(R_m, R_n) Jᵀ with J = ∂d/∂(r_m, b_m, r_n, b_n).
 //! A new pair starts at (d, σ²); else K = P / (P + σ²), d_ij ← d_ij + K (d - d_ij),
 //! P ← (1 - K) P. Pairs are stored sparsely, keyed (i < j).
 
 use super::scan_fusion::ScanPoint;
+use super::Paired;
 use nalgebra::{Matrix2, Vector2};
 use std::collections::{BTreeMap, HashMap};
 
@@ -21,8 +22,11 @@ pub struct Distance {
     pub count: u32,
 }
 
-/// The distance between two readings of one scan and its variance (eqs. 8-9).
-pub fn scan_distance(z_m: &Vector2<f64>, z_n: &Vector2<f64>, r: &Matrix2<f64>) -> (f64, f64) {
+/// The distance between two readings (z, R) of one scan and its variance (eqs. 8-9).
+pub fn scan_distance(
+    (z_m, r_m): (&Vector2<f64>, &Matrix2<f64>),
+    (z_n, r_n): (&Vector2<f64>, &Matrix2<f64>),
+) -> (f64, f64) {
     let (sm, cm) = z_m[1].sin_cos();
     let (sn, cn) = z_n[1].sin_cos();
     let e = z_m[0] * Vector2::new(cm, sm) - z_n[0] * Vector2::new(cn, sn);
@@ -39,7 +43,7 @@ pub fn scan_distance(z_m: &Vector2<f64>, z_n: &Vector2<f64>, r: &Matrix2<f64>) -
     );
     (
         d,
-        (j_m.transpose() * r * j_m)[0] + (j_n.transpose() * r * j_n)[0],
+        (j_m.transpose() * r_m * j_m)[0] + (j_n.transpose() * r_n * j_n)[0],
     )
 }
 
@@ -99,16 +103,16 @@ impl RelativeMap {
         self.pruned_at = self.readings;
     }
 
-    /// Updates every pair of the scan's sightings (landmark id, z).
-    pub fn observe(&mut self, sightings: &[(usize, Vector2<f64>)], r: &Matrix2<f64>) {
+    /// Updates every pair of the scan's sightings.
+    pub fn observe(&mut self, sightings: &[Paired]) {
         if self.scans_per_landmark > 0 && sightings.len() >= 2 {
             self.scans.push(
                 sightings
                     .iter()
-                    .map(|(id, z)| {
-                        let (point, cov) = scan_point(z, r);
+                    .map(|s| {
+                        let (point, cov) = scan_point(&s.z, &s.noise);
                         ScanPoint {
-                            landmark: *id,
+                            landmark: s.landmark,
                             point,
                             cov,
                         }
@@ -121,13 +125,14 @@ impl RelativeMap {
                 self.prune();
             }
         }
-        for (a, (i, z_i)) in sightings.iter().enumerate() {
-            for (j, z_j) in &sightings[a + 1..] {
+        for (a, m) in sightings.iter().enumerate() {
+            for n in &sightings[a + 1..] {
+                let (i, j) = (m.landmark, n.landmark);
                 if i == j {
                     continue;
                 }
-                let (d, var) = scan_distance(z_i, z_j, r);
-                let key = (*i.min(j), *i.max(j));
+                let (d, var) = scan_distance((&m.z, &m.noise), (&n.z, &n.noise));
+                let key = (i.min(j), i.max(j));
                 self.pairs
                     .entry(key)
                     .and_modify(|p| {

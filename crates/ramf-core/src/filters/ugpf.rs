@@ -77,6 +77,8 @@ pub struct Sighting {
     pub z: Vector2<f64>,
     pub landmark: Vector2<f64>,
     pub landmark_cov: Matrix2<f64>,
+    /// R, the noise the reading enters with.
+    pub noise: Matrix2<f64>,
 }
 
 /// A scan's readings whose landmarks are correlated with the pose and with each other
@@ -85,6 +87,8 @@ pub struct Sighting {
 #[derive(Debug, Clone)]
 pub struct JointSightings {
     pub z: Vec<Vector2<f64>>,
+    /// Each reading's R.
+    pub noise: Vec<Matrix2<f64>>,
     pub anchor: Pose2,
     pub mean: DVector<f64>,
     pub regression: DMatrix<f64>,
@@ -110,9 +114,9 @@ impl JointSightings {
     }
 
     /// H_F Q H_Fᵀ + R: the readings' covariance given the pose x (H_F at E[F | x]).
-    fn noise(&self, sensor: &RangeBearing, x: &Pose2, r: &Matrix2<f64>) -> DMatrix<f64> {
+    fn covariance(&self, sensor: &RangeBearing, x: &Pose2) -> DMatrix<f64> {
         let rows: Vec<usize> = (0..self.z.len()).map(|o| 2 * o).collect();
-        let (h, noise) = stacked_jacobian(sensor, x, &self.at(x), &rows, r);
+        let (h, noise) = stacked_jacobian(sensor, x, &self.at(x), &rows, &self.noise);
         let mut c = &h * &self.cov * h.transpose() + noise;
         symmetrize(&mut c);
         c
@@ -120,18 +124,19 @@ impl JointSightings {
 }
 
 /// The stacked landmark Jacobian H_F of readings whose landmarks start at `rows` of the
-/// stacked landmark coordinates `f` (taken from the pose x), and blockdiag(R) of their noise.
+/// stacked landmark coordinates `f` (taken from the pose x), and blockdiag(R₁, …) of their
+/// noise `r` (one per reading).
 pub fn stacked_jacobian(
     sensor: &RangeBearing,
     x: &Pose2,
     f: &DVector<f64>,
     rows: &[usize],
-    r: &Matrix2<f64>,
+    r: &[Matrix2<f64>],
 ) -> (DMatrix<f64>, DMatrix<f64>) {
     let k = 2 * rows.len();
     let mut h = DMatrix::zeros(k, f.len());
     let mut noise = DMatrix::zeros(k, k);
-    for (o, &row) in rows.iter().enumerate() {
+    for (o, (&row, r)) in rows.iter().zip(r).enumerate() {
         let (_, h_f) = sensor.jacobians(x, &f.fixed_rows::<2>(row).into_owned());
         h.view_mut((2 * o, row), (2, 2)).copy_from(&h_f);
         noise.view_mut((2 * o, 2 * o), (2, 2)).copy_from(r);
@@ -261,12 +266,7 @@ impl Ugpf {
     }
 
     /// Steps 2-4: the measurement update with the scan's associated sightings.
-    pub fn update(
-        &mut self,
-        sensor: &RangeBearing,
-        noise: &Matrix2<f64>,
-        sightings: &[Sighting],
-    ) -> Result<()> {
+    pub fn update(&mut self, sensor: &RangeBearing, sightings: &[Sighting]) -> Result<()> {
         if sightings.is_empty() {
             return Ok(());
         }
@@ -278,6 +278,7 @@ impl Ugpf {
         for s in sightings {
             let (h_x, h_f) = sensor.jacobians(&mu, &s.landmark);
             let q = h_f * s.landmark_cov * h_f.transpose();
+            let noise = &s.noise;
             let omega = match self.options.pose_update {
                 PoseUpdate::Bayes => None,
                 PoseUpdate::Intersection => Some(intersection_weight(&sigma, &h_x, &q, noise)?),
@@ -319,8 +320,8 @@ impl Ugpf {
                 let (_, h_f) = sensor.jacobians(&mu, &s.landmark);
                 let q = h_f * s.landmark_cov * h_f.transpose();
                 let cov = match omega {
-                    None => noise + q,
-                    Some(w) => (noise + q / (1.0 - w)) / *power,
+                    None => s.noise + q,
+                    Some(w) => (s.noise + q / (1.0 - w)) / *power,
                 };
                 Ok((
                     s.z,
@@ -363,12 +364,7 @@ impl Ugpf {
     /// other (`MapUpdate::Correlated`): the importance density is one UKF update with the
     /// stacked readings, their noise H_F Q H_Fᵀ + R, and p(z | x) = N(z; h(x, E[F | x]),
     /// H_F Q H_Fᵀ + R) jointly (H_F at μ_π for every particle, as in [`Ugpf::update`]).
-    pub fn update_joint(
-        &mut self,
-        sensor: &RangeBearing,
-        noise: &Matrix2<f64>,
-        joint: &JointSightings,
-    ) -> Result<()> {
+    pub fn update_joint(&mut self, sensor: &RangeBearing, joint: &JointSightings) -> Result<()> {
         if joint.z.is_empty() {
             return Ok(());
         }
@@ -380,7 +376,7 @@ impl Ugpf {
             SigmaPoints::new(&self.options.unscented, &prior_mean.to_vector(), &prior_cov)?;
         let h = |v: &Vector3<f64>| joint.expected(sensor, &Pose2::new(v[0], v[1], v[2]));
         let t = unscented_transform(&points, h, &Angles(&[2]), &readings);
-        let s = t.cov + joint.noise(sensor, &prior_mean, noise);
+        let s = t.cov + joint.covariance(sensor, &prior_mean);
         let chol = s
             .clone()
             .cholesky()
@@ -396,7 +392,7 @@ impl Ugpf {
         let particles = self.draw(&mu, &sigma, 2)?;
         let prior = Gaussian::new(Vector3::zeros(), prior_cov)?;
         let proposal = Gaussian::new(Vector3::zeros(), sigma)?;
-        let likelihood = Gaussian::new(DVector::zeros(z.len()), joint.noise(sensor, &mu, noise))?;
+        let likelihood = Gaussian::new(DVector::zeros(z.len()), joint.covariance(sensor, &mu))?;
         self.log_weights = particles
             .iter()
             .map(|x| {

@@ -4,4 +4,4 @@ pub mod motion;
 pub mod range_bearing;
 
 pub use motion::{Ackermann, Control, MotionModel, Odometry, PaperStep, Unicycle};
-pub use range_bearing::{Observation, RangeBearing};
+pub use range_bearing::{Observation, RangeBearing, HUBER_THRESHOLD_2D};

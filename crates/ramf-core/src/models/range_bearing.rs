@@ -5,6 +5,14 @@
 //! A landmark is seen when min_range ≤ r ≤ max_range and |b| ≤ field_of_view / 2. A laser
 //! with beams every `beam_resolution` reports the bearing of the nearest beam, a uniform
 //! error of variance res²/12 that the estimators add to σ_b² by default.
+//!
+//! Real readings have tails a Gaussian lacks (misread labels, multipath). With a Huber
+//! threshold k the estimators weigh a reading whose innovation ν ~ N(0, S) has
+//! d = √(νᵀ S⁻¹ ν) > k as if S were S·d/k: the weight k/d of Huber's M-estimator (Huber
+//! 1964) on the whitened innovation, one reweighting per reading. The reading enters with
+//! R' = R + (d/k − 1) S, so that S' = H P Hᵀ + R' = S·d/k and its pull on the state,
+//! P Hᵀ S'⁻¹ ν, is at most that of a reading at d = k however far off it is (inflating R
+//! alone would not bound it where H P Hᵀ ≫ R).
 
 use crate::error::{non_negative, positive, Error, Result};
 use crate::geometry::{wrap_angle, Pose2};
@@ -56,7 +64,15 @@ pub struct RangeBearing {
     pub detection_probability: f64,
     /// λ: false detections per scan, Poisson, uniform over the field of view's area.
     pub clutter_rate: f64,
+    /// k: the estimators' Huber threshold on a reading's whitened innovation (None: the
+    /// Gaussian update). The simulator's noise stays Gaussian either way.
+    pub huber_threshold: Option<f64>,
 }
+
+/// The Huber threshold on a 2-D whitened innovation's norm that keeps the share of
+/// Gaussian readings Huber's 1-D 1.345 (95 % efficiency) keeps, 82.1 %:
+/// k² = −2 ln(1 − 0.821), so P(χ²₂ ≤ k²) = P(|N(0, 1)| ≤ 1.345).
+pub const HUBER_THRESHOLD_2D: f64 = 1.856;
 
 impl RangeBearing {
     /// A sensor with checked parameters (ranges ordered, σ ≥ 0, 0 < FOV ≤ 2π).
@@ -101,7 +117,45 @@ impl RangeBearing {
             offset,
             detection_probability: 1.0,
             clutter_rate: 0.0,
+            huber_threshold: None,
         })
+    }
+
+    /// This sensor as the estimators model it with Huber threshold k > 0 (None: Gaussian).
+    pub fn with_huber_threshold(self, k: Option<f64>) -> Result<Self> {
+        if let Some(k) = k {
+            positive("huber_threshold", k)?;
+        }
+        Ok(Self {
+            huber_threshold: k,
+            ..self
+        })
+    }
+
+    /// The noise a reading with innovation (ν, S) enters the update with, S formed with R:
+    /// R + (d/k − 1) S when d = √(νᵀ S⁻¹ ν) exceeds the Huber threshold k, else R (always
+    /// R without a threshold, or if S is not positive definite, which the update then
+    /// reports).
+    pub fn robust_noise(
+        &self,
+        r: &Matrix2<f64>,
+        nu: &Vector2<f64>,
+        s: &Matrix2<f64>,
+    ) -> Matrix2<f64> {
+        let Some(k) = self.huber_threshold else {
+            return *r;
+        };
+        match s.cholesky() {
+            Some(c) => {
+                let d = c.solve(nu).dot(nu).max(0.0).sqrt();
+                if d > k {
+                    r + s * (d / k - 1.0)
+                } else {
+                    *r
+                }
+            }
+            None => *r,
+        }
     }
 
     /// This sensor with missed detections (P_D) and clutter (λ per scan), checked:
