@@ -73,10 +73,31 @@ def varied(
     )
 
 
+# Dataset 1's survey holds subjects 11 and 17 at each other's positions: every robot's
+# map with ids puts each of the two within 0.1 m of the other's surveyed place (the other
+# 13 landmarks within 0.05-0.13 m RMS), so its scores use the survey with the two exchanged.
+EXCHANGED = {"mrclam-dataset1": (11, 17)}
+
+
 @functools.cache
 def recording(data: Path, robot: int) -> ramf.Scenario:
-    """A robot's recording, parsed once per worker process."""
-    return load_mrclam(data, robot).scenario
+    """A robot's recording, parsed once per worker process (its survey corrected)."""
+    s = load_mrclam(data, robot).scenario
+    if data.name not in EXCHANGED:
+        return s
+    a, b = (subject - 6 for subject in EXCHANGED[data.name])  # landmarks are subjects 6-20
+    survey = s.landmarks.copy()
+    survey[[a, b]] = survey[[b, a]]
+    return ramf.Scenario.from_arrays(
+        s.name,
+        s.initial_pose,
+        s.controls,
+        s.observations,
+        s.motion,
+        s.sensor,
+        survey,
+        s.true_poses,
+    )
 
 
 def has_vicon(s: ramf.Scenario) -> bool:

@@ -169,7 +169,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
             "number",
             positive=True,
             doc="k: the estimators weigh a reading whose innovation's Mahalanobis norm d "
-            "exceeds k with R d/k (Huber); unset: Gaussian. The simulated noise stays Gaussian",
+            "exceeds k as if its innovation covariance were S d/k (Huber's weight); unset: "
+            "Gaussian. The simulated noise stays Gaussian",
         ),
     },
 }
