@@ -48,19 +48,7 @@ def varied(
     controls = s.controls * np.array([speed, turn, 1.0])
     sigma_w = float(s.motion.control_sigmas[1])
     motion = ramf.MotionModel.unicycle(sigma_v, sigma_w)
-    c = s.sensor
-    sensor = ramf.RangeBearingSensor(
-        max_range=c.max_range,
-        min_range=c.min_range,
-        field_of_view=c.field_of_view,
-        beam_resolution=c.beam_resolution,
-        sigma_range=c.sigma_range,
-        sigma_bearing=c.sigma_bearing,
-        offset=list(c.offset),
-        detection_probability=c.detection_probability,
-        clutter_rate=c.clutter_rate,
-        huber_threshold=huber or None,
-    )
+    sensor = s.sensor.with_huber_threshold(huber or None)
     return ramf.Scenario.from_arrays(
         s.name,
         s.initial_pose,

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from . import _core
 from ._core import (
+    HUBER_THRESHOLD_2D,
     Filter,
     MotionModel,
     Path,
@@ -35,6 +36,7 @@ PAPER_COMPARISON: tuple[str, ...] = ("dr", "ukf", "fastslam1", "ramf")
 
 
 __all__ = [
+    "HUBER_THRESHOLD_2D",
     "PAPER_COMPARISON",
     "Filter",
     "InputError",

@@ -6,6 +6,7 @@ import numpy as np
 import numpy.typing as npt
 
 __version__: str
+HUBER_THRESHOLD_2D: float
 
 Array = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -57,6 +58,7 @@ class RangeBearingSensor:
     def clutter_rate(self) -> float: ...
     @property
     def huber_threshold(self) -> float | None: ...
+    def with_huber_threshold(self, k: float | None) -> RangeBearingSensor: ...
     @property
     def max_range(self) -> float: ...
     @property

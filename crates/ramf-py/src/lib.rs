@@ -327,6 +327,11 @@ impl PySensor {
     fn huber_threshold(&self) -> Option<f64> {
         self.0.huber_threshold
     }
+    /// This sensor with the estimators' Huber threshold k > 0 (None: Gaussian).
+    #[pyo3(signature = (k))]
+    fn with_huber_threshold(&self, k: Option<f64>) -> PyResult<Self> {
+        Ok(Self(self.0.with_huber_threshold(k).py()?))
+    }
 
     #[getter]
     fn max_range(&self) -> f64 {
@@ -1167,6 +1172,7 @@ impl PyFilter {
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add("HUBER_THRESHOLD_2D", ramf_core::models::HUBER_THRESHOLD_2D)?;
     m.add_class::<PyMotionModel>()?;
     m.add_class::<PySensor>()?;
     m.add_class::<PyPath>()?;
