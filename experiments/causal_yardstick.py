@@ -24,6 +24,7 @@ import numpy as np
 
 import ramf
 from ramf.datasets import load_mrclam
+from ramf.scenarios import replaced
 from ramf.smoothing import smooth
 
 FILTERS = ("ekf", "ukf", "fastslam2", "ramf")
@@ -32,16 +33,7 @@ FILTERS = ("ekf", "ukf", "fastslam2", "ramf")
 def prefix(s: ramf.Scenario, k: int) -> ramf.Scenario:
     """The run up to step k: what a filter has seen when it reports pose k."""
     seen = s.observations[s.observations[:, 0] <= k]
-    return ramf.Scenario.from_arrays(
-        s.name,
-        s.initial_pose,
-        s.controls[:k],
-        seen,
-        s.motion,
-        s.sensor,
-        s.landmarks,
-        s.true_poses[: k + 1],
-    )
+    return replaced(s, controls=s.controls[:k], observations=seen, true_poses=s.true_poses[: k + 1])
 
 
 def causal_poses(s: ramf.Scenario, steps: np.ndarray) -> np.ndarray:

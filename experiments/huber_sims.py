@@ -24,6 +24,7 @@ import numpy as np
 
 import ramf
 from ramf import HUBER_THRESHOLD_2D
+from ramf.scenarios import replaced
 from ramf.sources import load, scenario_of
 
 SUITE = Path(ramf.__file__).parent / "sweeps" / "suite"
@@ -40,16 +41,7 @@ FILTERS = ("ekf", "ukf", "fastslam1", "fastslam2", "ramf", "ramf-paper")
 
 def scenario(world: str, seed: int, huber: float | None) -> ramf.Scenario:
     s = scenario_of(load(world, seed))
-    return ramf.Scenario.from_arrays(
-        s.name,
-        s.initial_pose,
-        s.controls,
-        s.observations,
-        s.motion,
-        s.sensor.with_huber_threshold(huber),
-        s.landmarks,
-        s.true_poses,
-    )
+    return replaced(s, sensor=s.sensor.with_huber_threshold(huber))
 
 
 def job(args: tuple) -> tuple[float, float]:

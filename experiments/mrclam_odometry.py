@@ -32,6 +32,7 @@ import numpy as np
 
 import ramf
 from ramf.datasets import load_mrclam
+from ramf.scenarios import replaced
 from ramf.smoothing import smooth
 
 FILTERS = ("ekf", "ukf", "fastslam1", "fastslam2", "ramf", "ramf-paper")
@@ -49,16 +50,7 @@ def varied(
     sigma_w = float(s.motion.control_sigmas[1])
     motion = ramf.MotionModel.unicycle(sigma_v, sigma_w)
     sensor = s.sensor.with_huber_threshold(huber or None)
-    return ramf.Scenario.from_arrays(
-        s.name,
-        s.initial_pose,
-        controls,
-        s.observations,
-        motion,
-        sensor,
-        s.landmarks,
-        s.true_poses,
-    )
+    return replaced(s, controls=controls, motion=motion, sensor=sensor)
 
 
 # Dataset 1's survey holds subjects 11 and 17 at each other's positions: every robot's
@@ -76,16 +68,7 @@ def recording(data: Path, robot: int) -> ramf.Scenario:
     a, b = (subject - 6 for subject in EXCHANGED[data.name])  # landmarks are subjects 6-20
     survey = s.landmarks.copy()
     survey[[a, b]] = survey[[b, a]]
-    return ramf.Scenario.from_arrays(
-        s.name,
-        s.initial_pose,
-        s.controls,
-        s.observations,
-        s.motion,
-        s.sensor,
-        survey,
-        s.true_poses,
-    )
+    return replaced(s, landmarks=survey)
 
 
 def has_vicon(s: ramf.Scenario) -> bool:

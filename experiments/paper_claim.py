@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 import ramf
+from ramf.scenarios import replaced
 
 ESTIMATORS = ["dr", "ekf", "ukf", "fastslam1", "fastslam2", "ramf-paper", "ramf"]
 COLLAPSE_NEES = 1e6
@@ -37,16 +38,7 @@ def scenario(sim: int, seed: int, fov_deg: float) -> ramf.Scenario:
     # Keep only the readings inside the narrower field of view.
     obs = s.observations
     keep = abs(obs[:, 2]) <= math.radians(fov_deg) / 2
-    return ramf.Scenario.from_arrays(
-        f"{s.name}-fov{fov_deg:g}",
-        s.initial_pose,
-        s.controls,
-        obs[keep],
-        s.motion,
-        narrow,
-        landmarks=s.landmarks,
-        true_poses=s.true_poses,
-    )
+    return replaced(s, name=f"{s.name}-fov{fov_deg:g}", observations=obs[keep], sensor=narrow)
 
 
 def mean(xs):

@@ -216,3 +216,14 @@ def test_the_suite_lists_every_world_file():
     worlds = suite_worlds()
     assert sorted(worlds) == files
     assert all(w.simulate(0).steps > 0 for w in worlds.values())
+
+
+def test_a_replaced_scenario_keeps_every_field_it_is_not_given():
+    s = ramf.paper_scenario(1, seed=3)
+    narrow = s.sensor.with_huber_threshold(1.856)
+    r = ramf.scenarios.replaced(s, sensor=narrow, name="variant")
+    assert r.name == "variant" and r.sensor.huber_threshold == 1.856
+    for field in ("initial_pose", "controls", "observations", "landmarks", "true_poses"):
+        np.testing.assert_array_equal(getattr(r, field), getattr(s, field))
+    with pytest.raises(ramf.InputError, match="no scenario field speed"):
+        ramf.scenarios.replaced(s, speed=1.0)

@@ -60,6 +60,26 @@ PAPER_SCENARIOS: dict[str, int] = {"paper-noiseless": 0, "paper-sim1": 1, "paper
 """The paper's simulations (RAMF.md §7) by command-line name and simulation number."""
 
 
+def replaced(s: _core.Scenario, **changes: Any) -> _core.Scenario:
+    """Scenario ``s`` with some of :meth:`Scenario.from_arrays`'s arguments replaced
+    (``name``, ``initial_pose``, ``controls``, ``observations``, ``motion``, ``sensor``,
+    ``landmarks``, ``true_poses``): a variant of a run, the rest kept."""
+    fields = {
+        "name": s.name,
+        "initial_pose": s.initial_pose,
+        "controls": s.controls,
+        "observations": s.observations,
+        "motion": s.motion,
+        "sensor": s.sensor,
+        "landmarks": s.landmarks,
+        "true_poses": s.true_poses,
+    }
+    unknown = set(changes) - set(fields)
+    if unknown:
+        raise InputError(f"replaced: no scenario field {', '.join(sorted(unknown))}")
+    return _core.Scenario.from_arrays(**(fields | changes))
+
+
 def paper_scenario(sim: int = 2, seed: int = 0) -> _core.Scenario:
     """The paper's world simulated with ``seed``.
 
