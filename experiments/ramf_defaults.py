@@ -22,13 +22,12 @@ VARIANTS: dict[str, tuple[str, dict[str, object] | None]] = {
     "pose_floor = true, gap 0 (every step)": ("ramf", {"pose_floor": True, "pose_floor_gap": 0}),
     "map_update = floor": ("ramf", {"map_update": "floor"}),
     "feedback = replace": ("ramf", {"feedback": "replace"}),
-    "redraw_below = none": ("ramf", {"redraw_below": None}),
+    "redraw_below = 0.5": ("ramf", {"redraw_below": 0.5}),
     "prediction = redraw": ("ramf", {"prediction": "redraw"}),
     "scan_split = alternate": ("ramf", {"scan_split": "alternate"}),
     "fusion = never": ("ramf", {"fusion": "never"}),
     "fusion_model = distances": ("ramf", {"fusion_model": "distances"}),
     "ramf-paper": ("ramf-paper", None),
-    "ramf-paper, fusion_model = scans": ("ramf-paper", {"fusion_model": "scans"}),
 }
 
 

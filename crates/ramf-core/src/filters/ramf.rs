@@ -200,16 +200,14 @@ impl RamfOptions {
         Ok(())
     }
 
-    /// The repaired default (measured in docs/ramf.md): an ESS-triggered redraw against
-    /// weight collapse and whole-map fusions with the scans kept whole. The other repairs
-    /// lost on the evaluation grid and are options: the landmark floor
-    /// (`MapUpdate::Floor`), the fused map fed back (`Feedback::Replace`) and the pose
-    /// floor (`pose_floor`; set, it acts at re-entries: landmarks unseen for `loop_gap`
-    /// steps).
+    /// The repaired default (measured in docs/ramf.md): whole-map fusions with the scans
+    /// kept whole. The other repairs lost on the evaluation grid and are options: the
+    /// ESS-triggered redraw (`redraw_below`), the landmark floor (`MapUpdate::Floor`), the
+    /// fused map fed back (`Feedback::Replace`) and the pose floor (`pose_floor`; set, it
+    /// acts at re-entries: landmarks unseen for `loop_gap` steps).
     pub fn repaired(known_correspondences: bool) -> Self {
         let common = Self::common(known_correspondences);
         Self {
-            redraw_below: Some(0.5),
             pose_floor_gap: common.loop_gap,
             fusion_model: FusionModel::Scans,
             ..common
