@@ -43,8 +43,11 @@ well-conditioned: a lateral σ 3% of the step's positional σ (1e-2 let LM stop 
 local minimum on one of six paper seeds; 1e-3 converged on all six)."""
 
 HUBER = 1.345
-"""The Huber kernel's threshold on a whitened residual: Huber's 95%-efficiency tuning for
-Gaussian data, so a well-modelled run loses 5% efficiency and an outlier weighs linearly."""
+"""The Huber kernel's threshold on a factor's whitened residual norm (an outlier weighs
+linearly): Huber's 95%-efficiency tuning in one dimension. GTSAM reweights a bearing-range
+factor by the norm of its 2-D residual, where a Gaussian reading keeps full weight with
+probability 1 - exp(-k²/2) = 60 %; the 2-D analogue of the 1-D tuning, 1.856
+(:data:`ramf.HUBER_THRESHOLD_2D`), measured no better (docs/datasets.md)."""
 
 INSTALL_HINT = "the gtsam reference needs GTSAM: pip install 'gtsam>=4.2' (the extra ramf[gtsam])"
 
