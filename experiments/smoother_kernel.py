@@ -49,7 +49,7 @@ def main() -> None:
 
     rec = load_victoria(data / "victoria-park")
     ekf = ramf.run(rec.scenario, "ekf")
-    labels = np.where(np.isin(ekf.associations, ekf.landmark_ids), ekf.associations, -1)
+    labels = smoothing.final_map_associations(ekf)
     ate = {}
     for a in ARMS:
         r = smoothed(rec.scenario, a, associations=labels, initial_poses=ekf.poses)

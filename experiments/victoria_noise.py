@@ -31,11 +31,9 @@ import sys
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-import numpy as np
-
 import ramf
 from ramf import datasets as D
-from ramf.smoothing import smooth
+from ramf.smoothing import final_map_associations, smooth
 
 AXES = {
     "σ_speed m/s": (0.25, 0.5, 1.0),
@@ -55,7 +53,7 @@ def measure(directory: str, setting: Setting) -> dict[str, float]:
     rec = D.load_victoria(directory)
     s = rec.scenario
     ekf = ramf.run(s, "ekf")
-    labels = np.where(np.isin(ekf.associations, ekf.landmark_ids), ekf.associations, -1)
+    labels = final_map_associations(ekf)
     g = smooth(s, associations=labels, initial_poses=ekf.poses, marginals=False)
 
     def ate(r: object) -> float:

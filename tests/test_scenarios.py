@@ -220,8 +220,8 @@ def test_the_suite_lists_every_world_file():
 
 def test_a_replaced_scenario_keeps_every_field_it_is_not_given():
     s = ramf.paper_scenario(1, seed=3)
-    narrow = s.sensor.with_huber_threshold(1.856)
-    r = ramf.scenarios.replaced(s, sensor=narrow, name="variant")
+    robust = s.sensor.with_huber_threshold(1.856)
+    r = ramf.scenarios.replaced(s, sensor=robust, name="variant")
     assert r.name == "variant" and r.sensor.huber_threshold == 1.856
     for field in ("initial_pose", "controls", "observations", "landmarks", "true_poses"):
         np.testing.assert_array_equal(getattr(r, field), getattr(s, field))

@@ -46,6 +46,7 @@ def test_ramf_profiles_read_back_and_reject_unknown_profiles():
     repaired, paper = ramf.ramf_defaults("ramf"), ramf.ramf_defaults("ramf-paper")
     assert set(repaired) == set(_core.option_docs()["ramf"])
     assert repaired["fusion_model"] == "scans" and paper["fusion_model"] == "distances"
+    assert repaired["redraw_below"] is None and paper["redraw_below"] is None
     assert repaired["pose_floor_gap"] == 20 and paper["pose_floor_gap"] == 0
     assert ramf.ramf_defaults("ramf", True)["fusion_gate_sigmas"] is None
     with pytest.raises(ramf.InputError, match="not a RAMF profile"):

@@ -9,8 +9,6 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from . import __version__, _core
 from .datasets import Recording
 from .errors import InputError, RamfError
@@ -192,7 +190,7 @@ def _run_one(
     """One estimator's run with ``options`` (the smoothing reference included), with a
     progress bar."""
     if name == REFERENCE:
-        from .smoothing import smooth
+        from .smoothing import final_map_associations, smooth
 
         if (scenario.observations[:, 3] >= 0).any():
             return smooth(scenario)
@@ -200,7 +198,7 @@ def _run_one(
         # final map (not the tentative ones it dropped) and starts from its path.
         chosen = _association(options.get("association"), options.get("constellation"))
         ekf = run(scenario, "ekf", seed=seed, **chosen)
-        labels = np.where(np.isin(ekf.associations, ekf.landmark_ids), ekf.associations, -1)
+        labels = final_map_associations(ekf)
         return smooth(scenario, associations=labels, initial_poses=ekf.poses)
     bar = None
     if progress and scenario.steps >= 10_000:

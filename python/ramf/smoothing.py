@@ -185,6 +185,13 @@ def smooth(
     )
 
 
+def final_map_associations(result: Any) -> np.ndarray:
+    """An estimator's associations to the landmarks of its final map, -1 for the rest (the
+    tentative landmarks it dropped): what the reference smooths on without true ids."""
+    keep = np.isin(result.associations, result.landmark_ids)
+    return np.where(keep, result.associations, -1)
+
+
 def goodness_of_fit(graph: Any, estimate: Any) -> dict[str, float]:
     """χ² of the solution (2 × GTSAM's error, whitened residuals squared), its degrees of
     freedom (residual dimensions − unknowns) and their ratio: ≈ 1 when the noise models
