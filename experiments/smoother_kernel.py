@@ -29,9 +29,10 @@ ARMS = {"1.345": (True, 1.345), "1.856": (True, ramf.HUBER_THRESHOLD_2D), "none"
 
 def smoothed(scenario, arm: str, **kw) -> object:
     robust, k = ARMS[arm]
-    if k is not None:
-        smoothing.HUBER = k  # read at each call
-    return smoothing.smooth(scenario, marginals=False, robust=robust, **kw)
+    threshold = smoothing.HUBER if k is None else k
+    return smoothing.smooth(
+        scenario, marginals=False, robust=robust, huber_threshold=threshold, **kw
+    )
 
 
 def main() -> None:

@@ -213,6 +213,19 @@ def test_the_reference_needs_gtsam(monkeypatch, capsys):
 # --- the smoothing reference ----------------------------------------------------------------
 
 
+def test_the_huber_threshold_reaches_the_kernel():
+    # Huber's weight is 1 for a whitened residual within the threshold: one beyond every
+    # residual is least squares, to the optimizer's precision; the default is not.
+    s = ramf.paper_scenario(1, seed=2)
+    plain = smooth(s, marginals=False, robust=False).poses
+    wide = smooth(s, marginals=False, huber_threshold=1e6).poses
+    np.testing.assert_allclose(wide, plain, atol=1e-9)
+    assert np.abs(smooth(s, marginals=False).poses - plain).max() > 1e-6
+    for bad in (0.0, -1.0, float("nan"), float("inf")):
+        with pytest.raises(ramf.InputError, match="huber_threshold"):
+            smooth(s, huber_threshold=bad)
+
+
 @pytest.mark.parametrize("sim", [1, 2])
 def test_smoothing_is_consistent_on_the_simulation(sim):
     # The paper's world is simulated by the very models the smoother uses, so at the optimum

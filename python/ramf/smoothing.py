@@ -84,6 +84,7 @@ def smooth(
     max_iterations: int = 100,
     marginals: bool = True,
     robust: bool = True,
+    huber_threshold: float = HUBER,
 ) -> SmoothingResult:
     """The smoothing reference on ``scenario`` (see the module docs).
 
@@ -96,10 +97,15 @@ def smooth(
             error 3.6e4 against 876 from EKF-SLAM's path, docs/datasets.md.)
         max_iterations: Levenberg-Marquardt iterations at most.
         marginals: compute pose and landmark covariances (the NEES needs them).
-        robust: the measurements under a Huber kernel (:data:`HUBER`); False for plain
-            least squares. Either way the diagnostics' ``chi2`` is the Gaussian one (the
-            squared whitened residuals at the solution), beside its ``dof``.
+        robust: the measurements under a Huber kernel; False for plain least squares.
+            Either way the diagnostics' ``chi2`` is the Gaussian one (the squared whitened
+            residuals at the solution), beside its ``dof``.
+        huber_threshold: the kernel's threshold on a reading's whitened residual norm
+            (default :data:`HUBER`; :data:`ramf.HUBER_THRESHOLD_2D` is its 2-D analogue);
+            positive and finite. Ignored when ``robust`` is False.
     """
+    if not (math.isfinite(huber_threshold) and huber_threshold > 0):
+        raise InputError(f"huber_threshold must be positive and finite, got {huber_threshold}")
     try:
         import gtsam
     except ImportError:
@@ -138,7 +144,7 @@ def smooth(
         initial.insert(X(k), gtsam.Pose2(*start[k]))
 
     measurement = measurement_noise(sensor)
-    kernel = gtsam.noiseModel.mEstimator.Huber.Create(HUBER)
+    kernel = gtsam.noiseModel.mEstimator.Huber.Create(huber_threshold)
     weighted = gtsam.noiseModel.Robust.Create(kernel, measurement) if robust else measurement
     seen: set[int] = set()
     for (step, r, b, _), j in zip(observations, labels, strict=True):
