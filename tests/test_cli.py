@@ -149,6 +149,17 @@ def test_installed_entry_point_help_version_and_bad_file(tmp_path):
     assert r.returncode == 2 and "Traceback" not in r.stderr and str(bad) in r.stderr
 
 
+def test_run_help_names_every_source_from_the_registries(capsys):
+    from ramf.datasets import DATASETS
+    from ramf.scenarios import PAPER_SCENARIOS
+
+    with pytest.raises(SystemExit):
+        main(["run", "--help"])
+    text = " ".join(capsys.readouterr().out.split())  # argparse wraps the help
+    for name in [*PAPER_SCENARIOS, *(d.usage for d in DATASETS.values())]:
+        assert name in text
+
+
 def test_default_run_is_paper_sim2(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     assert main([]) == 0

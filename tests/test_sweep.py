@@ -167,6 +167,18 @@ def test_a_run_that_raises_is_stored_with_its_error(tmp_path, monkeypatch):
     )
 
 
+def test_results_carry_each_metrics_unit_and_description(tmp_path):
+    import pyarrow.parquet as pq
+
+    from ramf.metrics import METRICS
+
+    S.run_sweep(S.load_sweep(write(tmp_path, SMALL)), tmp_path / "out", workers=0, progress=False)
+    schema = pq.read_schema(tmp_path / "out" / S.RESULTS)
+    for m in METRICS:
+        meta = schema.field(m.key).metadata
+        assert meta == {b"unit": m.unit.encode(), b"description": m.description.encode()}
+
+
 def test_an_existing_result_needs_resume(tmp_path):
     sweep = S.load_sweep(write(tmp_path, SMALL))
     S.run_sweep(sweep, tmp_path / "out", workers=0, progress=False)

@@ -19,6 +19,7 @@ from . import PAPER_COMPARISON, __version__
 from .config import read_toml
 from .errors import InputError, RamfError
 from .runner import check_options, estimators, option_defaults
+from .sources import names_help
 from .sweep import BUILTIN
 
 EPILOG = """\
@@ -82,8 +83,7 @@ def parser() -> argparse.ArgumentParser:
         "scenario",
         nargs="?",
         default=None,
-        help="paper-sim1 | paper-sim2 | paper-noiseless | FILE.toml | mrclam:DIR[:robotN] | "
-        "victoria:DIR | freiburg:DIR (default paper-sim2)",
+        help=f"{names_help()} (default paper-sim2)",
     )
     r.add_argument(
         "--filters",

@@ -32,6 +32,5 @@ def stem(name: str, source: Recording | _core.Scenario) -> str:
 
 
 def names_help() -> str:
-    """The accepted names, for help texts."""
-    datasets = ", ".join(d.usage for d in DATASETS.values())
-    return f"{', '.join(PAPER_SCENARIOS)}, a scenario file *.toml, or a dataset: {datasets}"
+    """The accepted names, for help texts: ``paper-noiseless | ... | victoria:DIR | ...``."""
+    return " | ".join([*PAPER_SCENARIOS, "FILE.toml", *(d.usage for d in DATASETS.values())])

@@ -481,7 +481,8 @@ def batches(specs: Sequence[RunSpec], size: int) -> list[list[RunSpec]]:
 
 
 def schema() -> Any:
-    """The Arrow schema of results.parquet."""
+    """The Arrow schema of results.parquet; each metric column carries its unit and
+    description as field metadata (``unit``, ``description``)."""
     import pyarrow as pa
 
     types = {"double": pa.float64(), "int64": pa.int64()}
@@ -498,7 +499,10 @@ def schema() -> Any:
         ("gate_probability", pa.float64()),
         ("resample_threshold", pa.float64()),
         *((n, pa.float64()) for n in WORLD_PARAMETERS),
-        *((k, types[t]) for k, t in METRICS.items()),
+        *(
+            pa.field(m.key, types[m.arrow], metadata={"unit": m.unit, "description": m.description})
+            for m in metrics.METRICS
+        ),
         ("error", pa.string()),
         ("ramf_version", pa.string()),
         ("defaults_id", pa.string()),
