@@ -26,7 +26,7 @@ import numpy as np
 
 import ramf
 from ramf import datasets as D
-from ramf.metrics import reference_ate
+from ramf import sources
 from ramf.sweep import read_rows
 
 DEFAULT = 0.5
@@ -56,6 +56,13 @@ def difference(
     return float(d.mean()), float(d.std(ddof=1) / math.sqrt(len(d))), len(seeds)
 
 
+def resampling_rate(world: str, name: str, seed: int) -> float:
+    """The fraction of a run's scans with readings after which the particles resampled."""
+    scenario = sources.load(world, seed)
+    r = ramf.run(scenario, name, seed=seed)
+    return r.diagnostics["resamplings"] / len(np.unique(scenario.observations[:, 0]))
+
+
 def recording_ate(job: tuple[str, int, str, float, int]) -> float:
     """Aligned ATE of one recorded run (MR.CLAM: against its motion capture; Victoria Park:
     against GPS at the laser)."""
@@ -65,8 +72,8 @@ def recording_ate(job: tuple[str, int, str, float, int]) -> float:
         r = ramf.run(rec.scenario, name, seed=seed, resample_threshold=threshold)
     except ramf.errors.RamfError:
         return math.inf
-    ate = reference_ate(r.poses, rec.times, rec.reference)
-    return math.inf if ate is None else ate
+    ate = ramf.evaluate(r, rec.scenario, times=rec.times, reference=rec.reference)
+    return ate["ate_rmse_aligned_m"]
 
 
 def main() -> int:
@@ -81,7 +88,8 @@ def main() -> int:
             "set RAMF_DATA to the folder holding mrclam-dataset7/, victoria-park/", file=sys.stderr
         )
         return 2
-    cells = paired([r for d in args.results for r in read_rows(d / "results.parquet")])
+    rows = [r for d in args.results for r in read_rows(d / "results.parquet")]
+    cells = paired(rows)
     thresholds = sorted({t for c in cells.values() for t in c} - {DEFAULT})
 
     print("Mean paired difference against 0.5 (± s.e.), m; * beyond 2 s.e.\n")
@@ -105,7 +113,15 @@ def main() -> int:
         ids = "known" if known else "default"
         print(f"| {name} | {world} | {ids} | {n} | " + " | ".join(entries) + " |")
 
-    if args.recording_seeds == 0:  # the sweeps' table only
+    worlds = sorted({r["scenario"] for r in rows})
+    print(f"\nResamplings per scan with readings at {DEFAULT:g}, seeds 0-4, default association\n")
+    print("| world | " + " | ".join(FILTERS) + " |")
+    print("|---" * (1 + len(FILTERS)) + "|")
+    for world in worlds:
+        rates = [np.mean([resampling_rate(world, f, s) for s in range(5)]) for f in FILTERS]
+        print(f"| {Path(world).stem} | " + " | ".join(f"{r:.2f}" for r in rates) + " |")
+
+    if args.recording_seeds == 0:  # no recordings, no rule
         return 0
     seeds = range(1, args.recording_seeds + 1)
     sources = [(str(data / "mrclam-dataset7"), k) for k in range(1, 6)]

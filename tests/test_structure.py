@@ -21,7 +21,7 @@ def test_option_defaults_come_from_the_core(capsys):
     assert defaults["particles"] == 200 and defaults["gate_probability"] == 0.99
     # The façade repeats no default: its signature takes **options, its help lists the core's.
     assert "particles" not in inspect.signature(ramf.run).parameters
-    per_estimator = ("association", "constellation")  # the defaults that depend on it
+    per_estimator = ("association", "constellation", "resample_threshold")  # depend on it
     for key, value in defaults.items():
         if key not in per_estimator:
             assert f"{key} (default {value!r})" in ramf.run.__doc__
@@ -29,6 +29,7 @@ def test_option_defaults_come_from_the_core(capsys):
     assert "association (default per estimator: ekf 'jcbb'" in doc
     assert "ramf 'ml'" in doc
     assert "constellation (default per estimator: ekf True, ukf True, fastslam1 False" in doc
+    assert "fastslam1 0.75, fastslam2 0.5" in doc
     with pytest.raises(SystemExit):
         main(["run", "--help"])
     assert f"(default {defaults['particles']})" in capsys.readouterr().out
@@ -40,6 +41,7 @@ def test_option_defaults_come_from_the_core(capsys):
         }
     assert ramf.option_defaults("ekf")["association"] == "jcbb"
     assert ramf.option_defaults("ramf")["association"] == "ml"
+    assert ramf.option_defaults("fastslam1")["resample_threshold"] == 0.75
 
 
 def test_ramf_profiles_read_back_and_reject_unknown_profiles():

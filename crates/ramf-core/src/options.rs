@@ -291,9 +291,11 @@ pub const ESTIMATOR_FIELDS: &[Field<EstimatorOptions>] = &[
     ),
     field!(
         "resample_threshold",
-        "Particle filters resample when the effective sample size falls below this \
-         fraction of the particles (the default is Doucet et al. 2000's usual choice); 1 \
-         resamples at every update.",
+        "FastSLAM 1.0/2.0 resample when the effective sample size falls below this \
+         fraction of the particles: 0.5 (Doucet et al. 2000's usual choice) for FastSLAM \
+         2.0, 0.75 for FastSLAM 1.0 (docs/results.md, 'FastSLAM's resampling threshold'); \
+         1 resamples at every update. RAMF's UGPF refits a Gaussian instead (its redraw: \
+         the ramf option redraw_below).",
         resample_threshold
     ),
     field!(

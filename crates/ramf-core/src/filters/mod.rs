@@ -104,8 +104,10 @@ pub struct EstimatorOptions {
     pub association: AssociationOptions,
     /// When landmarks are confirmed and dropped.
     pub tracks: TrackPolicy,
-    /// Resample when the effective sample size falls below this fraction of the
-    /// particles; 0.5 (Doucet et al. 2000's usual choice). 1 resamples at every update.
+    /// FastSLAM resamples when the effective sample size falls below this fraction of the
+    /// particles; 0.5 (Doucet et al. 2000's usual choice), FastSLAM 1.0 0.75
+    /// ([`default_resample_threshold`]). 1 resamples at every update. (RAMF's UGPF refits a
+    /// Gaussian instead: [`RamfOptions`]'s `redraw_below`.)
     pub resample_threshold: f64,
     /// Sigma-point scaling of UKF-SLAM's transforms (each over ≤ 6 states): α = 1, β = 2,
     /// κ = 0, so the points sit at ±√n σ and capture the heading's nonlinearity.
@@ -209,12 +211,26 @@ pub fn default_association(name: &str) -> AssociationOptions {
     }
 }
 
+/// Each particle filter's resampling threshold, chosen by the rule of docs/results.md
+/// ("FastSLAM's resampling threshold", written before the numbers: no cell of Sim I/II and
+/// the suite worse by 2 paired s.e., one better, the recordings' geometric-mean ATE ratio
+/// at most 1). FastSLAM 1.0 at 0.75: no cell worse, its clutter map better, recordings
+/// 0.90; it resamples after 99 % of the scans either way, so its Sim I/II runs are the
+/// same. FastSLAM 2.0 stays at 0.5: every candidate worse somewhere (clutter ATE).
+pub fn default_resample_threshold(name: &str) -> f64 {
+    match name {
+        "fastslam1" => 0.75,
+        _ => 0.5,
+    }
+}
+
 impl EstimatorOptions {
     /// The defaults of estimator `name`: [`EstimatorOptions::default`] with its
-    /// [`default_association`].
+    /// [`default_association`] and [`default_resample_threshold`].
     pub fn of(name: &str) -> Self {
         Self {
             association: default_association(name),
+            resample_threshold: default_resample_threshold(name),
             ..Self::default()
         }
     }
