@@ -57,9 +57,10 @@ def difference(
 
 
 def resampling_rate(world: str, name: str, seed: int) -> float:
-    """The fraction of a run's scans with readings after which the particles resampled."""
+    """The fraction of a run's scans with readings after which the particles resampled,
+    at the threshold 0.5."""
     scenario = sources.load(world, seed)
-    r = ramf.run(scenario, name, seed=seed)
+    r = ramf.run(scenario, name, seed=seed, resample_threshold=DEFAULT)
     return r.diagnostics["resamplings"] / len(np.unique(scenario.observations[:, 0]))
 
 
