@@ -16,6 +16,7 @@ ATE ratio to 0.5; then applies the rule written in the sweep files before the nu
 from __future__ import annotations
 
 import argparse
+import functools
 import math
 import os
 import sys
@@ -56,19 +57,26 @@ def difference(
     return float(d.mean()), float(d.std(ddof=1) / math.sqrt(len(d))), len(seeds)
 
 
-def resampling_rate(world: str, name: str, seed: int) -> float:
-    """The fraction of a run's scans with readings after which the particles resampled,
-    at the threshold 0.5."""
+def resampling_rates(world: str, seed: int) -> list[float]:
+    """Each filter's fraction of the run's scans with readings after which its particles
+    resampled, at the threshold 0.5."""
     scenario = sources.load(world, seed)
-    r = ramf.run(scenario, name, seed=seed, resample_threshold=DEFAULT)
-    return r.diagnostics["resamplings"] / len(np.unique(scenario.observations[:, 0]))
+    scans = len(np.unique(scenario.observations[:, 0]))
+    runs = (ramf.run(scenario, f, seed=seed, resample_threshold=DEFAULT) for f in FILTERS)
+    return [r.diagnostics["resamplings"] / scans for r in runs]
+
+
+@functools.cache  # a worker runs many jobs on each recording: read it once
+def recording(directory: str, robot: int) -> D.Recording:
+    """MR.CLAM robot `robot` of `directory`, or Victoria Park for robot 0."""
+    return D.load_victoria(directory) if robot == 0 else D.load_mrclam(directory, robot)
 
 
 def recording_ate(job: tuple[str, int, str, float, int]) -> float:
     """Aligned ATE of one recorded run (MR.CLAM: against its motion capture; Victoria Park:
     against GPS at the laser)."""
     directory, robot, name, threshold, seed = job
-    rec = D.load_victoria(directory) if robot == 0 else D.load_mrclam(directory, robot)
+    rec = recording(directory, robot)
     try:
         r = ramf.run(rec.scenario, name, seed=seed, resample_threshold=threshold)
     except ramf.errors.RamfError:
@@ -119,17 +127,17 @@ def main() -> int:
     print("| world | " + " | ".join(FILTERS) + " |")
     print("|---" * (1 + len(FILTERS)) + "|")
     for world in worlds:
-        rates = [np.mean([resampling_rate(world, f, s) for s in range(5)]) for f in FILTERS]
+        rates = np.mean([resampling_rates(world, s) for s in range(5)], axis=0)
         print(f"| {Path(world).stem} | " + " | ".join(f"{r:.2f}" for r in rates) + " |")
 
     if args.recording_seeds == 0:  # no recordings, no rule
         return 0
     seeds = range(1, args.recording_seeds + 1)
-    sources = [(str(data / "mrclam-dataset7"), k) for k in range(1, 6)]
-    sources.append((str(data / "victoria-park"), 0))
+    recordings = [(str(data / "mrclam-dataset7"), k) for k in range(1, 6)]
+    recordings.append((str(data / "victoria-park"), 0))
     jobs = [
         (d, k, f, t, s)
-        for d, k in sources
+        for d, k in recordings
         for f in FILTERS
         for t in [DEFAULT, *thresholds]
         for s in seeds
@@ -143,7 +151,7 @@ def main() -> int:
     print("| filter | recording | " + " | ".join(f"{t:g}" for t in [DEFAULT, *thresholds]) + " |")
     print("|---" * (3 + len(thresholds)) + "|")
     ratios = {(f, t): [] for f in FILTERS for t in thresholds}
-    for d, k in sources:
+    for d, k in recordings:
         label = "victoria-park" if k == 0 else f"mrclam7 robot {k}"
         for f in FILTERS:
             mean = {
@@ -170,18 +178,17 @@ def main() -> int:
             )
             if ok:
                 adoptable.append(t)
-        sim2 = cells.get((f, "paper-sim2", False), {})
-        known = cells.get((f, "paper-sim2", True), {})
+        sim2_map = {
+            known: {t: np.mean([v["map"] for v in runs.values()]) for t, runs in by_t.items()}
+            for known, by_t in ((k, cells[f, "paper-sim2", k]) for k in (False, True))
+        }
         for t in [DEFAULT, *thresholds]:
-            ml = np.mean([v["map"] for v in sim2[t].values()])
-            ids = np.mean([v["map"] for v in known[t].values()])
+            ml, ids = sim2_map[False][t], sim2_map[True][t]
             print(
                 f"  Sim II map at {t:g}: {ml:.3f} m default association, "
                 f"{ids:.3f} m ids ({ml / ids:.2f}×)"
             )
-        choice = min(
-            adoptable, key=lambda t: np.mean([v["map"] for v in sim2[t].values()]), default=DEFAULT
-        )
+        choice = min(adoptable, key=lambda t: sim2_map[False][t], default=DEFAULT)
         print(f"  => {f}: {choice:g}")
     return 0
 
