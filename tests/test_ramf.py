@@ -79,6 +79,41 @@ def test_ramf_does_not_diverge_with_a_180_degree_sensor():
     assert statistics.fmean(ate["ramf"]) <= 2 * statistics.fmean(ate["ukf"])
 
 
+def test_scans_chained_by_odometry_reach_the_smoothers_map_at_180_degrees():
+    # `fusion_model = "scans_odometry"` solves the scans and the odometry between them, the
+    # factors of GTSAM's batch smoother (ramf.smoothing) but for the readings' Cartesian
+    # linearization: the two maps estimate one MAP problem, so they must agree far inside
+    # the error either makes (seeds 0-4 measured 1.5-2.6 cm apart against 0.39-0.65 m to
+    # the truth), while the scans alone, flexible at 180°, stay 4× off (2.5 m).
+    # Sim I at 180°, known ids; least squares on both sides.
+    pytest.importorskip("gtsam")
+    from ramf.metrics import aligned_rmse, match_landmarks
+    from ramf.smoothing import smooth
+
+    gaps, errors, alone = [], [], []
+    for seed in range(5):
+        s = paper_scenario_180(1, seed)
+        chained = ramf.run(
+            s,
+            "ramf",
+            seed=seed,
+            known_correspondences=True,
+            ramf_options={"fusion_model": "scans_odometry"},
+        )
+        scans = ramf.run(s, "ramf", seed=seed, known_correspondences=True)
+        batch = smooth(s, robust=False, marginals=False)
+        rows = {t: r for r, t in match_landmarks(chained, s)}
+        rows_batch = {t: r for r, t in match_landmarks(batch, s)}
+        common = sorted(rows.keys() & rows_batch.keys())
+        a = chained.landmark_means[[rows[t] for t in common]]
+        b = batch.landmark_means[[rows_batch[t] for t in common]]
+        gaps.append(aligned_rmse(a, b))
+        errors.append(ramf.evaluate(batch, s)["map_rmse_aligned_m"])
+        alone.append(ramf.evaluate(scans, s)["map_rmse_aligned_m"])
+    assert statistics.fmean(gaps) <= 0.1 * statistics.fmean(errors)
+    assert statistics.fmean(alone) >= 2 * statistics.fmean(errors)
+
+
 def test_ramf_is_no_worse_than_the_printed_method_with_its_default_association():
     # The RAMF issue's first requirement, in the paper's own setting (Sim II, 360°, each
     # profile's default association: ML, and for `ramf` the constellation match): mean

@@ -162,7 +162,11 @@ choices!(FusionSchedule {
     "end" => FusionSchedule::End,
     "never" => FusionSchedule::Never,
 });
-choices!(FusionModel { "distances" => FusionModel::Distances, "scans" => FusionModel::Scans });
+choices!(FusionModel {
+    "distances" => FusionModel::Distances,
+    "scans" => FusionModel::Scans,
+    "scans_odometry" => FusionModel::ScansOdometry,
+});
 choices!(Method { "ml" => Method::Ml, "jcbb" => Method::Jcbb });
 choices!(Existence { "counts" => Existence::Counts, "evidence" => Existence::Evidence });
 choices!(Feedback { "retain" => Feedback::Retain, "replace" => Feedback::Replace });
@@ -402,14 +406,16 @@ pub const RAMF_FIELDS: &[Field<RamfOptions>] = &[
     ),
     field!(
         "fusion_model",
-        "What whole-map fusions fuse: 'distances' (the pairs' distances by eqs. 10-21) or \
-         'scans' (each scan kept whole, its pose marginalized, by Gauss-Newton).",
+        "What whole-map fusions fuse: 'distances' (the pairs' distances by eqs. 10-21), \
+         'scans' (each scan kept whole, its pose marginalized, by Gauss-Newton) or \
+         'scans_odometry' (the scans chained by the odometry between them, so the shape is \
+         rigid at 180° too; landmarks and scan poses by Gauss-Newton).",
         fusion_model
     ),
     field!(
         "scans_per_landmark",
-        "Under fusion_model = 'scans', the newest scans kept per landmark (bounds memory \
-         and fusion cost on long runs).",
+        "Under fusion_model = 'scans' or 'scans_odometry', the newest scans kept per \
+         landmark (bounds memory and fusion cost on long runs).",
         scans_per_landmark
     ),
     field!(

@@ -167,7 +167,7 @@ fn relative_map_is_the_scalar_kalman_filter() {
         let (d, var) = scan_distance((&z1, &r), (&z2, &r));
         info += 1.0 / var;
         weighted += d / var;
-        rmf.observe(&[paired(3, z1, r), paired(8, z2, r)]);
+        rmf.observe(&[paired(3, z1, r), paired(8, z2, r)], &Pose2::default());
     }
     let pair = rmf.pairs[&(3, 8)];
     assert_eq!(pair.count, 400);
@@ -465,10 +465,16 @@ fn the_relative_map_keeps_the_newest_scans_of_each_landmark() {
     let z = |d: f64| Vector2::new(5.0 + d, 0.1 * d);
     let mut map = RelativeMap::new(3);
     // One early scan is the only one of landmarks 5 and 6; then 1,000 of 0-1 and 1-2.
-    map.observe(&[paired(5, z(0.0), r), paired(6, z(1.0), r)]);
+    map.observe(
+        &[paired(5, z(0.0), r), paired(6, z(1.0), r)],
+        &Pose2::default(),
+    );
     for k in 0..1000 {
         let pair = if k % 2 == 0 { [0, 1] } else { [1, 2] };
-        map.observe(&[paired(pair[0], z(0.0), r), paired(pair[1], z(2.0), r)]);
+        map.observe(
+            &[paired(pair[0], z(0.0), r), paired(pair[1], z(2.0), r)],
+            &Pose2::default(),
+        );
     }
     let readings: usize = map.scans.iter().map(Vec::len).sum();
     // Pruning runs when the readings double (from 64): at most 128 remain, not 2,002.

@@ -1,8 +1,11 @@
 //! The scan fusion (filters::scan_fusion) against an independent dense Gauss-Newton over
 //! every unknown, and on maps whose answer is known.
 
-use nalgebra::{DMatrix, DVector, Matrix2, Vector2};
-use ramf_core::filters::scan_fusion::{fuse_scans, ScanPoint};
+use nalgebra::{DMatrix, DVector, Matrix2, Matrix3, Vector2, Vector3};
+use ramf_core::filters::rmf::{Link, RelativeMap};
+use ramf_core::filters::scan_fusion::{chained_fusion, fuse_scans, rigid_fit, ScanPoint};
+use ramf_core::filters::Paired;
+use ramf_core::geometry::Pose2;
 use ramf_core::random::{generator, Stream};
 use rand::Rng;
 use rand_distr::StandardNormal;
@@ -186,4 +189,117 @@ fn the_gate_drops_a_misassociated_reading() {
             .fold(0.0, f64::max)
     };
     assert!(error(&gated.means) < 0.5 * error(&ungated.means));
+}
+
+/// Poses along a 180° sensor's sweep: each scan sees one landmark (so the scans alone fix
+/// no shape), exact; the odometry between consecutive poses exact, its covariance small.
+#[test]
+fn chained_scans_of_one_reading_give_the_true_shape() {
+    let truth: Vec<Vector2<f64>> = (0..20)
+        .map(|i| Vector2::new(10.0 * (i % 5) as f64, 10.0 * (i / 5) as f64))
+        .collect();
+    let poses: Vec<Pose2> = (0..60)
+        .map(|s| {
+            Pose2::new(
+                0.7 * s as f64,
+                12.0 + (0.2 * s as f64).sin(),
+                0.1 * s as f64,
+            )
+        })
+        .collect();
+    let mut scans = Vec::new();
+    let mut links = Vec::new();
+    for (s, pose) in poses.iter().enumerate() {
+        let l = s % truth.len();
+        let point = pose.inverse().transform_point(&truth[l]);
+        let cov = Matrix2::new(0.04, 0.01, 0.01, 0.09);
+        scans.push(vec![ScanPoint {
+            landmark: l,
+            point,
+            cov,
+        }]);
+        let delta = if s == 0 {
+            *pose
+        } else {
+            poses[s - 1].between(pose)
+        };
+        links.push(Link::step(
+            delta,
+            &Matrix3::from_diagonal(&Vector3::new(0.01, 0.01, 1e-4)),
+        ));
+    }
+    let (means, covs) = prior(&truth);
+    // Gauss-Newton starts a metre and 0.1 rad off.
+    let starts: Vec<Pose2> = poses
+        .iter()
+        .map(|p| p.plus(&Vector3::new(1.0, -1.0, 0.1)))
+        .collect();
+    let fused = chained_fusion(&means, &covs, &scans, &links, &starts, None).unwrap();
+    let worst = |estimate: &[Vector2<f64>]| {
+        let matches: Vec<_> = estimate
+            .iter()
+            .zip(&truth)
+            .map(|(a, b)| (*a, *b, 1.0))
+            .collect();
+        let fit = rigid_fit(&matches);
+        let onto = Pose2::new(fit.x, fit.y, fit.z);
+        estimate
+            .iter()
+            .zip(&truth)
+            .map(|(f, t)| (onto.transform_point(f) - t).norm())
+            .fold(0.0, f64::max)
+    };
+    assert!(worst(&fused.means) < 1e-6, "{}", worst(&fused.means));
+    // The scans alone fix no shape here (each scan's one reading is explained by its
+    // pose): the absolute map's shear stays.
+    let alone = fuse_scans(&means, &covs, &scans, 1.0, None).unwrap();
+    assert!(worst(&alone.means) > 0.5);
+}
+
+/// A scan dropped from the chain (its one landmark removed) leaves its neighbours linked by
+/// the composition of both links, and the odometry since the last scan goes on from there.
+#[test]
+fn the_chain_composes_the_odometry_of_a_dropped_scan() {
+    let step = |x: f64, theta: f64, v: f64| {
+        Link::step(
+            Pose2::new(x, 0.1 * x, theta),
+            &Matrix3::from_diagonal(&Vector3::new(v, 0.5 * v, 0.1 * v)),
+        )
+    };
+    let (a, b, c) = (
+        step(1.0, 0.2, 0.01),
+        step(2.0, -0.4, 0.02),
+        step(0.5, 0.9, 0.03),
+    );
+    let reading = |landmark: usize| Paired {
+        landmark,
+        z: Vector2::new(3.0, 0.1),
+        noise: Matrix2::new(0.04, 0.0, 0.0, 0.0003),
+    };
+    let mut map = RelativeMap::chained(50);
+    let at = |x: f64| Pose2::new(x, 0.0, 0.0);
+    map.observe(&[reading(1)], &at(0.0));
+    map.advance(&a);
+    map.observe(&[reading(2)], &at(1.0));
+    map.advance(&b);
+    map.observe(&[reading(3)], &at(2.0));
+    map.advance(&c);
+    map.remove(2);
+    let chain = map.chain.as_ref().unwrap();
+    assert_eq!(map.scans.len(), 2);
+    assert_eq!(chain.starts, vec![at(0.0), at(2.0)]);
+    let composed = a.then(&b);
+    assert_eq!(chain.links[1], composed);
+    // Σ = J_a Σ_a J_aᵀ + J_b Σ_b J_bᵀ, written out.
+    let (j_a, j_b) = a.delta.compose_jacobians(&b.delta);
+    let expected = j_a * a.cov * j_a.transpose() + j_b * b.cov * j_b.transpose();
+    assert!((composed.cov - expected).norm() < 1e-15);
+    // Removing the last scan too carries its link into the odometry since: the next scan
+    // is linked to the first by all three steps.
+    map.remove(3);
+    map.observe(&[reading(4)], &at(3.0));
+    let chain = map.chain.as_ref().unwrap();
+    let all = a.then(&b).then(&c);
+    assert!((chain.links[1].delta.to_vector() - all.delta.to_vector()).norm() < 1e-12);
+    assert!((chain.links[1].cov - all.cov).norm() < 1e-12);
 }

@@ -16,7 +16,7 @@
 
 use super::amf::{AbsoluteMap, MapUpdate, WindowConditional};
 use super::fusion::{self, PairMeasurement, Rigidity};
-use super::rmf::RelativeMap;
+use super::rmf::{Link, RelativeMap};
 use super::scan_fusion::{self, ScanPoint};
 use super::ugpf::{PoseUpdate, Prediction, Sighting, Ugpf, UgpfOptions};
 use super::{Estimate, Estimator, EstimatorOptions, LandmarkEstimate, Paired, Setup, UpdateReport};
@@ -75,6 +75,10 @@ pub enum FusionModel {
     /// ([`super::scan_fusion`], RAMF.md §9's lever); the partial fusions of the landmarks
     /// in view keep to the distances.
     Scans,
+    /// The scans chained by the odometry between them, so that the shape is rigid where
+    /// the scans alone leave it flexible ([`super::scan_fusion::chained_fusion`], the RAMF
+    /// issue's lever (a)); every scan of one reading or more is kept.
+    ScansOdometry,
 }
 
 /// RAMF's settings beyond [`EstimatorOptions`]; their keys and user-facing documentation:
@@ -334,11 +338,11 @@ impl Ramf {
                 ramf.window_steps,
                 setup.initial_pose,
             ),
-            rmf: RelativeMap::new(if ramf.fusion_model == FusionModel::Scans {
-                ramf.scans_per_landmark
-            } else {
-                0
-            }),
+            rmf: match ramf.fusion_model {
+                FusionModel::Distances => RelativeMap::new(0),
+                FusionModel::Scans => RelativeMap::new(ramf.scans_per_landmark),
+                FusionModel::ScansOdometry => RelativeMap::chained(ramf.scans_per_landmark),
+            },
             landmark_of_truth: HashMap::new(),
             ugpf,
             setup,
@@ -398,6 +402,25 @@ impl Ramf {
         (means, covs, pairs)
     }
 
+    /// The kept scans' readings of the landmarks `ids`, each landmark by its place in `ids`
+    /// (a scan may be left with none).
+    fn scans_among(&self, ids: &[usize]) -> Vec<Vec<ScanPoint>> {
+        let index: HashMap<usize, usize> = ids.iter().enumerate().map(|(k, id)| (*id, k)).collect();
+        self.rmf
+            .scans
+            .iter()
+            .map(|scan| {
+                scan.iter()
+                    .filter_map(|p| {
+                        index
+                            .get(&p.landmark)
+                            .map(|&k| ScanPoint { landmark: k, ..*p })
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+
     /// Fuses the landmarks `ids` (sorted; `whole`: the whole map), None without pairs.
     /// The scan model needs the rigidity too (the scans are the pair graph's cliques): a
     /// flexible graph leaves shape the scans do not fix, and the distances fuse it then.
@@ -407,27 +430,43 @@ impl Ramf {
             return Ok(None);
         }
         let scans_model = whole && self.ramf.fusion_model == FusionModel::Scans;
+        if whole && self.ramf.fusion_model == FusionModel::ScansOdometry {
+            // Chained, the shape is rigid whatever the pair graph: no pebble game.
+            let chain = self.rmf.chain.as_ref().expect("a chained relative map");
+            let scans = self.scans_among(ids);
+            let gate = self.ramf.fusion_gate_sigmas.map(|g| g * g);
+            match scan_fusion::chained_fusion(
+                &means,
+                &covs,
+                &scans,
+                &chain.links,
+                &chain.starts,
+                gate,
+            ) {
+                Ok(fused) => {
+                    let map = ids
+                        .iter()
+                        .copied()
+                        .zip(fused.means.into_iter().zip(fused.covs))
+                        .collect();
+                    return Ok(Some(Fusion {
+                        map,
+                        gated: fused.gated,
+                        rigid: false,
+                    }));
+                }
+                Err(Error::NotPositiveDefinite { .. }) => {
+                    self.scan_fusion_fallbacks.fetch_add(1, Ordering::Relaxed);
+                }
+                Err(e) => return Err(e),
+            }
+        }
         // The pebble game only where its answer is used: the scan model and the feedback.
         let graph_rigid = (scans_model || self.ramf.feedback == Feedback::Replace)
             && fusion::rigidity(means.len(), &pairs).rigid();
         let by_scans = if scans_model && graph_rigid {
-            let index: HashMap<usize, usize> =
-                ids.iter().enumerate().map(|(k, id)| (*id, k)).collect();
-            let scans: Vec<Vec<ScanPoint>> = self
-                .rmf
-                .scans
-                .iter()
-                .map(|scan| {
-                    scan.iter()
-                        .filter_map(|p| {
-                            index
-                                .get(&p.landmark)
-                                .map(|&k| ScanPoint { landmark: k, ..*p })
-                        })
-                        .collect::<Vec<_>>()
-                })
-                .filter(|scan| scan.len() >= 2)
-                .collect();
+            let mut scans = self.scans_among(ids);
+            scans.retain(|scan| scan.len() >= 2);
             // The gate in σ: a reading's Mahalanobis distance (2 dof).
             let gate = self.ramf.fusion_gate_sigmas.map(|g| g * g);
             match scan_fusion::shape_fusion(&means, &covs, &scans, gate) {
@@ -702,6 +741,25 @@ impl Ramf {
         Ok(associations)
     }
 
+    /// One control's odometry between the sensor's poses: o⁻¹ ⊕ f(0, u) ⊕ o (o the
+    /// mounting offset; every motion model here is SE(2)-equivariant), its covariance
+    /// J Q Jᵀ with Q = J_u M J_uᵀ at the identity.
+    fn sensor_step(&self, control: &Control) -> Link {
+        let identity = Pose2::new(0.0, 0.0, 0.0);
+        let motion = &self.setup.motion;
+        let (_, j_u) = motion.jacobians(&identity, control);
+        let step = Link::step(
+            motion.apply(&identity, control),
+            &motion.process_noise(&j_u),
+        );
+        let o = self.setup.sensor.offset;
+        let to_sensor = |pose: Pose2| Link {
+            delta: pose,
+            cov: Matrix3::zeros(),
+        };
+        to_sensor(o.inverse()).then(&step).then(&to_sensor(o))
+    }
+
     /// A loop closes when a landmark unseen for `loop_gap` steps is seen again; one closure
     /// is fused, then `loop_gap` steps pass before the next (a revisit re-finds old
     /// landmarks at every step).
@@ -757,6 +815,9 @@ impl Estimator for Ramf {
         if self.correlated() {
             self.amf.predict(&self.setup.motion, control);
         }
+        if self.rmf.chain.is_some() {
+            self.rmf.advance(&self.sensor_step(control));
+        }
         self.ugpf.predict(&self.setup.motion, control)
     }
 
@@ -792,7 +853,8 @@ impl Estimator for Ramf {
                     })
                 })
                 .collect();
-            self.rmf.observe(&readings);
+            let sensor = self.ugpf.belief().0.compose(&self.setup.sensor.offset);
+            self.rmf.observe(&readings, &sensor);
         }
         self.drop_unseen(&associations);
         Ok(UpdateReport { associations })

@@ -8,7 +8,8 @@
 
 use super::scan_fusion::ScanPoint;
 use super::Paired;
-use nalgebra::{Matrix2, Vector2};
+use crate::geometry::Pose2;
+use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 use std::collections::{BTreeMap, HashMap};
 
 /// One pair's distance estimate.
@@ -55,15 +56,73 @@ pub fn scan_point(z: &Vector2<f64>, r: &Matrix2<f64>) -> (Vector2<f64>, Matrix2<
     (z[0] * Vector2::new(cs, sn), g * r * g.transpose())
 }
 
+/// Each step's odometry covariance gets this fraction of its own translation and rotation
+/// variance added, as the smoothing reference does (`ramf.smoothing.REGULARIZER`): a model
+/// with two noise channels (paper step, unicycle) leaves one step's covariance singular.
+pub const ODOMETRY_REGULARIZER: f64 = 1e-3;
+
+/// The odometry between two scans: the later scan's sensor pose in the frame of the
+/// earlier one, and its covariance in (x, y, θ), composed step by step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Link {
+    pub delta: Pose2,
+    pub cov: Matrix3<f64>,
+}
+
+impl Default for Link {
+    fn default() -> Self {
+        Self {
+            delta: Pose2::new(0.0, 0.0, 0.0),
+            cov: Matrix3::zeros(),
+        }
+    }
+}
+
+impl Link {
+    /// One step's odometry Δ with covariance Q, regularized by [`ODOMETRY_REGULARIZER`].
+    pub fn step(delta: Pose2, q: &Matrix3<f64>) -> Self {
+        let translation = q[(0, 0)] + q[(1, 1)];
+        let floor = Matrix3::from_diagonal(&Vector3::new(translation, translation, q[(2, 2)]))
+            * ODOMETRY_REGULARIZER
+            + Matrix3::identity() * 1e-12;
+        Self {
+            delta,
+            cov: q + floor,
+        }
+    }
+
+    /// The odometry over this link and then `next`: Δ ⊕ Δ', J_a Σ J_aᵀ + J_b Σ' J_bᵀ.
+    pub fn then(&self, next: &Link) -> Link {
+        let (j_a, j_b) = self.delta.compose_jacobians(&next.delta);
+        Link {
+            delta: self.delta.compose(&next.delta),
+            cov: j_a * self.cov * j_a.transpose() + j_b * next.cov * j_b.transpose(),
+        }
+    }
+}
+
+/// The odometry chain between the kept scans (`fusion_model = "scans_odometry"`): scan i's
+/// link from scan i − 1 (the first scan's is unused), the filter's sensor pose at each scan
+/// (where Gauss-Newton starts), and the odometry since the last scan.
+#[derive(Debug, Clone, Default)]
+pub struct Chain {
+    pub links: Vec<Link>,
+    pub starts: Vec<Pose2>,
+    pending: Link,
+}
+
 /// The relative map: every measured pair's distance and, when asked to keep them, the
 /// scans of two or more landmarks whole (for [`super::scan_fusion`]): the newest
 /// `scans_per_landmark` scans of each landmark, so memory and fusion cost stay bounded on
-/// a long run.
+/// a long run. Chained by the odometry, it keeps every scan of one landmark or more, each
+/// linked to the one before.
 #[derive(Debug, Clone, Default)]
 pub struct RelativeMap {
     pub pairs: BTreeMap<(usize, usize), Distance>,
     /// The kept scans, oldest first; `ScanPoint::landmark` is the landmark's id.
     pub scans: Vec<Vec<ScanPoint>>,
+    /// The odometry between the kept scans, when kept.
+    pub chain: Option<Chain>,
     /// Scans kept per landmark; 0 keeps none.
     scans_per_landmark: usize,
     /// Readings in `scans`, and that count after the last pruning.
@@ -79,6 +138,59 @@ impl RelativeMap {
             scans_per_landmark,
             ..Self::default()
         }
+    }
+
+    /// The same, its scans chained by the odometry between them.
+    pub fn chained(scans_per_landmark: usize) -> Self {
+        Self {
+            chain: Some(Chain::default()),
+            ..Self::new(scans_per_landmark)
+        }
+    }
+
+    /// One step of odometry (chained maps only; otherwise nothing).
+    pub fn advance(&mut self, step: &Link) {
+        if let Some(chain) = &mut self.chain {
+            chain.pending = chain.pending.then(step);
+        }
+    }
+
+    /// The fewest readings a kept scan holds: chained, one (the odometry places it);
+    /// otherwise two (a shape).
+    fn shortest_scan(&self) -> usize {
+        if self.chain.is_some() {
+            1
+        } else {
+            2
+        }
+    }
+
+    /// Keeps the scans flagged in `keep`; a dropped scan's link is composed into the next
+    /// kept one's, or into the odometry since the last scan.
+    fn retain(&mut self, keep: &[bool]) {
+        if let Some(chain) = &mut self.chain {
+            let mut carried: Option<Link> = None;
+            let (mut links, mut starts) = (Vec::new(), Vec::new());
+            for (i, &k) in keep.iter().enumerate() {
+                let link = carried
+                    .take()
+                    .map_or(chain.links[i], |c| c.then(&chain.links[i]));
+                if k {
+                    links.push(link);
+                    starts.push(chain.starts[i]);
+                } else {
+                    carried = Some(link);
+                }
+            }
+            if let Some(c) = carried {
+                chain.pending = c.then(&chain.pending);
+            }
+            (chain.links, chain.starts) = (links, starts);
+        }
+        let mut kept = keep.iter();
+        self.scans
+            .retain(|_| *kept.next().expect("one flag a scan"));
+        self.readings = self.scans.iter().map(Vec::len).sum();
     }
 
     /// Drops the scans none of whose landmarks is among the newest `scans_per_landmark`
@@ -97,15 +209,18 @@ impl RelativeMap {
                 }
             }
         }
-        let mut kept = keep.into_iter();
-        self.scans.retain(|_| kept.next().expect("one flag a scan"));
-        self.readings = self.scans.iter().map(Vec::len).sum();
+        self.retain(&keep);
         self.pruned_at = self.readings;
     }
 
-    /// Updates every pair of the scan's sightings.
-    pub fn observe(&mut self, sightings: &[Paired]) {
-        if self.scans_per_landmark > 0 && sightings.len() >= 2 {
+    /// Updates every pair of the scan's sightings; `pose`, the filter's estimate of the
+    /// sensor's pose, is where a chained fusion starts this scan's.
+    pub fn observe(&mut self, sightings: &[Paired], pose: &Pose2) {
+        if self.scans_per_landmark > 0 && sightings.len() >= self.shortest_scan() {
+            if let Some(chain) = &mut self.chain {
+                chain.links.push(std::mem::take(&mut chain.pending));
+                chain.starts.push(*pose);
+            }
             self.scans.push(
                 sightings
                     .iter()
@@ -165,7 +280,8 @@ impl RelativeMap {
         for scan in &mut self.scans {
             scan.retain(|p| p.landmark != id);
         }
-        self.scans.retain(|scan| scan.len() >= 2);
-        self.readings = self.scans.iter().map(Vec::len).sum();
+        let shortest = self.shortest_scan();
+        let keep: Vec<bool> = self.scans.iter().map(|s| s.len() >= shortest).collect();
+        self.retain(&keep);
     }
 }

@@ -15,12 +15,16 @@
 //! A step that grows the objective is halved until it does not (a wrong association
 //! upstream can make the full step diverge). With a gate, readings whose residual exceeds
 //! the χ²₂ bound after a first solve are dropped and the solve repeated.
+//!
+//! [`chained_fusion`] adds the odometry between consecutive scans (below), for where the
+//! scans alone leave the shape flexible.
 
 use super::fusion::Fused;
+use super::rmf::Link;
 use crate::error::{Error, Result};
-use crate::geometry::rotation;
+use crate::geometry::{rotation, Pose2};
 use crate::sparse::SparseCholesky;
-use nalgebra::{Matrix2, Matrix2x3, Matrix3, Vector2, Vector3};
+use nalgebra::{Matrix2, Matrix2x3, Matrix3, SMatrix, SVector, Vector2, Vector3};
 
 /// One reading kept by the relative map: the landmark (an index into the fused
 /// landmarks) and the point in the scan's sensor frame with its covariance.
@@ -87,50 +91,20 @@ pub fn fuse_scans(
             got: covs.len(),
         });
     }
-    let prior: Vec<Matrix2<f64>> = covs
-        .iter()
-        .map(|c| {
-            c.cholesky()
-                .map(|c| c.inverse() * prior_weight)
-                .ok_or(Error::NotPositiveDefinite {
-                    what: "scan fusion landmark covariance",
-                })
-        })
-        .collect::<Result<_>>()?;
-    // Each reading's information C_i⁻¹.
-    let mut information: Vec<Vec<Matrix2<f64>>> = Vec::with_capacity(scans.len());
-    for scan in scans {
-        let mut points = Vec::with_capacity(scan.len());
-        for s in scan {
-            if s.landmark >= k {
-                return Err(Error::InvalidArgument(format!(
-                    "scan fusion: landmark {} of {k}",
-                    s.landmark
-                )));
-            }
-            let w = s.cov.cholesky().ok_or(Error::NotPositiveDefinite {
-                what: "scan point covariance",
-            })?;
-            points.push(w.inverse());
-        }
-        information.push(points);
-    }
+    let prior = prior_information(covs, prior_weight)?;
+    let information = reading_information(scans, k)?;
     let mut kept: Vec<Vec<bool>> = scans.iter().map(|s| vec![true; s.len()]).collect();
     let mut solution = gauss_newton(means, &prior, scans, &information, &kept)?;
     if let Some(bound) = gate_chi2 {
-        let mut dropped = 0;
-        for (s, scan) in scans.iter().enumerate() {
-            let pose = solution.poses[s];
-            for (i, point) in scan.iter().enumerate() {
-                let Some(pose) = pose else { continue };
-                let (e, _, _) = residual(&pose, &solution.means[point.landmark], &point.point);
-                if (e.transpose() * information[s][i] * e)[0] > bound {
-                    kept[s][i] = false;
-                    dropped += 1;
-                }
-            }
-        }
-        if dropped > 0 {
+        if gate(
+            scans,
+            &information,
+            &solution.means,
+            &solution.poses,
+            bound,
+            &mut kept,
+        ) > 0
+        {
             solution = gauss_newton(means, &prior, scans, &information, &kept)?;
         }
     }
@@ -142,6 +116,68 @@ pub fn fuse_scans(
         used,
         gated: total - used,
     })
+}
+
+/// Each landmark's prior information P_k⁻¹ × `weight`.
+fn prior_information(covs: &[Matrix2<f64>], weight: f64) -> Result<Vec<Matrix2<f64>>> {
+    covs.iter()
+        .map(|c| {
+            c.cholesky()
+                .map(|c| c.inverse() * weight)
+                .ok_or(Error::NotPositiveDefinite {
+                    what: "scan fusion landmark covariance",
+                })
+        })
+        .collect()
+}
+
+/// Each reading's information C_i⁻¹, its landmark checked against the `landmarks`.
+fn reading_information(
+    scans: &[Vec<ScanPoint>],
+    landmarks: usize,
+) -> Result<Vec<Vec<Matrix2<f64>>>> {
+    let mut information = Vec::with_capacity(scans.len());
+    for scan in scans {
+        let mut points = Vec::with_capacity(scan.len());
+        for s in scan {
+            if s.landmark >= landmarks {
+                return Err(Error::InvalidArgument(format!(
+                    "scan fusion: landmark {} of {landmarks}",
+                    s.landmark
+                )));
+            }
+            let w = s.cov.cholesky().ok_or(Error::NotPositiveDefinite {
+                what: "scan point covariance",
+            })?;
+            points.push(w.inverse());
+        }
+        information.push(points);
+    }
+    Ok(information)
+}
+
+/// Unmarks in `kept` the readings whose residual at (means, poses) exceeds the χ²₂ `bound`;
+/// returns how many.
+fn gate(
+    scans: &[Vec<ScanPoint>],
+    information: &[Vec<Matrix2<f64>>],
+    means: &[Vector2<f64>],
+    poses: &[Option<Vector3<f64>>],
+    bound: f64,
+    kept: &mut [Vec<bool>],
+) -> usize {
+    let mut dropped = 0;
+    for (s, scan) in scans.iter().enumerate() {
+        let Some(pose) = poses[s] else { continue };
+        for (i, point) in scan.iter().enumerate() {
+            let (e, _, _) = residual(&pose, &means[point.landmark], &point.point);
+            if kept[s][i] && (e.transpose() * information[s][i] * e)[0] > bound {
+                kept[s][i] = false;
+                dropped += 1;
+            }
+        }
+    }
+    dropped
 }
 
 struct Solution {
@@ -323,9 +359,7 @@ fn gauss_newton(
         let objective_at = |means: &[Vector2<f64>], poses: &[Option<Vector3<f64>>]| {
             objective(prior_means, prior, scans, information, &used, means, poses)
         };
-        let mut scale = 1.0;
-        let mut accepted = None;
-        for _ in 0..=MAX_HALVINGS {
+        let trial = |scale: f64| {
             let trial_means: Vec<Vector2<f64>> = means
                 .iter()
                 .zip(&delta_f)
@@ -336,14 +370,11 @@ fn gauss_newton(
                 .zip(&delta_poses)
                 .map(|(p, d)| p.map(|p| p + d.map_or(Vector3::zeros(), |d| d * scale)))
                 .collect();
-            if objective_at(&trial_means, &trial_poses) <= current {
-                accepted = Some((trial_means, trial_poses));
-                break;
-            }
-            scale *= 0.5;
-        }
+            (trial_means, trial_poses)
+        };
+        let accepted = controlled_step(current, trial, |(m, p)| objective_at(m, p));
         let largest = match accepted {
-            Some((m, p)) => {
+            Some(((m, p), scale)) => {
                 (means, poses) = (m, p);
                 delta_f.iter().map(|d| d.amax()).fold(0.0, f64::max) * scale
             }
@@ -362,6 +393,26 @@ fn gauss_newton(
             return Ok(Solution { means, covs, poses });
         }
     }
+}
+
+/// The step control of both solvers: the Gauss-Newton step scaled by 1, ½, ¼, … until the
+/// objective at `trial(scale)` does not exceed `current` (a wrong association upstream can
+/// make the full step diverge); the point and its scale, None when no scale is accepted
+/// (converged).
+fn controlled_step<T>(
+    current: f64,
+    trial: impl Fn(f64) -> T,
+    objective: impl Fn(&T) -> f64,
+) -> Option<(T, f64)> {
+    let mut scale = 1.0;
+    for _ in 0..=MAX_HALVINGS {
+        let point = trial(scale);
+        if objective(&point) <= current {
+            return Some((point, scale));
+        }
+        scale *= 0.5;
+    }
+    None
 }
 
 /// The objective of the module docs at (means, poses), over the readings `used`.
@@ -410,8 +461,21 @@ pub fn shape_fusion(
     gate_chi2: Option<f64>,
 ) -> Result<Fused> {
     let shape = fuse_scans(means, covs, scans, GAUGE_WEIGHT, gate_chi2)?;
+    Ok(Fused {
+        means: placed(&shape.means, means, covs),
+        covs: covs.to_vec(),
+        ..shape
+    })
+}
+
+/// `shape` moved rigidly onto the absolute `means` by the Procrustes fit weighted by
+/// 1 / tr P_k.
+fn placed(
+    shape: &[Vector2<f64>],
+    means: &[Vector2<f64>],
+    covs: &[Matrix2<f64>],
+) -> Vec<Vector2<f64>> {
     let matches: Vec<_> = shape
-        .means
         .iter()
         .zip(means)
         .zip(covs)
@@ -420,9 +484,286 @@ pub fn shape_fusion(
     let fit = rigid_fit(&matches);
     let turn = rotation(fit.z);
     let translation = Vector2::new(fit.x, fit.y);
+    shape.iter().map(|m| turn * m + translation).collect()
+}
+
+// --- The scans chained by the odometry (`fusion_model = "scans_odometry"`) -------------
+//
+// The RAMF issue's lever (a): where the scans' shapes leave the map flexible (a 180°
+// sensor: one or two readings a scan), the odometry between consecutive scans makes it
+// rigid. The objective gains, for each scan s after the first,
+//
+//   ‖(T_{s-1}⁻¹ ⊕ T_s) ⊖ Δ_s‖²_{Σ_s⁻¹},
+//
+// Δ_s, Σ_s the odometry composed over the steps between them ([`Link`]); the poses are no
+// longer independent, so Gauss-Newton solves for the landmarks and the poses together (one
+// sparse Cholesky of the whole information matrix, landmarks first), and every scan takes
+// part, one reading or none.
+
+/// The map's shape from the chained scans (`links[s]`: scan s's odometry from scan s − 1;
+/// `starts[s]`: where its pose starts), placed and its covariances kept as
+/// [`shape_fusion`] does.
+pub fn chained_fusion(
+    means: &[Vector2<f64>],
+    covs: &[Matrix2<f64>],
+    scans: &[Vec<ScanPoint>],
+    links: &[Link],
+    starts: &[Pose2],
+    gate_chi2: Option<f64>,
+) -> Result<Fused> {
+    let k = means.len();
+    if covs.len() != k || links.len() != scans.len() || starts.len() != scans.len() {
+        return Err(Error::DimensionMismatch {
+            what: "chained scan fusion",
+            expected: scans.len(),
+            got: links.len().min(starts.len()),
+        });
+    }
+    let problem = Chained {
+        prior_means: means,
+        prior: prior_information(covs, CHAINED_PRIOR_WEIGHT)?,
+        anchor: starts.first().map(Pose2::to_vector),
+        scans,
+        information: reading_information(scans, k)?,
+        links: links
+            .iter()
+            .skip(1)
+            .map(|l| {
+                l.cov
+                    .cholesky()
+                    .map(|c| (l.delta, c.inverse()))
+                    .ok_or(Error::NotPositiveDefinite {
+                        what: "odometry covariance",
+                    })
+            })
+            .collect::<Result<_>>()?,
+    };
+    let mut kept: Vec<Vec<bool>> = scans.iter().map(|s| vec![true; s.len()]).collect();
+    let mut solution = problem.solve(starts, &kept)?;
+    if let Some(bound) = gate_chi2 {
+        let (means, poses) = &solution;
+        if gate(scans, &problem.information, means, poses, bound, &mut kept) > 0 {
+            solution = problem.solve(starts, &kept)?;
+        }
+    }
+    let used = kept.iter().flatten().filter(|&&x| x).count();
+    let total: usize = scans.iter().map(Vec::len).sum();
     Ok(Fused {
-        means: shape.means.iter().map(|m| turn * m + translation).collect(),
+        means: placed(&solution.0, means, covs),
         covs: covs.to_vec(),
-        ..shape
+        used,
+        gated: total - used,
     })
+}
+
+/// The landmarks and the scans' poses that solve the chained problem.
+type ChainedSolution = (Vec<Vector2<f64>>, Vec<Option<Vector3<f64>>>);
+
+/// The chained problem's data: the absolute map's (weak) prior, the readings'
+/// information, each link's odometry and information (scans 1, 2, …) and the anchor.
+struct Chained<'a> {
+    prior_means: &'a [Vector2<f64>],
+    prior: Vec<Matrix2<f64>>,
+    scans: &'a [Vec<ScanPoint>],
+    information: Vec<Vec<Matrix2<f64>>>,
+    links: Vec<(Pose2, Matrix3<f64>)>,
+    /// The first scan's start, which fixes the gauge (with [`ANCHOR_INFORMATION`]).
+    anchor: Option<Vector3<f64>>,
+}
+
+/// The gauge of the chained problem: the first scan's pose held at its start by this
+/// information [1/m², 1/rad²] (σ 1 mm, 1 mrad); the placement on the absolute map
+/// follows anyway.
+const ANCHOR_INFORMATION: f64 = 1e6;
+
+/// The absolute map's weight in the chained problem: it only defines a landmark no kept
+/// scan sees (the chain fixes the gauge, and the absolute map's readings are the scans'
+/// readings again).
+const CHAINED_PRIOR_WEIGHT: f64 = 1e-6;
+
+/// Adds the block m at (row, column) of a symmetric matrix's upper triangle, as
+/// [`SparseCholesky`] takes it (a diagonal block: its upper triangle only).
+fn push_block<const R: usize, const C: usize>(
+    entries: &mut Vec<(usize, usize, f64)>,
+    row: usize,
+    column: usize,
+    m: &SMatrix<f64, R, C>,
+) {
+    for c in 0..C {
+        for r in 0..R {
+            if row != column || r <= c {
+                entries.push((row + r, column + c, m[(r, c)]));
+            }
+        }
+    }
+}
+
+/// b[at..] -= g.
+fn subtract<const N: usize>(b: &mut [f64], at: usize, g: &SVector<f64, N>) {
+    for (i, v) in g.iter().enumerate() {
+        b[at + i] -= v;
+    }
+}
+
+impl Chained<'_> {
+    /// The odometry's share of the objective at `poses`.
+    fn odometry_cost(&self, poses: &[Option<Vector3<f64>>]) -> f64 {
+        self.links
+            .iter()
+            .enumerate()
+            .map(|(i, (delta, lambda))| {
+                let (a, b) = (pose_of(&poses[i]), pose_of(&poses[i + 1]));
+                let e = a.between(&b).residual(delta);
+                (e.transpose() * lambda * e)[0]
+            })
+            .sum()
+    }
+
+    fn objective(
+        &self,
+        used: &[Vec<usize>],
+        means: &[Vector2<f64>],
+        poses: &[Option<Vector3<f64>>],
+    ) -> f64 {
+        let p = (
+            self.prior_means,
+            self.prior.as_slice(),
+            self.scans,
+            self.information.as_slice(),
+        );
+        let anchor = match (self.anchor, poses.first()) {
+            (Some(a), Some(Some(p))) => ANCHOR_INFORMATION * (p - a).norm_squared(),
+            _ => 0.0,
+        };
+        objective(p.0, p.1, p.2, p.3, used, means, poses) + self.odometry_cost(poses) + anchor
+    }
+
+    /// Gauss-Newton over the landmarks and poses, the readings marked `kept`, from the
+    /// prior means and `starts`, with the step control of [`gauss_newton`].
+    fn solve(&self, starts: &[Pose2], kept: &[Vec<bool>]) -> Result<ChainedSolution> {
+        let k = self.prior_means.len();
+        let pose_at = |s: usize| 2 * k + 3 * s;
+        let n = pose_at(self.scans.len());
+        let used: Vec<Vec<usize>> = kept
+            .iter()
+            .map(|s| (0..s.len()).filter(|&i| s[i]).collect())
+            .collect();
+        let mut means = self.prior_means.to_vec();
+        let mut poses: Vec<Option<Vector3<f64>>> =
+            starts.iter().map(|p| Some(p.to_vector())).collect();
+        let mut factored: Option<SparseCholesky> = None;
+        for iteration in 1.. {
+            let mut entries = Vec::new();
+            let mut b = vec![0.0; n];
+            let current = self.objective(&used, &means, &poses);
+            for (l, (lambda, (m, m0))) in self
+                .prior
+                .iter()
+                .zip(means.iter().zip(self.prior_means))
+                .enumerate()
+            {
+                push_block(&mut entries, 2 * l, 2 * l, lambda);
+                subtract(&mut b, 2 * l, &(lambda * (m - m0)));
+            }
+            for (si, (scan, u)) in self.scans.iter().zip(&used).enumerate() {
+                let pose = poses[si].expect("every chained scan has a pose");
+                for &i in u {
+                    let (l, lambda) = (scan[i].landmark, self.information[si][i]);
+                    let (e, j_f, j_s) = residual(&pose, &means[l], &scan[i].point);
+                    push_block(
+                        &mut entries,
+                        2 * l,
+                        2 * l,
+                        &(j_f.transpose() * lambda * j_f),
+                    );
+                    push_block(
+                        &mut entries,
+                        pose_at(si),
+                        pose_at(si),
+                        &(j_s.transpose() * lambda * j_s),
+                    );
+                    push_block(
+                        &mut entries,
+                        2 * l,
+                        pose_at(si),
+                        &(j_f.transpose() * lambda * j_s),
+                    );
+                    subtract(&mut b, 2 * l, &(j_f.transpose() * lambda * e));
+                    subtract(&mut b, pose_at(si), &(j_s.transpose() * lambda * e));
+                }
+            }
+            if let (Some(a), Some(Some(p))) = (self.anchor, poses.first()) {
+                push_block(
+                    &mut entries,
+                    pose_at(0),
+                    pose_at(0),
+                    &(Matrix3::identity() * ANCHOR_INFORMATION),
+                );
+                subtract(&mut b, pose_at(0), &((p - a) * ANCHOR_INFORMATION));
+            }
+            for (i, (delta, lambda)) in self.links.iter().enumerate() {
+                let (a, c) = (pose_of(&poses[i]), pose_of(&poses[i + 1]));
+                let e = a.between(&c).residual(delta);
+                let (j_a, j_c) = a.between_jacobians(&c);
+                push_block(
+                    &mut entries,
+                    pose_at(i),
+                    pose_at(i),
+                    &(j_a.transpose() * lambda * j_a),
+                );
+                push_block(
+                    &mut entries,
+                    pose_at(i + 1),
+                    pose_at(i + 1),
+                    &(j_c.transpose() * lambda * j_c),
+                );
+                push_block(
+                    &mut entries,
+                    pose_at(i),
+                    pose_at(i + 1),
+                    &(j_a.transpose() * lambda * j_c),
+                );
+                subtract(&mut b, pose_at(i), &(j_a.transpose() * lambda * e));
+                subtract(&mut b, pose_at(i + 1), &(j_c.transpose() * lambda * e));
+            }
+            const WHAT: &str = "chained scan fusion information";
+            let s = match factored.as_mut() {
+                Some(s) => {
+                    s.refactor(entries, WHAT)?;
+                    s
+                }
+                None => factored.insert(SparseCholesky::new(n, entries, WHAT)?),
+            };
+            s.solve(&mut b);
+            let trial = |scale: f64| {
+                let trial_means: Vec<Vector2<f64>> = (0..k)
+                    .map(|l| means[l] + Vector2::new(b[2 * l], b[2 * l + 1]) * scale)
+                    .collect();
+                let trial_poses: Vec<Option<Vector3<f64>>> = (0..self.scans.len())
+                    .map(|si| {
+                        poses[si].map(|p| {
+                            p + Vector3::from_column_slice(&b[pose_at(si)..pose_at(si) + 3]) * scale
+                        })
+                    })
+                    .collect();
+                (trial_means, trial_poses)
+            };
+            let accepted = controlled_step(current, trial, |(m, p)| self.objective(&used, m, p));
+            let largest = match accepted {
+                Some(((m, p), scale)) => {
+                    (means, poses) = (m, p);
+                    b[..2 * k].iter().fold(0.0, |a: f64, v| a.max(v.abs())) * scale
+                }
+                None => 0.0,
+            };
+            if largest < CONVERGED || iteration == MAX_ITERATIONS {
+                break;
+            }
+        }
+        Ok((means, poses))
+    }
+}
+
+fn pose_of(p: &Option<Vector3<f64>>) -> Pose2 {
+    Pose2::from_vector(&p.expect("every chained scan has a pose"))
 }
