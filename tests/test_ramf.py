@@ -114,6 +114,29 @@ def test_scans_chained_by_odometry_reach_the_smoothers_map_at_180_degrees():
     assert statistics.fmean(alone) >= 2 * statistics.fmean(errors)
 
 
+def test_the_chained_scans_link_the_sensor_not_the_robot():
+    # The odometry moves the robot; the chain links the sensor's poses, o⁻¹ ⊕ Δ ⊕ o. With
+    # exact motion and a sensor of σ_r = 0.1 mm, σ_b = 0.01 mrad the chained map is exact to
+    # the sensor's noise, mounting offset or not; linking the robot's poses instead left it
+    # 5.4 m off with this offset (measured on a build without the conjugation).
+    world = ramf.paper_world(0)
+    for offset in ((0.0, 0.0, 0.0), (1.5, -0.5, math.radians(30))):
+        exact = ramf.RangeBearingSensor(
+            max_range=world.sensor.max_range,
+            min_range=world.sensor.min_range,
+            field_of_view=math.pi,
+            beam_resolution=0.0,
+            sigma_range=1e-4,
+            sigma_bearing=1e-5,
+            offset=offset,
+        )
+        s = world.replace(sensor=exact).simulate(0)
+        r = ramf.run(
+            s, "ramf", known_correspondences=True, ramf_options={"fusion_model": "scans_odometry"}
+        )
+        assert ramf.evaluate(r, s)["map_rmse_aligned_m"] < 1e-3
+
+
 def test_ramf_is_no_worse_than_the_printed_method_with_its_default_association():
     # The RAMF issue's first requirement, in the paper's own setting (Sim II, 360°, each
     # profile's default association: ML, and for `ramf` the constellation match): mean
