@@ -431,7 +431,8 @@ pub const RAMF_FIELDS: &[Field<RamfOptions>] = &[
     field!(
         "feedback",
         "'retain' (the absolute map keeps its own estimates, the paper) or 'replace' (it \
-         takes the fused ones where the pair graph is rigid).",
+         takes the fused ones where the pair graph is rigid; the scans chained by the \
+         odometry always are).",
         feedback
     ),
     field!(

@@ -62,7 +62,8 @@ pub enum Feedback {
     /// Keep its own estimates (the paper): the fused map is the output and the
     /// association map.
     Retain,
-    /// Take the fused estimates in place of its own, where the fused pair graph is rigid.
+    /// Take the fused estimates in place of its own, where the fused pair graph is rigid
+    /// (the scans chained by the odometry always are).
     Replace,
 }
 
@@ -452,7 +453,8 @@ impl Ramf {
                     return Ok(Some(Fusion {
                         map,
                         gated: fused.gated,
-                        rigid: false,
+                        // Rigid by construction: the feedback, if asked, takes it.
+                        rigid: self.ramf.feedback == Feedback::Replace,
                     }));
                 }
                 Err(Error::NotPositiveDefinite { .. }) => {
