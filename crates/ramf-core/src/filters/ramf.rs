@@ -422,16 +422,18 @@ impl Ramf {
             .collect()
     }
 
-    /// Fuses the landmarks `ids` (sorted; `whole`: the whole map), None without pairs.
+    /// Fuses the landmarks `ids` (sorted; `whole`: the whole map), None without pairs
+    /// (unless chained: the odometry relates scans of one reading).
     /// The scan model needs the rigidity too (the scans are the pair graph's cliques): a
     /// flexible graph leaves shape the scans do not fix, and the distances fuse it then.
     fn fuse(&self, ids: &[usize], whole: bool) -> Result<Option<Fusion>> {
         let (means, covs, pairs) = self.problem(ids);
-        if pairs.is_empty() {
+        let chained = whole && self.ramf.fusion_model == FusionModel::ScansOdometry;
+        if pairs.is_empty() && !chained {
             return Ok(None);
         }
         let scans_model = whole && self.ramf.fusion_model == FusionModel::Scans;
-        if whole && self.ramf.fusion_model == FusionModel::ScansOdometry {
+        if chained {
             // Chained, the shape is rigid whatever the pair graph: no pebble game.
             let chain = self.rmf.chain.as_ref().expect("a chained relative map");
             let scans = self.scans_among(ids);

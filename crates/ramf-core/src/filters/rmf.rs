@@ -114,7 +114,7 @@ pub struct Chain {
 /// The relative map: every measured pair's distance and, when asked to keep them, the
 /// scans of two or more landmarks whole (for [`super::scan_fusion`]): the newest
 /// `scans_per_landmark` scans of each landmark, so memory and fusion cost stay bounded on
-/// a long run. Chained by the odometry, it keeps every scan of one landmark or more, each
+/// a long run. Chained by the odometry, it keeps every scan of one reading or more, each
 /// linked to the one before.
 #[derive(Debug, Clone, Default)]
 pub struct RelativeMap {
