@@ -16,9 +16,9 @@ gives (docs/datasets.md, "The odometry model over longer windows").
 
 from __future__ import annotations
 
+import argparse
 import math
 import os
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -92,7 +92,14 @@ def windows(s) -> str:
 
 
 if __name__ == "__main__":
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument(
+        "directory",
+        nargs="?",
+        help="an MR.CLAM dataset folder (default: $RAMF_DATA/mrclam-dataset7)",
+    )
+    args = p.parse_args()
     data = os.environ.get("RAMF_DATA")
-    if len(sys.argv) < 2 and not data:
-        sys.exit("usage: calibrate_datasets.py MRCLAM_DIR (or set RAMF_DATA)")
-    main(sys.argv[1] if len(sys.argv) > 1 else str(Path(data) / "mrclam-dataset7"))
+    if args.directory is None and not data:
+        p.error("give MRCLAM_DIR or set RAMF_DATA")
+    main(args.directory or str(Path(data) / "mrclam-dataset7"))
