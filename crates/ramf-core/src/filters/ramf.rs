@@ -15,7 +15,7 @@
 //! faults RAMF.md §9 measured (weight collapse, an overconfident map).
 
 use super::amf::{AbsoluteMap, MapUpdate, WindowConditional};
-use super::fusion::{self, PairMeasurement, Rigidity};
+use super::fusion::{self, Fused, PairMeasurement, Rigidity};
 use super::rmf::{Link, RelativeMap};
 use super::scan_fusion::{self, ScanPoint};
 use super::ugpf::{PoseUpdate, Prediction, Sighting, Ugpf, UgpfOptions};
@@ -403,6 +403,20 @@ impl Ramf {
         (means, covs, pairs)
     }
 
+    /// A scan fusion's result, None where its information matrix is not definite —
+    /// generically rigid but numerically near-flexible (collinear landmarks, wrong
+    /// associations); the distances fuse then, and the fallback is counted.
+    fn definite(&self, fused: Result<Fused>) -> Result<Option<Fused>> {
+        match fused {
+            Ok(fused) => Ok(Some(fused)),
+            Err(Error::NotPositiveDefinite { .. }) => {
+                self.scan_fusion_fallbacks.fetch_add(1, Ordering::Relaxed);
+                Ok(None)
+            }
+            Err(e) => Err(e),
+        }
+    }
+
     /// The kept scans' readings of the landmarks `ids`, each landmark by its place in `ids`
     /// (a scan may be left with none).
     fn scans_among(&self, ids: &[usize]) -> Vec<Vec<ScanPoint>> {
@@ -433,62 +447,43 @@ impl Ramf {
             return Ok(None);
         }
         let scans_model = whole && self.ramf.fusion_model == FusionModel::Scans;
-        if chained {
-            // Chained, the shape is rigid whatever the pair graph: no pebble game.
+        // The gate in σ: a reading's Mahalanobis distance (2 dof).
+        let gate = self.ramf.fusion_gate_sigmas.map(|g| g * g);
+        let by_chain = if chained {
             let chain = self.rmf.chain.as_ref().expect("a chained relative map");
             let scans = self.scans_among(ids);
-            let gate = self.ramf.fusion_gate_sigmas.map(|g| g * g);
-            match scan_fusion::chained_fusion(
+            self.definite(scan_fusion::chained_fusion(
                 &means,
                 &covs,
                 &scans,
                 &chain.links,
                 &chain.starts,
                 gate,
-            ) {
-                Ok(fused) => {
-                    let map = ids
-                        .iter()
-                        .copied()
-                        .zip(fused.means.into_iter().zip(fused.covs))
-                        .collect();
-                    return Ok(Some(Fusion {
-                        map,
-                        gated: fused.gated,
-                        // Rigid by construction: the feedback, if asked, takes it.
-                        rigid: self.ramf.feedback == Feedback::Replace,
-                    }));
-                }
-                Err(Error::NotPositiveDefinite { .. }) => {
-                    self.scan_fusion_fallbacks.fetch_add(1, Ordering::Relaxed);
-                }
-                Err(e) => return Err(e),
-            }
-        }
-        // The pebble game only where its answer is used: the scan model and the feedback.
-        let graph_rigid = (scans_model || self.ramf.feedback == Feedback::Replace)
-            && fusion::rigidity(means.len(), &pairs).rigid();
-        let by_scans = if scans_model && graph_rigid {
-            let mut scans = self.scans_among(ids);
-            scans.retain(|scan| scan.len() >= 2);
-            // The gate in σ: a reading's Mahalanobis distance (2 dof).
-            let gate = self.ramf.fusion_gate_sigmas.map(|g| g * g);
-            match scan_fusion::shape_fusion(&means, &covs, &scans, gate) {
-                Ok(fused) => Some(fused),
-                // Generically rigid but numerically near-flexible (collinear landmarks,
-                // wrong associations): the information matrix is not definite. The
-                // distances fuse then, and the fallback is counted.
-                Err(Error::NotPositiveDefinite { .. }) => {
-                    self.scan_fusion_fallbacks.fetch_add(1, Ordering::Relaxed);
-                    None
-                }
-                Err(e) => return Err(e),
-            }
+            ))?
         } else {
             None
         };
+        let (by_scans, graph_rigid) = match by_chain {
+            // Chained, the shape is rigid whatever the pair graph: no pebble game.
+            Some(fused) => (Some(fused), true),
+            None => {
+                // The pebble game only where its answer is used: the scan model and the
+                // feedback.
+                let graph_rigid = (scans_model || self.ramf.feedback == Feedback::Replace)
+                    && fusion::rigidity(means.len(), &pairs).rigid();
+                let by_scans = if scans_model && graph_rigid {
+                    let mut scans = self.scans_among(ids);
+                    scans.retain(|scan| scan.len() >= 2);
+                    self.definite(scan_fusion::shape_fusion(&means, &covs, &scans, gate))?
+                } else {
+                    None
+                };
+                (by_scans, graph_rigid)
+            }
+        };
         let fused = match by_scans {
             Some(fused) => fused,
+            None if pairs.is_empty() => return Ok(None),
             None => fusion::fuse(
                 &self.ramf.fusion_unscented,
                 &means,

@@ -63,19 +63,10 @@ pub const ODOMETRY_REGULARIZER: f64 = 1e-3;
 
 /// The odometry between two scans: the later scan's sensor pose in the frame of the
 /// earlier one, and its covariance in (x, y, θ), composed step by step.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Link {
     pub delta: Pose2,
     pub cov: Matrix3<f64>,
-}
-
-impl Default for Link {
-    fn default() -> Self {
-        Self {
-            delta: Pose2::new(0.0, 0.0, 0.0),
-            cov: Matrix3::zeros(),
-        }
-    }
 }
 
 impl Link {

@@ -374,7 +374,7 @@ fn gauss_newton(
         };
         let accepted = controlled_step(current, trial, |(m, p)| objective_at(m, p));
         let largest = match accepted {
-            Some(((m, p), scale)) => {
+            Some(((m, p), scale, _)) => {
                 (means, poses) = (m, p);
                 delta_f.iter().map(|d| d.amax()).fold(0.0, f64::max) * scale
             }
@@ -397,18 +397,19 @@ fn gauss_newton(
 
 /// The step control of both solvers: the Gauss-Newton step scaled by 1, ½, ¼, … until the
 /// objective at `trial(scale)` does not exceed `current` (a wrong association upstream can
-/// make the full step diverge); the point and its scale, None when no scale is accepted
-/// (converged).
+/// make the full step diverge); the point, its scale and its objective, None when no scale
+/// is accepted (converged).
 fn controlled_step<T>(
     current: f64,
     trial: impl Fn(f64) -> T,
     objective: impl Fn(&T) -> f64,
-) -> Option<(T, f64)> {
+) -> Option<(T, f64, f64)> {
     let mut scale = 1.0;
     for _ in 0..=MAX_HALVINGS {
         let point = trial(scale);
-        if objective(&point) <= current {
-            return Some((point, scale));
+        let value = objective(&point);
+        if value <= current {
+            return Some((point, scale, value));
         }
         scale *= 0.5;
     }
@@ -512,12 +513,18 @@ pub fn chained_fusion(
     gate_chi2: Option<f64>,
 ) -> Result<Fused> {
     let k = means.len();
-    if covs.len() != k || links.len() != scans.len() || starts.len() != scans.len() {
-        return Err(Error::DimensionMismatch {
-            what: "chained scan fusion",
-            expected: scans.len(),
-            got: links.len().min(starts.len()),
-        });
+    for (what, expected, got) in [
+        ("chained scan fusion covariances", k, covs.len()),
+        ("chained scan fusion links", scans.len(), links.len()),
+        ("chained scan fusion starts", scans.len(), starts.len()),
+    ] {
+        if got != expected {
+            return Err(Error::DimensionMismatch {
+                what,
+                expected,
+                got,
+            });
+        }
     }
     let problem = Chained {
         prior_means: means,
@@ -625,17 +632,21 @@ impl Chained<'_> {
         means: &[Vector2<f64>],
         poses: &[Option<Vector3<f64>>],
     ) -> f64 {
-        let p = (
-            self.prior_means,
-            self.prior.as_slice(),
-            self.scans,
-            self.information.as_slice(),
-        );
         let anchor = match (self.anchor, poses.first()) {
             (Some(a), Some(Some(p))) => ANCHOR_INFORMATION * (p - a).norm_squared(),
             _ => 0.0,
         };
-        objective(p.0, p.1, p.2, p.3, used, means, poses) + self.odometry_cost(poses) + anchor
+        let (prior, scans, information) = (&self.prior, self.scans, &self.information);
+        objective(
+            self.prior_means,
+            prior,
+            scans,
+            information,
+            used,
+            means,
+            poses,
+        ) + self.odometry_cost(poses)
+            + anchor
     }
 
     /// Gauss-Newton over the landmarks and poses, the readings marked `kept`, from the
@@ -652,10 +663,12 @@ impl Chained<'_> {
         let mut poses: Vec<Option<Vector3<f64>>> =
             starts.iter().map(|p| Some(p.to_vector())).collect();
         let mut factored: Option<SparseCholesky> = None;
+        // The objective at the linearization point: the accepted step's from the second
+        // iteration on.
+        let mut current = self.objective(&used, &means, &poses);
         for iteration in 1.. {
             let mut entries = Vec::new();
             let mut b = vec![0.0; n];
-            let current = self.objective(&used, &means, &poses);
             for (l, (lambda, (m, m0))) in self
                 .prior
                 .iter()
@@ -750,8 +763,8 @@ impl Chained<'_> {
             };
             let accepted = controlled_step(current, trial, |(m, p)| self.objective(&used, m, p));
             let largest = match accepted {
-                Some(((m, p), scale)) => {
-                    (means, poses) = (m, p);
+                Some(((m, p), scale, value)) => {
+                    (means, poses, current) = (m, p, value);
                     b[..2 * k].iter().fold(0.0, |a: f64, v| a.max(v.abs())) * scale
                 }
                 None => 0.0,
