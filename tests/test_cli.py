@@ -136,7 +136,7 @@ def test_bad_config_key(tmp_path, capsys):
 
 
 def test_installed_entry_point_help_version_and_bad_file(tmp_path):
-    exe = [sys.executable, "-m", "ramf.cli"]
+    exe = [sys.executable, "-m", "ramf"]  # what the `ramf` script runs
     help_text = subprocess.run([*exe, "--help"], capture_output=True, text=True)
     assert help_text.returncode == 0 and "examples:" in help_text.stdout
     for command in ("ramf run", "ramf sweep", "ramf report"):  # an example of each

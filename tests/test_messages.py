@@ -13,7 +13,7 @@ from ramf.smoothing import INSTALL_HINT
 
 def test_a_closed_pipe_ends_quietly():
     # `ramf run --json | head -1`: the reader leaves after one line.
-    cmd = f"{sys.executable} -m ramf.cli run paper-sim1 --filters dr --no-plot --json"
+    cmd = f"{sys.executable} -m ramf run paper-sim1 --filters dr --no-plot --json"
     for _ in range(3):
         p = subprocess.run(
             f"{cmd} --out {{out}} | head -c 10".replace("{out}", "/tmp/ramf-pipe-test"),
