@@ -16,7 +16,11 @@ Per cell: mean ATE (aligned for the recordings), mean aligned map RMSE, the medi
 runs' median pose NEES, runs whose NEES exceeds 1e6; then the issue's tests for `ramf` and
 each variant: ATE and map ≤ `ramf-paper`'s, ATE ≤ 1.1× and map ≤ 1.25× UKF-SLAM's, no
 divergence (ATE > 2× UKF-SLAM's), median NEES ≤ 3× UKF-SLAM's; last, per estimator, the
-keys of the rule that chooses `ramf`'s defaults (docs/ramf.md), in its order.
+keys of the rule that chooses `ramf`'s defaults (docs/ramf.md), in its order; and, for
+the simulated cells, whether `ramf` and each variant is worse than `ramf-paper` beyond
+chance: the paired difference of each seed's ATE and map, a one-sided paired t-test per
+cell and metric, Holm-corrected over all of them at 0.05 (reported, not part of the rule;
+a recording cell is one run and is not tested).
 """
 
 from __future__ import annotations
@@ -30,6 +34,7 @@ from pathlib import Path
 
 import variants
 from paper_claim import scenario
+from scipy import stats
 
 import ramf
 from ramf.datasets import load_freiburg, load_mrclam
@@ -112,6 +117,39 @@ def holds(a: float, b: float) -> bool:
     return math.isnan(a) or math.isnan(b) or a <= b
 
 
+def paired_losses(
+    results: dict[tuple[str, str], list[dict]], label: str
+) -> list[tuple[str, str, float, float, float]]:
+    """(cell, metric, mean difference, its s.e., one-sided p) of `label` against `ramf-paper`
+    in every simulated cell and metric whose mean difference is positive (a loss); the runs
+    of one cell are in seed order for every estimator."""
+    out = []
+    for (cell, name), runs in results.items():
+        paper = results[(cell, "ramf-paper")]
+        if name != label or len(runs) < 2:
+            continue
+        for metric in ("ate", "map"):
+            pairs = [(a.get(metric), b.get(metric)) for a, b in zip(runs, paper, strict=True)]
+            d = [a - b for a, b in pairs if a is not None and b is not None]
+            if len(d) < 2 or statistics.fmean(d) <= 0:
+                continue
+            se = statistics.stdev(d) / math.sqrt(len(d))
+            p = stats.ttest_1samp(d, 0.0, alternative="greater").pvalue if se > 0 else 0.0
+            out.append((cell, metric, statistics.fmean(d), se, float(p)))
+    return out
+
+
+def holm_rejected(p_values: list[float], tests: int, alpha: float = 0.05) -> int:
+    """How many of `p_values` Holm's step-down rejects among `tests` tests in all (the
+    others, not listed, are not losses and are taken as not rejected)."""
+    rejected = 0
+    for k, p in enumerate(sorted(p_values)):
+        if p > alpha / (tests - k):
+            break
+        rejected += 1
+    return rejected
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seeds", type=int, default=30)
@@ -188,6 +226,15 @@ def main() -> None:
             f"| {sum(any(x.endswith('ramf-paper') for x in f) for f in tests)} "
             f"| {sum('NEES > 3 UKF' in f for f in tests)} | {ratio:.2f} ({cell}) |"
         )
+    simulated = sum(1 for (c, n), v in results.items() if n == "ramf-paper" and len(v) > 1)
+    print("\nWorse than `ramf-paper` beyond chance (simulated cells; paired one-sided t-tests,")
+    print(f"Holm over {2 * simulated} tests a variant: ATE and map in {simulated} cells):")
+    for n in misses:
+        losses = paired_losses(results, n)
+        rejected = holm_rejected([p for *_, p in losses], 2 * simulated)
+        print(f"\n{n}: {len(losses)} losses on the mean, {rejected} beyond chance")
+        for cell, metric, d, se, p in sorted(losses, key=lambda x: x[-1]):
+            print(f"  {cell} {metric}: +{d:.3g} ± {se:.2g} m, p = {p:.2g}")
 
 
 if __name__ == "__main__":
