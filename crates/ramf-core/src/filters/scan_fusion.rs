@@ -93,29 +93,42 @@ pub fn fuse_scans(
     }
     let prior = prior_information(covs, prior_weight)?;
     let information = reading_information(scans, k)?;
-    let mut kept: Vec<Vec<bool>> = scans.iter().map(|s| vec![true; s.len()]).collect();
-    let mut solution = gauss_newton(means, &prior, scans, &information, &kept)?;
-    if let Some(bound) = gate_chi2 {
-        if gate(
-            scans,
-            &information,
-            &solution.means,
-            &solution.poses,
-            bound,
-            &mut kept,
-        ) > 0
-        {
-            solution = gauss_newton(means, &prior, scans, &information, &kept)?;
-        }
-    }
-    let used = kept.iter().flatten().filter(|&&x| x).count();
-    let total: usize = scans.iter().map(Vec::len).sum();
+    let (solution, used, gated) = solve_gated(
+        scans,
+        &information,
+        gate_chi2,
+        |kept| gauss_newton(means, &prior, scans, &information, kept),
+        |solution| (&solution.means, &solution.poses),
+    )?;
     Ok(Fused {
         means: solution.means,
         covs: solution.covs,
         used,
-        gated: total - used,
+        gated,
     })
+}
+
+/// Solves over every reading, then — with a χ²₂ bound — unmarks the readings the solution
+/// does not explain ([`gate`]) and solves again without them. Returns the solution, the
+/// readings used and the readings gated.
+fn solve_gated<S>(
+    scans: &[Vec<ScanPoint>],
+    information: &[Vec<Matrix2<f64>>],
+    gate_chi2: Option<f64>,
+    solve: impl Fn(&[Vec<bool>]) -> Result<S>,
+    estimate: impl Fn(&S) -> (&[Vector2<f64>], &[Option<Vector3<f64>>]),
+) -> Result<(S, usize, usize)> {
+    let mut kept: Vec<Vec<bool>> = scans.iter().map(|s| vec![true; s.len()]).collect();
+    let mut solution = solve(&kept)?;
+    if let Some(bound) = gate_chi2 {
+        let (means, poses) = estimate(&solution);
+        if gate(scans, information, means, poses, bound, &mut kept) > 0 {
+            solution = solve(&kept)?;
+        }
+    }
+    let used = kept.iter().flatten().filter(|&&x| x).count();
+    let total: usize = scans.iter().map(Vec::len).sum();
+    Ok((solution, used, total - used))
 }
 
 /// Each landmark's prior information P_k⁻¹ × `weight`.
@@ -545,21 +558,18 @@ pub fn chained_fusion(
             })
             .collect::<Result<_>>()?,
     };
-    let mut kept: Vec<Vec<bool>> = scans.iter().map(|s| vec![true; s.len()]).collect();
-    let mut solution = problem.solve(starts, &kept)?;
-    if let Some(bound) = gate_chi2 {
-        let (means, poses) = &solution;
-        if gate(scans, &problem.information, means, poses, bound, &mut kept) > 0 {
-            solution = problem.solve(starts, &kept)?;
-        }
-    }
-    let used = kept.iter().flatten().filter(|&&x| x).count();
-    let total: usize = scans.iter().map(Vec::len).sum();
+    let ((solution, _), used, gated) = solve_gated(
+        scans,
+        &problem.information,
+        gate_chi2,
+        |kept| problem.solve(starts, kept),
+        |(means, poses)| (means, poses),
+    )?;
     Ok(Fused {
-        means: placed(&solution.0, means, covs),
+        means: placed(&solution, means, covs),
         covs: covs.to_vec(),
         used,
-        gated: total - used,
+        gated,
     })
 }
 
