@@ -137,6 +137,34 @@ def test_the_chained_scans_link_the_sensor_not_the_robot():
         assert ramf.evaluate(r, s)["map_rmse_aligned_m"] < 1e-3
 
 
+def test_the_chain_for_the_output_only_leaves_the_run_as_it_was():
+    # `fusion_model = "scans_odometry_output"`: the fusions during the run are `scans`' (the
+    # association map), so every decision and pose is the scans model's — every scan kept on
+    # both sides, so that the two relative maps hold the same multi-reading scans — and the
+    # output is the chain's map, which `scans_odometry` outputs too when the association map
+    # plays no part (known ids).
+    every_scan = {"scans_per_landmark": 100_000}
+    for seed in range(3):  # Sim II at 180°: on seed 2 a chained association map moves the run
+        s = paper_scenario_180(2, seed)
+        for known in (True, False):
+            runs = {
+                model: ramf.run(
+                    s,
+                    "ramf",
+                    seed=seed,
+                    known_correspondences=known,
+                    ramf_options={"fusion_model": model, **every_scan},
+                )
+                for model in ("scans", "scans_odometry_output", "scans_odometry")
+            }
+            output = runs["scans_odometry_output"]
+            np.testing.assert_array_equal(output.poses, runs["scans"].poses)
+            np.testing.assert_array_equal(output.associations, runs["scans"].associations)
+            if known:
+                chained = runs["scans_odometry"].landmark_means
+                np.testing.assert_array_equal(output.landmark_means, chained)
+
+
 def test_ramf_is_no_worse_than_the_printed_method_with_its_default_association():
     # The RAMF issue's first requirement, in the paper's own setting (Sim II, 360°, each
     # profile's default association: ML, and for `ramf` the constellation match): mean

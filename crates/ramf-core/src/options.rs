@@ -166,6 +166,7 @@ choices!(FusionModel {
     "distances" => FusionModel::Distances,
     "scans" => FusionModel::Scans,
     "scans_odometry" => FusionModel::ScansOdometry,
+    "scans_odometry_output" => FusionModel::ScansOdometryOutput,
 });
 choices!(Method { "ml" => Method::Ml, "jcbb" => Method::Jcbb });
 choices!(Existence { "counts" => Existence::Counts, "evidence" => Existence::Evidence });
@@ -409,13 +410,15 @@ pub const RAMF_FIELDS: &[Field<RamfOptions>] = &[
         "What whole-map fusions fuse: 'distances' (the pairs' distances by eqs. 10-21), \
          'scans' (each scan kept whole, its pose marginalized, by Gauss-Newton) or \
          'scans_odometry' (the scans chained by the odometry between them, so the shape is \
-         rigid at 180° too; landmarks and scan poses by Gauss-Newton).",
+         rigid at 180° too; landmarks and scan poses by Gauss-Newton) or \
+         'scans_odometry_output' ('scans' during the run, the chain for the output map \
+         only: the association is unchanged, one chained solve a run).",
         fusion_model
     ),
     field!(
         "scans_per_landmark",
-        "Under fusion_model = 'scans' or 'scans_odometry', the newest scans kept per \
-         landmark (bounds memory and fusion cost on long runs).",
+        "Under fusion_model = 'scans', 'scans_odometry' or 'scans_odometry_output', the \
+         newest scans kept per landmark (bounds memory and fusion cost on long runs).",
         scans_per_landmark
     ),
     field!(

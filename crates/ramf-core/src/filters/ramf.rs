@@ -80,6 +80,28 @@ pub enum FusionModel {
     /// the scans alone leave it flexible ([`super::scan_fusion::chained_fusion`], the RAMF
     /// issue's lever (a)); every scan of one reading or more is kept.
     ScansOdometry,
+    /// `Scans` for the fusions during the run (the association map), `ScansOdometry` for
+    /// the output map only: the chain's shape at the cost of one chained solve a run, the
+    /// association unchanged.
+    ScansOdometryOutput,
+}
+
+impl FusionModel {
+    /// Whether the relative map keeps the odometry between its scans.
+    fn chains(self) -> bool {
+        matches!(self, Self::ScansOdometry | Self::ScansOdometryOutput)
+    }
+}
+
+/// Which landmarks a fusion takes, and what its result is for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Extent {
+    /// The landmarks in view: a partial fusion, for this step's association.
+    InView,
+    /// The whole confirmed map, during the run (at a loop closure, or periodic).
+    Whole,
+    /// The whole confirmed map, for the output.
+    Output,
 }
 
 /// RAMF's settings beyond [`EstimatorOptions`]; their keys and user-facing documentation:
@@ -104,7 +126,7 @@ pub struct RamfOptions {
     pub scan_split: ScanSplit,
     pub fusion: FusionSchedule,
     pub fusion_model: FusionModel,
-    /// Under `FusionModel::Scans`, the newest scans kept per landmark (bounds memory and
+    /// Under the scan models, the newest scans kept per landmark (bounds memory and
     /// fusion cost on long runs; a reading's error shrinks like 1/√n, so past 50 scans
     /// a landmark's shape gains little).
     pub scans_per_landmark: usize,
@@ -342,7 +364,9 @@ impl Ramf {
             rmf: match ramf.fusion_model {
                 FusionModel::Distances => RelativeMap::new(0),
                 FusionModel::Scans => RelativeMap::new(ramf.scans_per_landmark),
-                FusionModel::ScansOdometry => RelativeMap::chained(ramf.scans_per_landmark),
+                FusionModel::ScansOdometry | FusionModel::ScansOdometryOutput => {
+                    RelativeMap::chained(ramf.scans_per_landmark)
+                }
             },
             landmark_of_truth: HashMap::new(),
             ugpf,
@@ -436,17 +460,23 @@ impl Ramf {
             .collect()
     }
 
-    /// Fuses the landmarks `ids` (sorted; `whole`: the whole map), None without pairs
-    /// (unless chained: the odometry relates scans of one reading).
+    /// Fuses the landmarks `ids` (sorted; their `extent`), None without pairs (unless
+    /// chained: the odometry relates scans of one reading).
     /// The scan model needs the rigidity too (the scans are the pair graph's cliques): a
     /// flexible graph leaves shape the scans do not fix, and the distances fuse it then.
-    fn fuse(&self, ids: &[usize], whole: bool) -> Result<Option<Fusion>> {
+    fn fuse(&self, ids: &[usize], extent: Extent) -> Result<Option<Fusion>> {
         let (means, covs, pairs) = self.problem(ids);
-        let chained = whole && self.ramf.fusion_model == FusionModel::ScansOdometry;
+        let model = self.ramf.fusion_model;
+        let chained = match extent {
+            Extent::InView => false,
+            Extent::Whole => model == FusionModel::ScansOdometry,
+            Extent::Output => model.chains(),
+        };
         if pairs.is_empty() && !chained {
             return Ok(None);
         }
-        let scans_model = whole && self.ramf.fusion_model == FusionModel::Scans;
+        let scans_model = extent != Extent::InView
+            && matches!(model, FusionModel::Scans | FusionModel::ScansOdometryOutput);
         // The gate in σ: a reading's Mahalanobis distance (2 dof).
         let gate = self.ramf.fusion_gate_sigmas.map(|g| g * g);
         let by_chain = if chained {
@@ -536,16 +566,16 @@ impl Ramf {
     /// absolute map overlaid with them.
     fn run_scheduled_fusion(&mut self) -> Result<LandmarkMap> {
         let due = self.step % self.ramf.fusion_every == 0;
-        let ids: Option<(Vec<usize>, bool)> = match self.ramf.fusion {
-            FusionSchedule::Loop if self.loop_closed => Some((self.confirmed(), true)),
-            FusionSchedule::Loop if due => Some((self.in_view(), false)),
-            FusionSchedule::Periodic if due => Some((self.confirmed(), true)),
+        let ids: Option<(Vec<usize>, Extent)> = match self.ramf.fusion {
+            FusionSchedule::Loop if self.loop_closed => Some((self.confirmed(), Extent::Whole)),
+            FusionSchedule::Loop if due => Some((self.in_view(), Extent::InView)),
+            FusionSchedule::Periodic if due => Some((self.confirmed(), Extent::Whole)),
             _ => None,
         };
         self.loop_closed = false;
         let mut overlay = BTreeMap::new();
-        if let Some((ids, whole)) = ids.filter(|(ids, _)| ids.len() >= 2) {
-            if let Some(fusion) = self.fuse(&ids, whole)? {
+        if let Some((ids, extent)) = ids.filter(|(ids, _)| ids.len() >= 2) {
+            if let Some(fusion) = self.fuse(&ids, extent)? {
                 self.fusions += 1;
                 self.gated += fusion.gated;
                 // A flexible pair graph leaves some shape unconstrained: keep the map then.
@@ -870,7 +900,10 @@ impl Estimator for Ramf {
             None
         } else {
             // A fusion that fails numerically leaves the absolute map as the output.
-            self.fuse(&ids, true).ok().flatten().map(|f| f.map)
+            self.fuse(&ids, Extent::Output)
+                .ok()
+                .flatten()
+                .map(|f| f.map)
         };
         let overlay = fused.unwrap_or_default();
         Estimate {
