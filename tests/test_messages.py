@@ -47,3 +47,19 @@ def test_one_install_hint_everywhere(capsys):
         main(["--help"])
     assert "pip install 'gtsam>=4.2'" in capsys.readouterr().out
     assert "pip install 'gtsam>=4.2'" in INSTALL_HINT
+
+
+def test_an_error_in_a_run_names_its_step_and_keeps_its_class():
+    # EKF-SLAM capped at 10 landmarks stops where the scans first show an 11th.
+    import numpy as np
+
+    import ramf
+
+    s = ramf.paper_scenario(1, 1)
+    steps, landmarks = np.asarray(s.observations)[:, [0, 3]].T.astype(int)
+    first = {}  # each landmark's first step
+    for step, landmark in zip(steps, landmarks, strict=True):
+        first.setdefault(landmark, step)
+    eleventh = sorted(first.values())[10]
+    with pytest.raises(ramf.InputError, match=rf"^step {eleventh}: EKF/UKF-SLAM: the map reached"):
+        ramf.run(s, "ekf", joint_max_landmarks=10)

@@ -53,6 +53,27 @@ pub enum Error {
     /// A broken invariant of the core itself: a bug, never the user's input.
     #[error("internal error: {0}")]
     Internal(String),
+    /// An error an estimator met at a step of a run (0: the scan at the start pose).
+    #[error("step {step}: {source}")]
+    AtStep { step: usize, source: Box<Error> },
+}
+
+impl Error {
+    /// The error itself, under any step it was met at.
+    pub fn cause(&self) -> &Error {
+        match self {
+            Error::AtStep { source, .. } => source.cause(),
+            e => e,
+        }
+    }
+
+    /// This error as met at `step` of a run.
+    pub fn at_step(self, step: usize) -> Error {
+        Error::AtStep {
+            step,
+            source: Box::new(self),
+        }
+    }
 }
 
 /// Result with the core's error type.

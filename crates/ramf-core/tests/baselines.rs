@@ -249,18 +249,32 @@ fn same_seed_gives_bit_identical_runs_on_one_or_two_threads() {
 #[test]
 fn joint_filters_refuse_maps_past_their_limit() {
     // The paper's world has 81 landmarks; with a limit of 10 EKF/UKF-SLAM stop with the
-    // reason at the 11th instead of growing a covariance they cannot afford.
+    // reason at the 11th instead of growing a covariance they cannot afford, and the error
+    // names the step: the first whose scans have shown 11 landmarks.
     let scenario = paper_world(PaperSim::One).simulate(1).unwrap();
     let options = EstimatorOptions {
         joint_max_landmarks: 10,
         ..EstimatorOptions::default()
     };
+    let mut seen = std::collections::HashSet::new();
+    let eleventh = 1 + scenario
+        .scans
+        .iter()
+        .position(|scan| {
+            seen.extend(scan.iter().filter_map(|o| o.landmark));
+            seen.len() > 10
+        })
+        .unwrap();
     for name in ["ekf", "ukf"] {
         let mut estimator = build(name, &Setup::of(&scenario), &options).unwrap();
         let err = run(estimator.as_mut(), &scenario).unwrap_err();
         assert!(
-            matches!(&err, ramf_core::Error::TooLarge(m) if m.contains("reached 10 landmarks")),
+            matches!(err.cause(), ramf_core::Error::TooLarge(m) if m.contains("reached 10 landmarks")),
             "{name}: {err}"
+        );
+        assert!(
+            matches!(err, ramf_core::Error::AtStep { step, .. } if step == eleventh),
+            "{name}: {err} (the 11th landmark is first seen at step {eleventh})"
         );
     }
     let mut fastslam = build("fastslam1", &Setup::of(&scenario), &options).unwrap();

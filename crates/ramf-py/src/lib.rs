@@ -19,7 +19,7 @@ use std::sync::Arc;
 
 /// Raises a core error as the matching class of `ramf.errors`.
 fn to_py_err(err: Error) -> PyErr {
-    let class = match err {
+    let class = match err.cause() {
         Error::InvalidScenario(_) => "ScenarioError",
         Error::Internal(_) => "InternalError",
         Error::NotPositiveDefinite { .. } => "NumericalError",

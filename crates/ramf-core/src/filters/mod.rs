@@ -347,15 +347,20 @@ pub fn run_observed(
     associations.push(if scenario.start_scan.is_empty() {
         Vec::new()
     } else {
-        estimator.update(&scenario.start_scan)?.associations
+        estimator
+            .update(&scenario.start_scan)
+            .map_err(|e| e.at_step(0))?
+            .associations
     });
     let (x0, p0) = estimator.pose();
     poses.push(x0);
     pose_covs.push(p0);
     for (k, (u, scan)) in scenario.controls.iter().zip(&scenario.scans).enumerate() {
         let start = Instant::now();
-        estimator.predict(u)?;
-        let report = estimator.update(scan)?;
+        let report = estimator
+            .predict(u)
+            .and_then(|()| estimator.update(scan))
+            .map_err(|e| e.at_step(k + 1))?;
         step_seconds.push(start.elapsed().as_secs_f64());
         let (x, p) = estimator.pose();
         poses.push(x);
