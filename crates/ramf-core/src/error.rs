@@ -50,6 +50,10 @@ pub enum Error {
     /// An argument of an entry point (array, control, scan) that is malformed.
     #[error("{0}")]
     InvalidArgument(String),
+    /// An estimator that lost track of the state beyond what its model can represent (the
+    /// message says what, and what keeps going).
+    #[error("{0}")]
+    Diverged(String),
     /// A broken invariant of the core itself: a bug, never the user's input.
     #[error("internal error: {0}")]
     Internal(String),

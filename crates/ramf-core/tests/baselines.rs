@@ -454,3 +454,29 @@ fn mislabel(s: &mut ramf_core::sim::Scenario) -> (usize, usize) {
     s.scans[k][m].landmark = Some(wrong);
     (k, m)
 }
+
+#[test]
+fn ukf_slam_says_when_it_lost_its_heading() {
+    // α = 1, κ = 0: an update's sigma points sit at ±√5 σ_θ, which wrap around the circle
+    // once σ_θ > π/√5 ≈ 80.5°. A covariance failure then is the lost heading, said so; below
+    // that, or for another error, the error passes unchanged.
+    use ramf_core::filters::joint::{JointState, Linearization};
+    use ramf_core::filters::ukf::Unscented;
+    use ramf_core::Error;
+    let ukf = Unscented::new(EstimatorOptions::default().unscented);
+    let failed = || Error::NotPositiveDefinite {
+        what: "sigma point covariance",
+    };
+    let mut state = JointState::new(&Pose2::default());
+    for (sigma_deg, lost) in [(80.0_f64, false), (81.0, true)] {
+        state.cov[(2, 2)] = sigma_deg.to_radians().powi(2);
+        let said = ukf.explain(&state, failed());
+        assert_eq!(
+            matches!(said, Error::Diverged(_)),
+            lost,
+            "σ_θ {sigma_deg}°: {said}"
+        );
+        let other = ukf.explain(&state, Error::NonFinite { what: "x" });
+        assert_eq!(other, Error::NonFinite { what: "x" });
+    }
+}

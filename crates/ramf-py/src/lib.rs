@@ -22,7 +22,7 @@ fn to_py_err(err: Error) -> PyErr {
     let class = match err.cause() {
         Error::InvalidScenario(_) => "ScenarioError",
         Error::Internal(_) => "InternalError",
-        Error::NotPositiveDefinite { .. } => "NumericalError",
+        Error::NotPositiveDefinite { .. } | Error::Diverged(_) => "NumericalError",
         _ => "InputError",
     };
     Python::attach(

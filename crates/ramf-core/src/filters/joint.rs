@@ -201,6 +201,11 @@ pub trait Linearization: Send + Sync {
     fn diagnostics(&self) -> Vec<(&'static str, f64)> {
         Vec::new()
     }
+    /// `error`, met in a step from `state`, said in the linearization's terms where it can
+    /// say why.
+    fn explain(&self, _state: &JointState, error: Error) -> Error {
+        error
+    }
 }
 
 /// A joint-Gaussian SLAM filter: association, track management and bookkeeping around a
@@ -289,19 +294,9 @@ impl<L: Linearization> JointSlam<L> {
             self.grid.insert(s.id, &self.state.landmark_mean(k));
         }
     }
-}
 
-impl<L: Linearization> Estimator for JointSlam<L> {
-    fn name(&self) -> &'static str {
-        self.linearization.name()
-    }
-
-    fn predict(&mut self, control: &Control) -> Result<()> {
-        self.linearization
-            .predict(&mut self.state, &self.setup, control)
-    }
-
-    fn update(&mut self, scan: &[Observation]) -> Result<UpdateReport> {
+    /// One scan: association, the updates, missed landmarks dropped, new ones started.
+    fn update_scan(&mut self, scan: &[Observation]) -> Result<UpdateReport> {
         let limit = self.options.joint_max_scan_readings;
         if scan.len() > limit {
             return Err(Error::TooLarge(format!(
@@ -371,6 +366,23 @@ impl<L: Linearization> Estimator for JointSlam<L> {
         }
         self.reindex();
         Ok(UpdateReport { associations })
+    }
+}
+
+impl<L: Linearization> Estimator for JointSlam<L> {
+    fn name(&self) -> &'static str {
+        self.linearization.name()
+    }
+
+    fn predict(&mut self, control: &Control) -> Result<()> {
+        self.linearization
+            .predict(&mut self.state, &self.setup, control)
+            .map_err(|e| self.linearization.explain(&self.state, e))
+    }
+
+    fn update(&mut self, scan: &[Observation]) -> Result<UpdateReport> {
+        self.update_scan(scan)
+            .map_err(|e| self.linearization.explain(&self.state, e))
     }
 
     fn pose(&self) -> (Pose2, Matrix3<f64>) {

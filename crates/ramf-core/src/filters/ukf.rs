@@ -15,7 +15,7 @@
 use super::joint::{JointSlam, JointState, Linearization, HEADING};
 use super::kalman::{self, regress};
 use super::{EstimatorOptions, Setup};
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::geometry::Pose2;
 use crate::linalg::block;
 use crate::models::Control;
@@ -23,6 +23,7 @@ use crate::unscented::{
     psd_solve, stack, unscented_transform, Angles, SigmaPoints, UnscentedParameters, EUCLIDEAN,
 };
 use nalgebra::{DMatrix, DVector, Matrix2, Matrix3, Vector2, Vector3};
+use std::f64::consts::PI;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// The unscented transform as the linearization: the UKF. Counts the covariance blocks it
@@ -161,6 +162,23 @@ impl Linearization for Unscented {
             "covariance_repairs",
             self.repairs.load(Ordering::Relaxed) as f64,
         )]
+    }
+
+    /// A covariance that lost definiteness once the heading's sigma points (±√(n+λ) σ_θ,
+    /// n = 5 for an update) reach around the circle: the transform can no longer represent
+    /// the heading, the filter has lost it.
+    fn explain(&self, state: &JointState, error: Error) -> Error {
+        let reach = (5.0 + self.params.lambda(5)).sqrt() * state.cov[(HEADING, HEADING)].sqrt();
+        if !matches!(error, Error::NotPositiveDefinite { .. }) || reach <= PI {
+            return error;
+        }
+        Error::Diverged(format!(
+            "UKF-SLAM lost its heading: σ_θ = {:.0}°, so its sigma points (±{:.0}°) wrap \
+             around the circle and the joint covariance lost definiteness ({error}); \
+             EKF-SLAM, which linearizes instead, may keep going",
+            state.cov[(HEADING, HEADING)].sqrt().to_degrees(),
+            reach.to_degrees(),
+        ))
     }
 
     fn initialize(
