@@ -31,7 +31,9 @@ class ScenarioError(InputError):
 
 
 class NumericalError(RamfError, ArithmeticError):
-    """A numerical fault: a covariance that lost positive definiteness, for one."""
+    """A numerical fault: a covariance that lost positive definiteness, for one, or a filter
+    that lost track beyond what its model represents (UKF-SLAM's heading). Raised from a
+    run, its message starts with the step (``step 181: ...``)."""
 
 
 class InternalError(RamfError, RuntimeError):
