@@ -262,7 +262,7 @@ class _Reader:
 
     def array(self, name: str, v: Any, width: int, many: bool = False) -> np.ndarray:
         rows = v if many else [v]
-        shape = f"a list of [{width} numbers]" if many else f"[{width} numbers]"
+        shape = f"a non-empty list of [{width} numbers]" if many else f"[{width} numbers]"
         if not isinstance(rows, list) or (many and not rows):
             raise self.fail(name, f"expected {shape}")
         for row in rows:
