@@ -63,6 +63,11 @@ impl UnscentedParameters {
         let n = n as f64;
         self.alpha * self.alpha * (n + self.kappa) - n
     }
+
+    /// n + λ: the sigma points sit at ±√(n + λ) standard deviations.
+    pub fn spread(&self, n: usize) -> f64 {
+        n as f64 + self.lambda(n)
+    }
 }
 
 /// How points of a vector space are averaged and differenced, for vectors of any
@@ -144,7 +149,7 @@ where
             got: cov.nrows(),
         });
     }
-    let spread = n as f64 + params.lambda(n);
+    let spread = params.spread(n);
     if spread <= 0.0 {
         return Err(Error::InvalidParameter {
             name: "unscented n + lambda",
@@ -241,7 +246,7 @@ where
     ) -> Self {
         let n = mean.len();
         let lambda = params.lambda(n);
-        let spread = n as f64 + lambda;
+        let spread = params.spread(n);
         let mut points = Vec::with_capacity(2 * n + 1);
         points.push(mean.clone());
         points.extend(root.column_iter().map(|c| mean + c));

@@ -319,7 +319,7 @@ pub fn fuse(
     check(means, covs, pairs)?;
     let k = means.len();
     let n = 2 * k;
-    let spread = n as f64 + params.lambda(n);
+    let spread = params.spread(n);
     let w = 0.5 / spread;
     let low_rank = params.beta - params.alpha.powi(2);
     if low_rank < 0.0 {

@@ -168,7 +168,8 @@ impl Linearization for Unscented {
     /// n = 5 for an update) reach around the circle: the transform can no longer represent
     /// the heading, the filter has lost it.
     fn explain(&self, state: &JointState, error: Error) -> Error {
-        let reach = (5.0 + self.params.lambda(5)).sqrt() * state.cov[(HEADING, HEADING)].sqrt();
+        let sigma = state.cov[(HEADING, HEADING)].sqrt();
+        let reach = self.params.spread(5).sqrt() * sigma;
         if !matches!(error, Error::NotPositiveDefinite { .. }) || reach <= PI {
             return error;
         }
@@ -176,7 +177,7 @@ impl Linearization for Unscented {
             "UKF-SLAM lost its heading: σ_θ = {:.0}°, so its sigma points (±{:.0}°) wrap \
              around the circle and the joint covariance lost definiteness ({error}); \
              EKF-SLAM, which linearizes instead, may keep going",
-            state.cov[(HEADING, HEADING)].sqrt().to_degrees(),
+            sigma.to_degrees(),
             reach.to_degrees(),
         ))
     }
