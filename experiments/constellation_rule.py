@@ -16,6 +16,7 @@ paired standard errors.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 from concurrent.futures import ProcessPoolExecutor
@@ -39,10 +40,11 @@ def scenario(world: str, seed: int) -> ramf.Scenario:
     return SUITE[world].simulate(seed)
 
 
-def measure(world: str, name: str, arm: str, seed: int) -> tuple[float, float]:
-    """(ATE, aligned map) of one run."""
+def measure(world: str, name: str, arm: str, seed: int, off: str, on: str) -> tuple[float, float]:
+    """(ATE, aligned map) of one run; `off` and `on` the two arms' options as JSON."""
     s = scenario(world, seed)
-    options = {"known_correspondences": True} if arm == "ids" else {"constellation": arm == "on"}
+    arms = {"off": json.loads(off), "on": json.loads(on), "ids": {"known_correspondences": True}}
+    options = arms[arm]
     m = ramf.evaluate(ramf.run(s, name, seed=seed, **options), s)
     return m["ate_rmse_m"], np.nan if m["map_rmse_aligned_m"] is None else m["map_rmse_aligned_m"]
 
@@ -50,6 +52,17 @@ def measure(world: str, name: str, arm: str, seed: int) -> tuple[float, float]:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=100)
+    parser.add_argument("--first-seed", type=int, default=0)
+    parser.add_argument(
+        "--on",
+        default='{"constellation": true}',
+        help="the candidate arm's options as JSON",
+    )
+    parser.add_argument(
+        "--off",
+        default='{"constellation": false}',
+        help="the other arm's options as JSON ('{}': the filter's defaults)",
+    )
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     parser.add_argument(
         "--filters", default=",".join(FILTERS), help="comma-separated, default every filter"
@@ -60,7 +73,14 @@ def main() -> int:
         parser.error(
             f"--filters: unknown {', '.join(sorted(unknown))}; choose from {', '.join(FILTERS)}"
         )
-    jobs = [(w, n, a, s) for w in WORLDS for n in filters for a in ARMS for s in range(args.seeds)]
+    seeds = range(args.first_seed, args.first_seed + args.seeds)
+    jobs = [
+        (w, n, a, s, args.off, args.on)
+        for w in WORLDS
+        for n in filters
+        for a in ARMS
+        for s in seeds
+    ]
     with ProcessPoolExecutor(args.workers) as pool:
         out = list(pool.map(measure, *zip(*jobs, strict=True), chunksize=8))
     runs = np.array(out).reshape(len(WORLDS), len(filters), len(ARMS), args.seeds, 2)
