@@ -1,15 +1,17 @@
-"""The association option `constellation` against the rule for rare failures written
-before its numbers (docs/results.md, "`constellation = true`").
+"""An association option against the rule for rare failures written before its numbers
+(docs/results.md, "`constellation = true`"); by default the option `constellation`.
 
-Runs: seeds 0..N-1 × the association suite's six worlds and paper Sim I/II × each SLAM
-filter with its default association, with and without `constellation`, and with the true
-ids. A run is broken when its aligned map exceeds 3× the same seed's known-id map. The
-option qualifies as a filter's default iff broken runs fall, a one-sided sign test on the
-discordant runs (broken in one arm only) pooled over the worlds gives p < 0.05, no world
-gains more than 2 broken runs, and no world's mean ATE or mean map loses by more than 2
-paired standard errors.
+Runs: seeds F..F+N-1 (F = --first-seed) × the association suite's six worlds and paper
+Sim I/II × each SLAM filter with its default association, in two arms (`--off`, `--on`:
+options as JSON; by default the match off and on) and with the true ids. A run is broken
+when its aligned map exceeds 3× the same seed's known-id map. The `--on` arm qualifies as
+a filter's default iff broken runs fall, a one-sided sign test on the discordant runs
+(broken in one arm only) pooled over the worlds gives p < 0.05, no world gains more than 2
+broken runs, and no world's mean ATE or mean map loses by more than 2 paired standard
+errors.
 
-    python experiments/constellation_rule.py [--seeds 100] [--workers 2] [--filters ekf,ukf]
+    python experiments/constellation_rule.py [--seeds 100] [--first-seed 0] [--workers 2]
+        [--filters ekf,ukf] [--off '{}'] [--on '{"jcbb_between_gates": true}']
     (FastSLAM 2.0 alone, 100 seeds: 12 minutes on 2 cores)
 """
 

@@ -1,7 +1,7 @@
 """The evaluation grid of the RAMF issue (#15): every cell where `ramf` must hold.
 
     python experiments/ramf_grid.py [--seeds 30] [--first-seed 0] [--variant NAME=JSON ...]
-        [--jobs 2]
+        [--others ekf,fastslam1,fastslam2,dr] [--jobs 2]
 
 Cells: paper Sim I and Sim II × {360°, 180°} × {known ids, default association} (seeds
 F..F+N-1, F = --first-seed); the association suite's six worlds × the same two; with
@@ -10,7 +10,8 @@ seed F + 1) × the same two. A fresh --first-seed confirms a verdict on seeds it
 Estimators: UKF-SLAM, `ramf-paper`, `ramf`, and each `--variant` (a name and the
 `ramf_options` of `ramf` as JSON, e.g. `--variant 'no-pose-floor={"pose_floor": false}'`;
 the keys `association` and `constellation` go to the estimator's own options instead, and
-apply to the default-association cells only).
+apply to the default-association cells only); `--others` adds estimators as columns, each with
+its own defaults, that no test judges.
 
 Per cell: mean ATE (aligned for the recordings), mean aligned map RMSE, the median of the
 runs' median pose NEES, runs whose NEES exceeds 1e6; then the issue's tests for `ramf` and
@@ -156,8 +157,17 @@ def main() -> None:
     p.add_argument("--first-seed", type=int, default=0)
     p.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     p.add_argument("--variant", action="append", default=[], metavar="NAME=JSON")
+    p.add_argument(
+        "--others",
+        default="",
+        metavar="LIST",
+        help="comma-separated estimators shown beside the three with their defaults, not tested",
+    )
     args = p.parse_args()
-    estimators = dict(BASE)
+    others = [n for n in args.others.split(",") if n]
+    if unknown := set(others) - set(ramf.estimators()):
+        p.error(f"--others: unknown {', '.join(sorted(unknown))}")
+    estimators = dict(BASE) | {n: (n, None) for n in others}
     for name, options in variants.parse(args.variant).items():
         estimators[name] = ("ramf", options)
     jobs = [
@@ -175,7 +185,7 @@ def main() -> None:
     print("| --- " * (len(names) + 1) + "|")
     # Per variant, (cell, the tests it fails there; or the count of failed runs).
     misses: dict[str, list[tuple[str, list[str] | int]]] = {
-        n: [] for n in names if n not in ("ukf", "ramf-paper")
+        n: [] for n in names if n not in ("ukf", "ramf-paper", *others)
     }
     for cell in dict.fromkeys(c for c, _ in table):
         row = [table[(cell, n)] for n in names]
