@@ -22,7 +22,12 @@ from ramf.errors import InternalError, RamfError
 
 EXAMPLES = max(1, int(os.environ.get("RAMF_FUZZ_EXAMPLES", "300")) // 30)
 ESTIMATORS = ("dr", "ekf", "ukf", "fastslam1", "fastslam2", "ramf", "ramf-paper")
-ASSOCIATIONS = ({"known_correspondences": True}, {"association": "ml"}, {"association": "jcbb"})
+ASSOCIATIONS = (
+    {"known_correspondences": True},
+    {"association": "ml"},
+    {"association": "jcbb"},
+    {"association": "jcbb", "jcbb_between_gates": True, "constellation": True},
+)
 
 coordinate = st.floats(-60, 60).map(lambda v: round(v, 3))
 point = st.lists(coordinate, min_size=2, max_size=2)
