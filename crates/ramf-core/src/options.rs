@@ -266,7 +266,7 @@ pub const ESTIMATOR_FIELDS: &[Field<EstimatorOptions>] = &[
          after the readings with an individually compatible pairing, each taken only if \
          its own increment of the joint test, given the hypothesis's earlier pairings, is \
          within the individual gate: a pose error that puts a reading beyond its gate is \
-         shared by the scan's other readings. Off by default.",
+         shared by the scan's other readings. Off by default (its rule, docs/results.md).",
         association.jcbb_between_gates
     ),
     field!(
