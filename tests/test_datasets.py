@@ -17,6 +17,7 @@ from ramf import datasets as D
 from ramf.cli import main
 from ramf.errors import ScenarioError
 from ramf.experiment import run_experiment
+from ramf.scenarios import suite_worlds
 from ramf.smoothing import smooth
 
 DATA = Path(__file__).parent / "data"
@@ -288,6 +289,32 @@ def test_mrclam_dataset7_robot1_known_ids():
         assert e["ate_rmse_aligned_m"] < 5 * optimum, (name, e["ate_rmse_aligned_m"], optimum)
 
 
+def test_the_detection_rate_is_the_simulators():
+    # The suite's clutter world detects each landmark in view with P_D = 0.8 a step; the
+    # rate measured from its truth must agree within three binomial standard errors.
+    s = suite_worlds()["clutter"].simulate(0)
+    p, hits, total = D.detection_rate(s)
+    assert p == hits / total
+    assert abs(p - 0.8) <= 3 * math.sqrt(0.8 * 0.2 / total), (p, total)
+    with pytest.raises(ScenarioError, match="no truth"):
+        D.detection_rate(D.load_victoria(DATA / "victoria").scenario)
+
+
+@needs("mrclam-dataset7")
+def test_mrclam_declares_its_measured_detection_rate():
+    # Landmark existence by evidence weighs a miss by the sensor's P_D; MR.CLAM's camera
+    # reports a landmark in view in few of its 0.1 s steps, and the loader must say so
+    # (with P_D = 1 every step without a reading would count as a miss). The constant is
+    # the rate of dataset 7's five robots pooled, to its three decimals.
+    hits = total = 0
+    for robot in range(1, 6):
+        s = D.load_mrclam(FULL / "mrclam-dataset7", robot).scenario
+        assert s.sensor.detection_probability == D.MRCLAM_DETECTION
+        _, h, n = D.detection_rate(s)
+        hits, total = hits + h, total + n
+    assert abs(hits / total - D.MRCLAM_DETECTION) < 5e-4, hits / total
+
+
 @needs("freiburg-course")
 def test_freiburg_known_ids_map_within_the_sensor_bound():
     # Each landmark is seen ≈ 130 times; a single reading at the farthest range already
@@ -345,6 +372,20 @@ def test_victoria_park_is_solved_by_the_joint_filters_and_the_smoother():
     summary = run_experiment(rec, ["gtsam"], seed=1, plot=False)  # as `ramf run` does
     ate = summary["filters"]["gtsam"]["ate_rmse_aligned_m"]
     assert ate <= 1.2 * 4.8, ate
+
+
+@needs("victoria-park")
+def test_victoria_park_keeps_its_trees_under_landmark_existence_by_evidence():
+    # Victoria Park's steps end at each tree detection and at least every 0.2 s, and a tree
+    # in view is detected in about a quarter of them; with the loader's measured P_D a
+    # missed step is weak evidence, and the map keeps the park's trees (GTSAM's graph has
+    # 151). With P_D = 1 each such step counted as a confident miss and FastSLAM 1.0 kept
+    # 5-8 landmarks, 66-95 m from GPS (docs/datasets.md).
+    rec = D.load_victoria(FULL / "victoria-park")
+    assert rec.scenario.sensor.detection_probability == D.VICTORIA_DETECTION
+    r = ramf.run(rec.scenario, "fastslam1", seed=1, landmark_existence="evidence")
+    e = ramf.evaluate(r, rec.scenario, times=rec.times, reference=rec.reference)
+    assert e["landmarks_estimated"] >= 151 // 2, e["landmarks_estimated"]
 
 
 @pytest.mark.parametrize(

@@ -178,6 +178,41 @@ def observation_rows(knots: Array, times: Array, readings: Array, ids: Array) ->
     return np.column_stack([step, readings[:, 0], readings[:, 1], ids]).astype(float)
 
 
+def detection_rate(
+    scenario: _core.Scenario, result: _core.RunResult | None = None
+) -> tuple[float, int, int]:
+    """A recording's detection probability per step, the rate landmark existence by evidence
+    weighs a miss by: (steps where a landmark in view has a reading) ÷ (steps × landmarks in
+    view), in view as the scenario's sensor defines it (range, field of view; no
+    occlusion). From the scenario's truth (its true poses, landmarks and labelled readings)
+    or, with ``result``, along an estimate's own path, map and associations. Returns
+    (P_D, landmark-steps with a reading, landmark-steps in view)."""
+    if result is None:
+        truth = scenario.true_poses is not None and len(scenario.true_poses) == scenario.steps + 1
+        if not truth or scenario.landmarks is None or len(scenario.landmarks) == 0:
+            raise ScenarioError(f"{scenario.name}: no truth to measure the rate on; pass a result")
+        poses, landmarks = scenario.true_poses, scenario.landmarks
+        ids = scenario.observations[:, 3].astype(int)
+    else:
+        poses, landmarks = result.poses, result.landmark_means
+        index = {int(i): k for k, i in enumerate(result.landmark_ids)}
+        ids = np.array([index.get(int(a), -1) for a in result.associations], int)
+    sensor = scenario.sensor
+    ox, oy, oth = sensor.offset
+    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+    dx = landmarks[None, :, 0] - (poses[:, 0] + c * ox - s * oy)[:, None]
+    dy = landmarks[None, :, 1] - (poses[:, 1] + s * ox + c * oy)[:, None]
+    r = np.hypot(dx, dy)
+    b = np.mod(np.arctan2(dy, dx) - (poses[:, 2] + oth)[:, None] + np.pi, 2 * np.pi) - np.pi
+    view = (r >= sensor.min_range) & (r <= sensor.max_range)
+    view &= np.abs(b) <= 0.5 * sensor.field_of_view + 1e-12
+    seen = np.zeros_like(view)
+    labelled = ids >= 0
+    seen[scenario.observations[labelled, 0].astype(int), ids[labelled]] = True
+    hits, total = int(np.sum(seen & view)), int(view.sum())
+    return hits / max(total, 1), hits, total
+
+
 # --- UTIAS MR.CLAM -----------------------------------------------------------------------
 
 MRCLAM_MOTION = (0.02, math.radians(8.0))
@@ -187,6 +222,10 @@ the Vicon velocities over the five robots of dataset 7 (0.018-0.021 m/s, 6.8-9.3
 MRCLAM_SENSOR = (0.2, math.radians(2.5))
 """σ_r [m], σ_b [rad]: the standard deviation of the sightings about Vicon and the survey
 over the five robots of dataset 7 (0.13-0.28 m, 0.7-5.1°, heavy-tailed)."""
+MRCLAM_DETECTION = 0.079
+"""P_D per 0.1 s step: the share of (step, landmark in view) pairs with a reading of it,
+from Vicon, the survey and the labels of dataset 7's five robots pooled (0.058-0.096;
+``experiments/detection_rates.py``). Only landmark existence by evidence reads it."""
 
 
 def load_mrclam(directory: str | Path, robot: int = 1, *, max_step: float = 0.1) -> Recording:
@@ -248,6 +287,7 @@ def load_mrclam(directory: str | Path, robot: int = 1, *, max_step: float = 0.1)
         sigma_range=MRCLAM_SENSOR[0],
         sigma_bearing=MRCLAM_SENSOR[1],
         field_of_view=max(2 * float(bearings.max()) + math.radians(2), math.radians(60)),
+        detection_probability=MRCLAM_DETECTION,
     )
     scenario = _core.Scenario.from_arrays(
         f"{d.name if 'mrclam' in d.name.lower() else 'mrclam-' + d.name}-robot{robot}",
@@ -277,6 +317,10 @@ extracted centres scatter."""
 VICTORIA_DIAMETER = (0.1, 0.6)
 """Detections kept: trunk diameter in [0.1, 0.6] m; wider blobs are mostly merged trunks
 and bushes, thinner ones poles and noise (docs/datasets.md)."""
+VICTORIA_DETECTION = 0.23
+"""P_D per step: the share of (step, landmark in view) pairs with a reading of it, along
+EKF-SLAM's own path, map and associations (``experiments/detection_rates.py``; no
+landmark truth). Only landmark existence by evidence reads it."""
 
 
 def load_victoria(directory: str | Path, *, max_step: float = 0.2) -> Recording:
@@ -313,6 +357,7 @@ def load_victoria(directory: str | Path, *, max_step: float = 0.2) -> Recording:
         sigma_range=VICTORIA_SENSOR[0],
         sigma_bearing=VICTORIA_SENSOR[1],
         field_of_view=math.pi,
+        detection_probability=VICTORIA_DETECTION,
     )
     scenario = _core.Scenario.from_arrays(
         "victoria-park",
@@ -335,6 +380,9 @@ for which the smoothed solution is consistent: its χ² (2206) matches its degre
 (2414); of the nine settings tried (docs/datasets.md), the others are 0.3-10× off."""
 FREIBURG_SENSOR = (0.1, 0.05)
 """σ_r [m], σ_b [rad] (as FREIBURG_MOTION)."""
+FREIBURG_DETECTION = 0.81
+"""P_D per step along EKF-SLAM's path and map with the known ids (no pose truth;
+``experiments/detection_rates.py``). Only landmark existence by evidence reads it."""
 
 
 def load_freiburg(directory: str | Path, *, variant: str | None = None) -> Recording:
@@ -379,6 +427,7 @@ def load_freiburg(directory: str | Path, *, variant: str | None = None) -> Recor
         max_range=float(max(ranges)) * 1.05,
         sigma_range=FREIBURG_SENSOR[0],
         sigma_bearing=FREIBURG_SENSOR[1],
+        detection_probability=FREIBURG_DETECTION,
     )
     scenario = _core.Scenario.from_arrays(
         f"freiburg-{variant or 'course'}",
