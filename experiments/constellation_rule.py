@@ -11,7 +11,7 @@ broken runs, and no world's mean ATE or mean map loses by more than 2 paired sta
 errors.
 
     python experiments/constellation_rule.py [--seeds 100] [--first-seed 0] [--workers 2]
-        [--filters ekf,ukf] [--off '{}'] [--on '{"jcbb_between_gates": true}']
+        [--filters ekf,ukf] [--off '{}'] [--on '{"constellation": true}']
     (FastSLAM 2.0 alone, 100 seeds: 12 minutes on 2 cores)
 """
 

@@ -26,7 +26,7 @@ ASSOCIATIONS = (
     {"known_correspondences": True},
     {"association": "ml"},
     {"association": "jcbb"},
-    {"association": "jcbb", "jcbb_between_gates": True, "constellation": True},
+    {"association": "jcbb", "constellation": True},
 )
 
 coordinate = st.floats(-60, 60).map(lambda v: round(v, 3))

@@ -77,11 +77,6 @@ pub struct AssociationOptions {
     /// Match a scan whose readings mostly fell between the gates as a rigid constellation
     /// ([`Frontend`]'s `constellation`, [`crate::constellation`]).
     pub constellation: bool,
-    /// JCBB also tries each reading's pairings between the gates (individual d² up to the
-    /// new-landmark gate), after the readings with an individually compatible one, each
-    /// taken only if compatible given the hypothesis's earlier pairings: the pose error
-    /// that put it beyond the gate is shared by the scan's other readings.
-    pub jcbb_between_gates: bool,
 }
 
 impl Default for AssociationOptions {
@@ -94,7 +89,6 @@ impl Default for AssociationOptions {
             known_correspondences: false,
             known_gate_probability: None,
             constellation: false,
-            jcbb_between_gates: false,
         }
     }
 }
@@ -633,39 +627,27 @@ impl Frontend {
         correlations: &impl Correlations,
     ) -> Vec<Decision> {
         let gate = self.options.gate();
-        let admit = match self.options.jcbb_between_gates {
-            true => self.options.new_landmark_gate(),
-            false => gate,
-        };
-        // (reading, its pairings, whether none is individually compatible)
-        let mut rows: Vec<(usize, Vec<Pairing>, bool)> = Vec::new();
+        let mut readings = Vec::new();
+        let mut pairings: Vec<Vec<Pairing>> = Vec::new();
         for (m, cs) in candidates.iter().enumerate() {
-            let mut gated: Vec<&Candidate> = cs.iter().filter(|c| c.d2 <= admit).collect();
+            let mut gated: Vec<&Candidate> = cs.iter().filter(|c| c.d2 <= gate).collect();
             if gated.is_empty() {
                 continue;
             }
             gated.sort_by(|a, b| a.more_likely(b).then(a.landmark.cmp(&b.landmark)));
-            let beyond = gated[0].d2 > gate;
-            let ps = gated
-                .into_iter()
-                .map(|c| {
-                    let (nu, s) = c.innovation;
-                    let p = Pairing::new(c.landmark, nu, s, correlations, |x, f| {
-                        self.sensor.jacobians(x, f)
-                    });
-                    if c.d2 > gate {
-                        p.between_gates()
-                    } else {
-                        p
-                    }
-                })
-                .collect();
-            rows.push((m, ps, beyond));
+            readings.push(m);
+            pairings.push(
+                gated
+                    .into_iter()
+                    .map(|c| {
+                        let (nu, s) = c.innovation;
+                        Pairing::new(c.landmark, nu, s, correlations, |x, f| {
+                            self.sensor.jacobians(x, f)
+                        })
+                    })
+                    .collect(),
+            );
         }
-        // The readings between the gates last: the others fix the pose they are tested at.
-        rows.sort_by_key(|r| r.2);
-        let (readings, pairings): (Vec<usize>, Vec<Vec<Pairing>>) =
-            rows.into_iter().map(|(m, ps, _)| (m, ps)).unzip();
         if readings.len() > JCBB_MAX_READINGS {
             self.counters.jcbb_fallbacks.fetch_add(1, Relaxed);
             return maximum_likelihood(&self.options, candidates);

@@ -56,9 +56,6 @@ pub struct Pairing {
     p_fx: Matrix2x3<f64>,
     /// P_xx H_xᵀ + P_x,f H_fᵀ: the part of every cross block this pairing brings as j.
     g: Matrix3x2<f64>,
-    /// Individually beyond the gate: it joins a hypothesis only if its own increment of
-    /// D²_H, given the hypothesis's earlier pairings, is within χ²₂(p).
-    between_gates: bool,
 }
 
 impl Pairing {
@@ -82,15 +79,6 @@ impl Pairing {
             h_f,
             p_fx: p_xf.transpose(),
             g: p_xx * h_x.transpose() + p_xf * h_f.transpose(),
-            between_gates: false,
-        }
-    }
-
-    /// Marks the pairing as individually beyond the gate ([`Pairing::between_gates`]).
-    pub fn between_gates(self) -> Self {
-        Self {
-            between_gates: true,
-            ..self
         }
     }
 
@@ -189,11 +177,7 @@ impl<C: Correlations> Search<'_, C> {
         }
         let diagonal = cholesky2(&schur)?;
         let whitened = solve_lower_vector(&diagonal, &rhs);
-        let increment = whitened.norm_squared();
-        if p.between_gates && increment > self.gates[0] {
-            return None;
-        }
-        let d2 = self.d2 + increment;
+        let d2 = self.d2 + whitened.norm_squared();
         (d2 <= self.gates[self.rows.len()]).then_some((
             Row {
                 pairing: *p,

@@ -260,16 +260,6 @@ pub const ESTIMATOR_FIELDS: &[Field<EstimatorOptions>] = &[
         association.constellation
     ),
     field!(
-        "jcbb_between_gates",
-        "(association = 'jcbb') Also try each reading's pairings between the gates \
-         (individual chi-square between gate_probability's and new_landmark_probability's), \
-         after the readings with an individually compatible pairing, each taken only if \
-         its own increment of the joint test, given the hypothesis's earlier pairings, is \
-         within the individual gate: a pose error that puts a reading beyond its gate is \
-         shared by the scan's other readings. Off by default (its rule, docs/results.md).",
-        association.jcbb_between_gates
-    ),
-    field!(
         "gate_probability",
         "Probability mass of the chi-square gate (2 dof) inside which a landmark may take \
          an observation (0.99 rejects one true match in a hundred).",

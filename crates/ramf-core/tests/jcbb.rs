@@ -3,7 +3,6 @@
 //! clustered landmarks with a correlated pose-and-map belief.
 
 use nalgebra::{DMatrix, DVector, Matrix2, Matrix3, Matrix3x2, Vector2};
-use ramf_core::association::{AssociationOptions, Decision, Frontend, Method};
 use ramf_core::geometry::Pose2;
 use ramf_core::jcbb::{joint_compatibility, Correlations, Pairing};
 use ramf_core::models::RangeBearing;
@@ -56,9 +55,11 @@ struct Problem {
     candidates: Vec<Vec<(usize, Vector2<f64>)>>,
 }
 
-/// A 360° sensor, σ_r = 0.1 m, σ_b = 0.02 rad.
-fn sensor() -> RangeBearing {
-    RangeBearing::new(
+/// Landmarks in clusters 0.5-1.5 m apart, 4-10 m from the robot; the belief is the truth
+/// plus a draw of its own covariance (a random SPD with pose-landmark correlation); each
+/// reading sees one landmark and lists 1-3 candidates, its own among them or not.
+fn problem(rng: &mut ChaCha8Rng, landmarks: usize, readings: usize) -> Problem {
+    let sensor = RangeBearing::new(
         30.0,
         0.0,
         std::f64::consts::TAU,
@@ -67,15 +68,7 @@ fn sensor() -> RangeBearing {
         0.02,
         Pose2::default(),
     )
-    .unwrap()
-}
-
-/// Landmarks in clusters 0.5-1.5 m apart, 4-10 m from the robot; the belief is the truth
-/// plus a draw of its own covariance (a random SPD with pose-landmark correlation) times
-/// `error_scale`; each reading sees one landmark and lists 1-3 candidates, its own among
-/// them or not.
-fn problem(rng: &mut ChaCha8Rng, landmarks: usize, readings: usize, error_scale: f64) -> Problem {
-    let sensor = sensor();
+    .unwrap();
     let n = 3 + 2 * landmarks;
     let mut truth = DVector::zeros(n);
     truth[2] = rng.random_range(-3.0..3.0);
@@ -89,7 +82,7 @@ fn problem(rng: &mut ChaCha8Rng, landmarks: usize, readings: usize, error_scale:
     // A heading error of a few degrees: row and column of θ scaled (still SPD).
     cov.row_mut(2).scale_mut(0.3);
     cov.column_mut(2).scale_mut(0.3);
-    let error = error_scale * (cov.clone().cholesky().unwrap().l() * gaussian(rng, n));
+    let error = cov.clone().cholesky().unwrap().l() * gaussian(rng, n);
     let belief = Belief {
         mean: &truth + error,
         cov,
@@ -162,15 +155,8 @@ fn gates(n: usize) -> Vec<f64> {
 /// The individually compatible pairings of each reading with at least one, as the front
 /// end hands them over.
 fn pairings(p: &Problem) -> Vec<Vec<Pairing>> {
-    pairings_within(p, gates(1)[0])
-        .into_iter()
-        .map(|ps| ps.into_iter().map(|(q, _)| q).collect())
-        .collect()
-}
-
-/// Each reading's pairings with individual d² ≤ `admit` (those with any), each with that d².
-fn pairings_within(p: &Problem, admit: f64) -> Vec<Vec<(Pairing, f64)>> {
     let (x, p_xx) = p.belief.pose();
+    let gate1 = gates(1)[0];
     p.candidates
         .iter()
         .map(|cs| {
@@ -183,10 +169,8 @@ fn pairings_within(p: &Problem, admit: f64) -> Vec<Vec<(Pairing, f64)>> {
                         + h_f * p_xf.transpose() * h_x.transpose()
                         + h_f * p.belief.between(id, id) * h_f.transpose()
                         + p.r;
-                    let d2 = nu.dot(&(s.try_inverse()? * nu));
-                    (d2 <= admit).then(|| {
-                        let q = Pairing::new(id, nu, s, &p.belief, |x, f| p.sensor.jacobians(x, f));
-                        (q, d2)
+                    (nu.dot(&(s.try_inverse()? * nu)) <= gate1).then(|| {
+                        Pairing::new(id, nu, s, &p.belief, |x, f| p.sensor.jacobians(x, f))
                     })
                 })
                 .collect::<Vec<_>>()
@@ -233,7 +217,7 @@ fn jcbb_finds_the_largest_jointly_compatible_hypothesis() {
     for _ in 0..400 {
         let landmarks = rng.random_range(2..=5);
         let readings = rng.random_range(1..=5);
-        let p = problem(&mut rng, landmarks, readings, 1.0);
+        let p = problem(&mut rng, landmarks, readings);
         let ps = pairings(&p);
         let mut all = Vec::new();
         enumerate(&p, &ps, 0, &mut Vec::new(), &mut all);
@@ -286,7 +270,7 @@ fn the_node_budget_keeps_the_first_descent_and_is_reported() {
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let mut cut = 0;
     for _ in 0..100 {
-        let p = problem(&mut rng, 5, 6, 1.0);
+        let p = problem(&mut rng, 5, 6);
         let ps = pairings(&p);
         let whole = joint_compatibility(&ps, &p.belief, &gates(6), u64::MAX);
         let one = joint_compatibility(&ps, &p.belief, &gates(6), 1);
@@ -301,218 +285,4 @@ fn the_node_budget_keeps_the_first_descent_and_is_reported() {
         }
     }
     assert!(cut > 10, "{cut} searches went past their first descent");
-}
-
-/// Every hypothesis over `pairings` as [`enumerate`] defines them, where a pairing flagged
-/// between the gates joins only if its increment of D² over the pairings before it is
-/// within χ²₂(p).
-fn enumerate_between(
-    p: &Problem,
-    pairings: &[Vec<(Pairing, bool)>],
-    level: usize,
-    chosen: &mut Vec<Pairing>,
-    out: &mut Vec<(usize, f64)>,
-) {
-    let d2_of = |c: &[Pairing]| {
-        if c.is_empty() {
-            Some(0.0)
-        } else {
-            dense_d2(p, c)
-        }
-    };
-    if level == pairings.len() {
-        out.push((chosen.len(), d2_of(chosen).unwrap()));
-        return;
-    }
-    enumerate_between(p, pairings, level + 1, chosen, out);
-    for (c, between) in &pairings[level] {
-        if chosen.iter().all(|q| q.landmark != c.landmark) {
-            let before = d2_of(chosen).unwrap();
-            chosen.push(*c);
-            let k = chosen.len();
-            let admitted = d2_of(chosen).is_some_and(|d2| {
-                d2 <= gates(k)[k - 1] && (!between || d2 - before <= gates(1)[0])
-            });
-            if admitted {
-                enumerate_between(p, pairings, level + 1, chosen, out);
-            }
-            chosen.pop();
-        }
-    }
-}
-
-#[test]
-fn pairings_between_the_gates_join_only_where_the_others_explain_them() {
-    let new_gate = ChiSquared::new(2.0).unwrap().inverse_cdf(0.9999);
-    let gate1 = gates(1)[0];
-    let mut rng = ChaCha8Rng::seed_from_u64(11);
-    let (mut taken, mut refused) = (0, 0);
-    for _ in 0..1000 {
-        let landmarks = rng.random_range(2..=5);
-        let readings = rng.random_range(2..=5);
-        // A belief 2.5 times further off than its covariance says: readings fall between
-        // the gates.
-        let p = problem(&mut rng, landmarks, readings, 2.5);
-        let mut ps: Vec<Vec<(Pairing, bool)>> = pairings_within(&p, new_gate)
-            .into_iter()
-            .map(|cs| {
-                cs.into_iter()
-                    .map(|(q, d2)| {
-                        if d2 > gate1 {
-                            (q.between_gates(), true)
-                        } else {
-                            (q, false)
-                        }
-                    })
-                    .collect()
-            })
-            .collect();
-        // As the front end orders them: readings with an individually compatible pairing first.
-        ps.sort_by_key(|cs| cs.iter().all(|(_, b)| *b));
-        let mut all = Vec::new();
-        enumerate_between(&p, &ps, 0, &mut Vec::new(), &mut all);
-        let most = all.iter().map(|(k, _)| *k).max().unwrap();
-        let plain: Vec<Vec<Pairing>> = ps
-            .iter()
-            .map(|cs| cs.iter().map(|(q, _)| *q).collect())
-            .collect();
-        let found = joint_compatibility(&plain, &p.belief, &gates(readings), u64::MAX);
-        let chosen: Vec<(Pairing, bool)> = found
-            .pairing
-            .iter()
-            .enumerate()
-            .filter_map(|(m, c)| c.map(|k| ps[m][k]))
-            .collect();
-        assert_eq!(chosen.len(), most, "the most pairings the rule admits");
-        let pairs: Vec<Pairing> = chosen.iter().map(|(q, _)| *q).collect();
-        let d2 = if pairs.is_empty() {
-            0.0
-        } else {
-            dense_d2(&p, &pairs).unwrap()
-        };
-        assert!((found.d2 - d2).abs() <= 1e-8 * (1.0 + d2));
-        taken += chosen.iter().filter(|(_, b)| *b).count();
-        // Some flagged pairing the plain joint gate alone would have taken here but the
-        // increment rule refused: checked by the same enumeration without the rule.
-        let unflagged: Vec<Vec<(Pairing, bool)>> = ps
-            .iter()
-            .map(|cs| cs.iter().map(|(q, _)| (*q, false)).collect())
-            .collect();
-        let mut loose = Vec::new();
-        enumerate_between(&p, &unflagged, 0, &mut Vec::new(), &mut loose);
-        refused += usize::from(loose.iter().map(|(k, _)| *k).max().unwrap() > most);
-    }
-    // The draw exercises both: pairings between the gates taken, and some refused.
-    assert!(
-        taken > 30 && refused > 5,
-        "{taken} taken, {refused} refused"
-    );
-}
-
-/// A pose belief N(0, P) and landmarks known to 1 mm, independent of it.
-struct PoseOnly {
-    p: Matrix3<f64>,
-    landmarks: Vec<Vector2<f64>>,
-}
-
-impl Correlations for PoseOnly {
-    fn pose(&self) -> (Pose2, Matrix3<f64>) {
-        (Pose2::default(), self.p)
-    }
-    fn landmark_mean(&self, id: usize) -> Vector2<f64> {
-        self.landmarks[id]
-    }
-    fn landmark_cov(&self, _id: usize) -> Matrix2<f64> {
-        Matrix2::identity() * 1e-6
-    }
-}
-
-/// Four landmarks 10 m from the origin at 0°, 90°, 180° and 270°.
-fn square() -> Vec<Vector2<f64>> {
-    [0.0f64, 90.0, 180.0, 270.0]
-        .iter()
-        .map(|a| 10.0 * Vector2::new(a.to_radians().cos(), a.to_radians().sin()))
-        .collect()
-}
-
-/// The front end's JCBB decisions on noise-free readings of the [`square`] taken from
-/// `truth`, the belief N(0, diag(0.1 m, 0.1 m, 0.04 rad)²) with the landmarks at `landmarks`.
-fn decide_square(truth: Pose2, landmarks: Vec<Vector2<f64>>, between: bool) -> Vec<Decision> {
-    let sensor = sensor();
-    let r = Matrix2::new(0.01, 0.0, 0.0, 0.0004);
-    let belief = PoseOnly {
-        p: Matrix3::from_diagonal(&nalgebra::Vector3::new(0.01, 0.01, 0.0016)),
-        landmarks,
-    };
-    let options = AssociationOptions {
-        method: Method::Jcbb,
-        jcbb_between_gates: between,
-        ..AssociationOptions::default()
-    };
-    let frontend = Frontend::new(options, sensor, r);
-    let scan: Vec<_> = square()
-        .iter()
-        .map(|f| {
-            let z = sensor.expected(&truth, f);
-            ramf_core::models::Observation {
-                range: z[0],
-                bearing: z[1],
-                landmark: None,
-            }
-        })
-        .collect();
-    let near = vec![(0..4).collect::<Vec<usize>>(); 4];
-    let x = Pose2::default();
-    frontend
-        .decide(
-            &scan,
-            &std::collections::HashMap::new(),
-            &near,
-            &belief,
-            |id, z| {
-                let f = belief.landmarks[id];
-                let (h_x, h_f) = sensor.jacobians(&x, &f);
-                let s = h_x * belief.p * h_x.transpose()
-                    + h_f * belief.landmark_cov(id) * h_f.transpose()
-                    + r;
-                Ok((RangeBearing::residual(z, &sensor.expected(&x, &f)), s))
-            },
-        )
-        .unwrap()
-}
-
-#[test]
-fn a_pose_error_beyond_the_gate_is_paired_jointly_and_a_landmark_error_is_not() {
-    let square = square();
-    let paired = |d: &[Decision]| {
-        d.iter()
-            .filter(|d| matches!(d, Decision::Landmark(_)))
-            .count()
-    };
-    // The robot 2.5 σ ahead and 3.25 σ turned: individual d² 11.2, 5.2, 11.2 and 11.4, so
-    // only the reading at 90° is inside the gate (9.21) and the others between it and the
-    // new-landmark gate (18.4); jointly, D² = 14.4 ≤ χ²₈(0.99) = 20.1, and given the
-    // readings before it each adds at most 6.5.
-    let turned = Pose2::new(0.25, 0.0, 0.13);
-    let d = decide_square(turned, square.clone(), false);
-    assert_eq!(
-        d,
-        vec![
-            Decision::Discard,
-            Decision::Landmark(1),
-            Decision::Discard,
-            Decision::Discard
-        ]
-    );
-    let d = decide_square(turned, square.clone(), true);
-    assert_eq!(d, (0..4).map(Decision::Landmark).collect::<Vec<_>>());
-    // The robot where the belief says, the estimate of the landmark at 0° 0.49 m too far:
-    // its reading's d² is 12.0, between the gates, and the three others, exact, explain
-    // none of it (given them it adds 17.2). The joint gate alone would take it (D² = 17.2
-    // ≤ 20.1); the increment refuses it.
-    let mut moved = square.clone();
-    moved[0].x += 0.49;
-    let d = decide_square(Pose2::default(), moved, true);
-    assert_eq!(paired(&d), 3, "{d:?}");
-    assert_eq!(d[0], Decision::Discard);
 }
