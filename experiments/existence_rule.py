@@ -9,11 +9,14 @@ Victoria Park; particle filters over estimator seeds 5-8, which no earlier look 
 geometric mean of the aligned-ATE ratio evidence / counts is at most 1.
 
     RAMF_DATA=DIR python experiments/existence_rule.py [--seeds 30] [--workers 2]
+        [--candidate '{"landmark_existence": "evidence", "existence_concentration": 2}']
+        [--particle-seeds 5,6,7,8]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 from concurrent.futures import ProcessPoolExecutor
@@ -29,23 +32,26 @@ SUITE = suite_worlds()
 WORLDS = (*SUITE, "paper-sim1", "paper-sim2")
 FILTERS = ("ekf", "ukf", "fastslam1", "fastslam2", "ramf-paper", "ramf")
 ARMS = ("counts", "evidence")
-PARTICLE_SEEDS = (5, 6, 7, 8)
 
 
-def simulated(world: str, name: str, arm: str, seed: int) -> tuple[float, float]:
+def options(arm: str, candidate: str) -> dict:
+    return {"landmark_existence": "counts"} if arm == "counts" else json.loads(candidate)
+
+
+def simulated(world: str, name: str, arm: str, seed: int, candidate: str) -> tuple[float, float]:
     s = scenario_by_name(world, seed) if world in PAPER_SCENARIOS else SUITE[world].simulate(seed)
-    m = ramf.evaluate(ramf.run(s, name, seed=seed, landmark_existence=arm), s)
+    m = ramf.evaluate(ramf.run(s, name, seed=seed, **options(arm, candidate)), s)
     return m["ate_rmse_m"], m["map_rmse_aligned_m"] or math.nan
 
 
-def recorded(source: str, name: str, arm: str, seed: int) -> float:
+def recorded(source: str, name: str, arm: str, seed: int, candidate: str) -> float:
     data = Path(os.environ["RAMF_DATA"])
     rec = (
         load_victoria(data / "victoria-park")
         if source == "victoria"
         else load_mrclam(data / "mrclam-dataset7", int(source))
     )
-    r = ramf.run(rec.scenario, name, seed=seed, landmark_existence=arm)
+    r = ramf.run(rec.scenario, name, seed=seed, **options(arm, candidate))
     return ramf.evaluate(r, rec.scenario, times=rec.times, reference=rec.reference)[
         "ate_rmse_aligned_m"
     ]
@@ -55,22 +61,36 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=30)
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    parser.add_argument(
+        "--candidate",
+        default='{"landmark_existence": "evidence"}',
+        help="the evidence arm's options as JSON",
+    )
+    parser.add_argument(
+        "--particle-seeds",
+        default="5,6,7,8",
+        help="the particle filters' seeds on the recordings (EKF/UKF-SLAM: one run)",
+    )
     args = parser.parse_args()
-    sims = [(w, n, a, s) for w in WORLDS for n in FILTERS for a in ARMS for s in range(args.seeds)]
+    seeds = tuple(int(k) for k in args.particle_seeds.split(","))
+    c = args.candidate
+    sims = [
+        (w, n, a, s, c) for w in WORLDS for n in FILTERS for a in ARMS for s in range(args.seeds)
+    ]
     sources = ("1", "2", "3", "4", "5", "victoria")
     recs = [
-        (src, n, a, s)
+        (src, n, a, s, c)
         for src in sources
         for n in FILTERS
         for a in ARMS
-        for s in (PARTICLE_SEEDS if n not in ("ekf", "ukf") else (1,))
+        for s in (seeds if n not in ("ekf", "ukf") else (1,))
     ]
     with ProcessPoolExecutor(args.workers) as pool:
         sim_out = list(pool.map(simulated, *zip(*sims, strict=True), chunksize=4))
         rec_out = list(pool.map(recorded, *zip(*recs, strict=True)))
     runs = np.array(sim_out).reshape(len(WORLDS), len(FILTERS), len(ARMS), args.seeds, 2)
     ate: dict[tuple[str, str, str], list[float]] = {}
-    for (src, n, a, _), v in zip(recs, rec_out, strict=True):
+    for (src, n, a, *_), v in zip(recs, rec_out, strict=True):
         ate.setdefault((src, n, a), []).append(v)
     print("| filter | worse by > 2 s.e. | better by > 2 s.e. | recordings: evidence / counts, "
           "MR.CLAM 1-5, Victoria Park | geometric mean | verdict |")  # fmt: skip

@@ -71,6 +71,7 @@ def test_options_given_as_defaults_change_nothing(paper2):
         ({"particles": 2**80}, "particles"),
         ({"seed": -1}, "seed"),
         ({"unscented": "wide"}, "unscented"),
+        ({"existence_concentration": 0.0}, "existence_concentration: must be finite and > 0"),
     ],
 )
 def test_option_errors_name_the_option(paper2, options, message):

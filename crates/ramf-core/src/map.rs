@@ -15,12 +15,23 @@
 //!   rate, when that is larger. Confirmed at P(exists) ≥ 0.99 (l ≥ ln 99), removed at
 //!   P(exists) ≤ 0.01 (l ≤ -ln 99), confirmed or not: clutter that was confirmed still
 //!   goes once it is missed often enough.
+//!   With a `concentration` κ the landmark's own P_a is unknown, Beta(κ P_a, κ (1 − P_a))
+//!   about the sensor's and at least P_FA (a rate below clutter's is no landmark: without
+//!   the bound, "there but never reported" would explain a long silence better than
+//!   clutter and confirm it): l = ln ∫ Beta(P) P^h (1 − P)^m dP − h ln P_FA −
+//!   m ln(1 − P_FA), the integral over [P_FA, 1] with the prior renormalized there, for h
+//!   sightings after the first and m scans that should have seen it (each counted by q):
+//!   the marginal likelihood of its record as a landmark against as clutter; κ → ∞ is the
+//!   rule above. A real landmark the sensor rarely reports then loses little by each miss
+//!   once its record shows it rare.
 //!
 //! Known correspondences need neither: every landmark is real.
 
 use crate::association::AssociationOptions;
-use crate::error::{at_least_one, Result};
+use crate::error::{at_least_one, positive, Result};
 use crate::models::RangeBearing;
+use statrs::function::beta::beta_reg;
+use statrs::function::gamma::ln_gamma;
 
 /// Which rule confirms and removes landmarks.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -45,6 +56,9 @@ pub struct TrackPolicy {
     pub drop_after: u32,
     /// (evidence) (P_a, P_FA), set by [`TrackPolicy::for_sensor`].
     evidence: (f64, f64),
+    /// (evidence) κ: each landmark's P_a is Beta(κ P_a, κ (1 − P_a)) about the sensor's;
+    /// None: every landmark's is the sensor's.
+    pub concentration: Option<f64>,
 }
 
 impl Default for TrackPolicy {
@@ -54,15 +68,32 @@ impl Default for TrackPolicy {
             confirm_after: 2,
             drop_after: 3,
             evidence: (0.99, 0.01),
+            concentration: None,
         }
     }
 }
 
 impl TrackPolicy {
-    /// Checks confirm_after ≥ 1 and drop_after ≥ 1.
+    /// Checks confirm_after ≥ 1, drop_after ≥ 1 and a positive concentration.
     pub fn validate(&self) -> Result<()> {
         at_least_one("confirm_after", self.confirm_after.into())?;
-        at_least_one("drop_after", self.drop_after.into())
+        at_least_one("drop_after", self.drop_after.into())?;
+        match self.concentration {
+            Some(k) => positive("existence_concentration", k).map(|_| ()),
+            None => Ok(()),
+        }
+    }
+
+    /// l of a record of `h` sightings after the first and `m` (in-view-weighted) misses
+    /// under a Beta(κ P_a, κ (1 − P_a)) detection rate against clutter (module doc).
+    fn beta_log_odds(&self, kappa: f64, h: f64, m: f64) -> f64 {
+        let (p_a, p_fa) = self.evidence;
+        let (a, b) = (kappa * p_a, kappa * (1.0 - p_a));
+        // ln ∫ from P_FA to 1 of P^(x−1) (1 − P)^(y−1) dP: B(x, y) (1 − I_{P_FA}(x, y)).
+        let ln_tail = |x: f64, y: f64| {
+            ln_gamma(x) + ln_gamma(y) - ln_gamma(x + y) + beta_reg(y, x, 1.0 - p_fa).ln()
+        };
+        ln_tail(a + h, b + m) - ln_tail(a, b) - h * p_fa.ln() - m * (1.0 - p_fa).ln()
     }
 
     /// The policy with its evidence weights for this sensor and gate; a landmark's gate
@@ -96,6 +127,8 @@ pub struct Track {
     pub log_odds: f64,
     /// (evidence) Reached P(exists) ≥ 0.99 once: in the output map until removed.
     pub promoted: bool,
+    /// (evidence with a concentration) Σ q over the scans that should have seen it.
+    pub expected_misses: f64,
 }
 
 impl Track {
@@ -120,8 +153,17 @@ impl Track {
     pub fn seen(&mut self, policy: &TrackPolicy) {
         let (p_a, p_fa) = policy.evidence;
         self.sightings += 1;
-        self.log_odds += (p_a / p_fa).ln();
+        self.log_odds = match policy.concentration {
+            Some(kappa) => {
+                policy.beta_log_odds(kappa, self.later_sightings(), self.expected_misses)
+            }
+            None => self.log_odds + (p_a / p_fa).ln(),
+        };
         self.promoted |= self.log_odds >= DECISIVE;
+    }
+
+    fn later_sightings(&self) -> f64 {
+        f64::from(self.sightings.saturating_sub(1))
     }
 
     /// Records a scan in which the landmark, in view with probability `in_view`, was not
@@ -140,7 +182,13 @@ impl Track {
             Existence::Counts => !self.confirmed(policy, false) && self.misses >= policy.drop_after,
             Existence::Evidence => {
                 let (p_a, p_fa) = policy.evidence;
-                self.log_odds += ((1.0 - in_view * p_a) / (1.0 - in_view * p_fa)).ln();
+                self.log_odds = match policy.concentration {
+                    Some(kappa) => {
+                        self.expected_misses += in_view;
+                        policy.beta_log_odds(kappa, self.later_sightings(), self.expected_misses)
+                    }
+                    None => self.log_odds + ((1.0 - in_view * p_a) / (1.0 - in_view * p_fa)).ln(),
+                };
                 self.log_odds <= -DECISIVE
             }
         }

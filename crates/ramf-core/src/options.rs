@@ -283,6 +283,15 @@ pub const ESTIMATOR_FIELDS: &[Field<EstimatorOptions>] = &[
         tracks.existence
     ),
     field!(
+        "existence_concentration",
+        "(landmark_existence = 'evidence') kappa > 0: each landmark's detection rate is \
+         unknown, Beta(kappa P_a, kappa (1 - P_a)) about the sensor's, and its log-odds the \
+         marginal likelihood of its sightings and misses against clutter's, so a landmark \
+         the sensor rarely reports loses little by each miss once its record shows it; \
+         None (the default): every landmark's rate is the sensor's (ramf-core map.rs).",
+        tracks.concentration
+    ),
+    field!(
         "confirm_after",
         "(landmark_existence = 'counts') Sightings after which a landmark enters the \
          output map (from 2, one spurious reading never does).",

@@ -462,6 +462,92 @@ mod landmark_existence {
         assert!(c.confirmed(&counts, false) && !c.missed(&counts, false, 1.0));
     }
 
+    /// A record of `h` sightings after the first and `m` sure misses, in that order.
+    fn record(p: &TrackPolicy, h: usize, m: usize) -> Track {
+        let mut t = Track::first_sighting();
+        (0..h).for_each(|_| t.seen(p));
+        (0..m).for_each(|_| {
+            t.missed(p, false, 1.0);
+        });
+        t
+    }
+
+    #[test]
+    fn a_landmarks_own_detection_rate_is_integrated_out() {
+        // κ = 10 about P_a = 0.8 · 0.99: Beta(7.92, 2.08) on [P_FA, 1] = [0.01, 1]. The
+        // log-odds of a record is ln ∫ Beta(P) P^h (1 − P)^m dP / ∫ Beta(P) dP −
+        // ln(P_FA^h (1 − P_FA)^m), both integrals over [P_FA, 1], checked by the midpoint
+        // rule on 200,000 cells (the integrand is smooth for α, β > 1).
+        let mut p = policy(0.8, 0.0);
+        p.concentration = Some(10.0);
+        let (a, b, low) = (10.0 * 0.792, 10.0 * 0.208, 0.01);
+        let n = 200_000;
+        let integral = |h: f64, m: f64| -> f64 {
+            (0..n)
+                .map(|i| {
+                    let x = low + (1.0 - low) * (i as f64 + 0.5) / n as f64;
+                    x.powf(a - 1.0 + h) * (1.0 - x).powf(b - 1.0 + m)
+                })
+                .sum::<f64>()
+        };
+        let norm = integral(0.0, 0.0);
+        for (h, m) in [(1, 0), (3, 2), (0, 5), (6, 20)] {
+            let t = record(&p, h, m);
+            let (hf, mf) = (h as f64, m as f64);
+            let expected = (integral(hf, mf) / norm).ln() - hf * 0.01f64.ln() - mf * 0.99f64.ln();
+            assert!(
+                (t.log_odds - expected).abs() < 1e-6,
+                "{h}, {m}: {} vs {expected}",
+                t.log_odds
+            );
+        }
+        // κ → ∞ is the sensor-wide rule (at κ = 10⁸ the Beta's spread and lnΓ's rounding
+        // each leave ≲ 10⁻⁵).
+        p.concentration = Some(1e8);
+        let mut plain = policy(0.8, 0.0);
+        plain.concentration = None;
+        for (h, m) in [(1, 0), (3, 2), (6, 20)] {
+            assert!((record(&p, h, m).log_odds - record(&plain, h, m).log_odds).abs() < 1e-4);
+        }
+    }
+
+    #[test]
+    fn a_rarely_reported_landmark_survives_when_its_rate_is_its_own() {
+        // Victoria Park's rate, P_D = 0.23 a step; a tree reported in one step of twenty.
+        // With the sensor's rate each miss costs ln((1 − 0.228) / 0.99) = −0.25 and 19
+        // misses outweigh a sighting's +3.1: removed within the first 200 steps. With its
+        // own rate (κ = 2) its record soon shows it rare and it stays.
+        let run = |kappa: Option<f64>| {
+            let mut p = policy(0.23, 0.0);
+            p.concentration = kappa;
+            let mut t = Track::first_sighting();
+            for step in 1..=200 {
+                if step % 20 == 0 {
+                    t.seen(&p);
+                } else if t.missed(&p, false, 1.0) {
+                    return Some(step);
+                }
+            }
+            None
+        };
+        assert!(run(None).is_some_and(|step| step < 200));
+        assert_eq!(run(Some(2.0)), None);
+        // A landmark seen once and never again is still removed, and never confirmed on
+        // the way: a rate below clutter's is no landmark.
+        let mut p = policy(0.23, 0.0);
+        p.concentration = Some(2.0);
+        let mut once = Track::first_sighting();
+        let mut misses = 0;
+        while !once.missed(&p, false, 1.0) {
+            misses += 1;
+            assert!(!once.confirmed(&p, false) && misses < 100_000);
+        }
+        assert!(
+            misses > 20,
+            "{misses}: a rare landmark has time to be seen again"
+        );
+    }
+
     #[test]
     fn probability_in_view_is_the_normal_mass_inside_the_limits() {
         let s = RangeBearing::new(25.0, 2.0, PI, 0.0, 0.2, 0.02, Pose2::default()).unwrap();
