@@ -5,8 +5,10 @@ Evidence replaces counts as a filter's default iff (i) on the association suite'
 worlds and paper Sim I/II (seeds 0..N-1, each filter's default association) no world's
 mean ATE or mean aligned map is worse by more than 2 paired standard errors and at least
 one is better by more than 2, and (ii) on the recordings (MR.CLAM dataset 7 robots 1-5,
-Victoria Park; particle filters over estimator seeds 5-8, which no earlier look used) the
-geometric mean of the aligned-ATE ratio evidence / counts is at most 1.
+Victoria Park; particle filters over `--particle-seeds`, each run on seeds no earlier look
+used: 5-8, then 9-12 and 13-16 for the concentration) the geometric mean of the
+aligned-ATE ratio evidence / counts is at most 1. `--candidate` is the evidence arm's
+options (by default the sensor-wide evidence).
 
     RAMF_DATA=DIR python experiments/existence_rule.py [--seeds 30] [--workers 2]
         [--candidate '{"landmark_existence": "evidence", "existence_concentration": 2}']
