@@ -42,6 +42,14 @@ def scenario(world: str, seed: int) -> ramf.Scenario:
     return SUITE[world].simulate(seed)
 
 
+def paired(candidate: np.ndarray, base: np.ndarray) -> tuple[float, float]:
+    """Mean and standard error of the seed-by-seed differences candidate − base (runs
+    with a missing value on either side left out)."""
+    d = candidate - base
+    d = d[np.isfinite(d)]
+    return float(d.mean()), float(d.std(ddof=1) / np.sqrt(len(d))) if len(d) > 1 else 0.0
+
+
 def measure(world: str, name: str, arm: str, seed: int, off: str, on: str) -> tuple[float, float]:
     """(ATE, aligned map) of one run; `off` and `on` the two arms' options as JSON."""
     s = scenario(world, seed)
@@ -99,11 +107,9 @@ def main() -> int:
             broke += int((b_on & ~b_off).sum())
             worst = max(worst, int(b_on.sum() - b_off.sum()))
             for k, label in ((0, "ATE"), (1, "map")):
-                d = on[:, k] - off[:, k]
-                d = d[np.isfinite(d)]
-                se = d.std(ddof=1) / np.sqrt(len(d)) if len(d) > 1 else 0.0
-                if d.mean() > 2 * se and d.mean() > 0:
-                    losing.append(f"{world} {label} {d.mean():+.3f} ± {se:.3f}")
+                mean, se = paired(on[:, k], off[:, k])
+                if mean > 2 * se and mean > 0:
+                    losing.append(f"{world} {label} {mean:+.3f} ± {se:.3f}")
         k = fixed + broke
         p = sum(comb(k, i) for i in range(fixed, k + 1)) / 2**k if k else 1.0
         ok = fixed > broke and p < 0.05 and worst <= 2 and not losing

@@ -25,14 +25,11 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
+from constellation_rule import FILTERS, WORLDS, paired, scenario
 
 import ramf
 from ramf.datasets import load_mrclam, load_victoria
-from ramf.scenarios import PAPER_SCENARIOS, scenario_by_name, suite_worlds
 
-SUITE = suite_worlds()
-WORLDS = (*SUITE, "paper-sim1", "paper-sim2")
-FILTERS = ("ekf", "ukf", "fastslam1", "fastslam2", "ramf-paper", "ramf")
 ARMS = ("counts", "evidence")
 
 
@@ -41,9 +38,9 @@ def options(arm: str, candidate: str) -> dict:
 
 
 def simulated(world: str, name: str, arm: str, seed: int, candidate: str) -> tuple[float, float]:
-    s = scenario_by_name(world, seed) if world in PAPER_SCENARIOS else SUITE[world].simulate(seed)
+    s = scenario(world, seed)
     m = ramf.evaluate(ramf.run(s, name, seed=seed, **options(arm, candidate)), s)
-    return m["ate_rmse_m"], m["map_rmse_aligned_m"] or math.nan
+    return m["ate_rmse_m"], math.nan if m["map_rmse_aligned_m"] is None else m["map_rmse_aligned_m"]
 
 
 def recorded(source: str, name: str, arm: str, seed: int, candidate: str) -> float:
@@ -102,13 +99,11 @@ def main() -> None:
         for i, world in enumerate(WORLDS):
             counts, evidence = runs[i, j]
             for k, label in ((0, "ATE"), (1, "map")):
-                d = evidence[:, k] - counts[:, k]
-                d = d[np.isfinite(d)]
-                se = d.std(ddof=1) / math.sqrt(len(d))
-                cell = f"{world} {label} {d.mean():+.3g} ± {se:.2g}"
-                if d.mean() > 2 * se:
+                mean, se = paired(evidence[:, k], counts[:, k])
+                cell = f"{world} {label} {mean:+.3g} ± {se:.2g}"
+                if mean > 2 * se:
                     worse.append(cell)
-                elif d.mean() < -2 * se:
+                elif mean < -2 * se:
                     better.append(cell)
         ratios = [np.mean(ate[(src, name, "evidence")]) / np.mean(ate[(src, name, "counts")])
                   for src in sources]  # fmt: skip
