@@ -21,7 +21,13 @@ def test_option_defaults_come_from_the_core(capsys):
     assert defaults["particles"] == 200 and defaults["gate_probability"] == 0.99
     # The façade repeats no default: its signature takes **options, its help lists the core's.
     assert "particles" not in inspect.signature(ramf.run).parameters
-    per_estimator = ("association", "constellation", "resample_threshold")  # depend on it
+    per_estimator = (  # depend on it
+        "association",
+        "constellation",
+        "landmark_existence",
+        "existence_concentration",
+        "resample_threshold",
+    )
     for key, value in defaults.items():
         if key not in per_estimator:
             assert f"{key} (default {value!r})" in ramf.run.__doc__
@@ -30,6 +36,7 @@ def test_option_defaults_come_from_the_core(capsys):
     assert "ramf 'ml'" in doc
     assert "constellation (default per estimator: ekf True, ukf True, fastslam1 False" in doc
     assert "fastslam1 0.75, fastslam2 0.5" in doc
+    assert "landmark_existence (default per estimator: ekf 'counts', ukf 'evidence'" in doc
     with pytest.raises(SystemExit):
         main(["run", "--help"])
     assert f"(default {defaults['particles']})" in capsys.readouterr().out
@@ -42,6 +49,8 @@ def test_option_defaults_come_from_the_core(capsys):
     assert ramf.option_defaults("ekf")["association"] == "jcbb"
     assert ramf.option_defaults("ramf")["association"] == "ml"
     assert ramf.option_defaults("fastslam1")["resample_threshold"] == 0.75
+    ukf = ramf.option_defaults("ukf")
+    assert (ukf["landmark_existence"], ukf["existence_concentration"]) == ("evidence", 2.0)
 
 
 def test_ramf_profiles_read_back_and_reject_unknown_profiles():

@@ -279,7 +279,9 @@ pub const ESTIMATOR_FIELDS: &[Field<EstimatorOptions>] = &[
          confirm_after sightings; a tentative one missed drop_after times in view goes, a \
          confirmed one stays) or 'evidence' (a log-odds existence filter weighted by the \
          sensor's detection_probability and clutter_rate and the gate: in the map at \
-         P(exists) >= 0.99, removed at <= 0.01, confirmed or not; ramf-core map.rs).",
+         P(exists) >= 0.99, removed at <= 0.01, confirmed or not; ramf-core map.rs). \
+         'evidence' for UKF-SLAM, 'counts' for the others (docs/results.md, 'Landmark \
+         existence'); known correspondences keep every landmark.",
         tracks.existence
     ),
     field!(
@@ -288,7 +290,8 @@ pub const ESTIMATOR_FIELDS: &[Field<EstimatorOptions>] = &[
          unknown, Beta(kappa P_a, kappa (1 - P_a)) about the sensor's, and its log-odds the \
          marginal likelihood of its sightings and misses against clutter's, so a landmark \
          the sensor rarely reports loses little by each miss once its record shows it; \
-         None (the default): every landmark's rate is the sensor's (ramf-core map.rs).",
+         None: every landmark's rate is the sensor's (ramf-core map.rs). 2 for \
+         UKF-SLAM, None for the others.",
         tracks.concentration
     ),
     field!(

@@ -25,7 +25,7 @@ pub use ramf::{Ramf, RamfOptions};
 use crate::association::{AssociationOptions, Method};
 use crate::error::{at_least_one, Error, Result};
 use crate::geometry::Pose2;
-use crate::map::TrackPolicy;
+use crate::map::{Existence, TrackPolicy};
 use crate::models::{Control, MotionModel, Observation, RangeBearing};
 use crate::sim::Scenario;
 use crate::unscented::UnscentedParameters;
@@ -224,12 +224,32 @@ pub fn default_resample_threshold(name: &str) -> f64 {
     }
 }
 
+/// When estimator `name` keeps a landmark it found (without ids; known correspondences
+/// need no track rule): by evidence with each landmark's own detection rate (κ = 2) for
+/// UKF-SLAM, by counts for the others.
+///
+/// By the existence rule of docs/results.md ("Landmark existence", written before its
+/// runs): the suite and paper Sim I/II, 30 seeds, no world's mean ATE or aligned map worse
+/// by 2 paired s.e. and one better; the recordings (MR.CLAM 7 robots 1-5, Victoria Park)
+/// at fresh particle seeds, geometric-mean ATE ratio at most 1. UKF-SLAM passes (`random`
+/// map better, recordings 0.955) and holds on seeds 30-59; EKF-SLAM improves no world,
+/// the particle filters and RAMF lose on `clutter` or the recordings.
+pub fn default_tracks(name: &str) -> TrackPolicy {
+    let mut policy = TrackPolicy::default();
+    if name == "ukf" {
+        policy.existence = Existence::Evidence;
+        policy.concentration = Some(2.0);
+    }
+    policy
+}
+
 impl EstimatorOptions {
     /// The defaults of estimator `name`: [`EstimatorOptions::default`] with its
-    /// [`default_association`] and [`default_resample_threshold`].
+    /// [`default_association`], [`default_tracks`] and [`default_resample_threshold`].
     pub fn of(name: &str) -> Self {
         Self {
             association: default_association(name),
+            tracks: default_tracks(name),
             resample_threshold: default_resample_threshold(name),
             ..Self::default()
         }
