@@ -62,8 +62,8 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     parser.add_argument(
         "--candidate",
-        default='{"landmark_existence": "evidence"}',
-        help="the evidence arm's options as JSON",
+        default='{"landmark_existence": "evidence", "existence_concentration": null}',
+        help="the evidence arm's options as JSON (the default: the sensor-wide rate)",
     )
     parser.add_argument(
         "--particle-seeds",

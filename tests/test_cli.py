@@ -101,6 +101,35 @@ def test_constellation_flag_and_config_key_reach_the_filters(tmp_path, capsys):
     assert flag_wins["ate_rmse_m"] == default["ate_rmse_m"]
 
 
+def test_landmark_existence_flag_and_config_key_reach_the_filters(tmp_path, capsys):
+    def filters(args: list[str]) -> dict:
+        assert main(["run", "--filters", "dr,ukf,ekf", "--json", "--no-plot", *args]) == 0
+        return json.loads(capsys.readouterr().out)["filters"]
+
+    default = filters(["--out", str(tmp_path / "d")])
+    assert default["dr"]["landmark_existence"] is None  # keeps no landmarks
+    assert (default["ukf"]["landmark_existence"], default["ukf"]["existence_concentration"]) == (
+        "evidence",
+        2.0,
+    )
+    assert (default["ekf"]["landmark_existence"], default["ekf"]["existence_concentration"]) == (
+        "counts",
+        None,
+    )
+    counts = filters(["--landmark-existence", "counts", "--out", str(tmp_path / "c")])
+    assert counts["ukf"]["landmark_existence"] == "counts"
+    assert counts["ukf"]["ate_rmse_m"] != default["ukf"]["ate_rmse_m"]  # seed 1 removes one
+    assert counts["ekf"]["ate_rmse_m"] == default["ekf"]["ate_rmse_m"]
+    cfg = tmp_path / "run.toml"
+    cfg.write_text('landmark_existence = "counts"\n')
+    from_config = filters(["--config", str(cfg), "--out", str(tmp_path / "f")])
+    assert from_config["ukf"]["ate_rmse_m"] == counts["ukf"]["ate_rmse_m"]
+    known = filters(["--known-correspondences", "--out", str(tmp_path / "k")])
+    assert known["ukf"]["landmark_existence"] is None  # every landmark is real
+    assert main(["run", "--landmark-existence", "often", "--out", str(tmp_path / "x")]) == 2
+    assert "--landmark-existence: 'often' is not one of" in capsys.readouterr().err
+
+
 def test_scenario_file_runs(tmp_path, capsys):
     from test_scenarios import VALID
 

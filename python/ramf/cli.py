@@ -55,6 +55,7 @@ RUN_CONFIG_KEYS = {
     "known_correspondences": bool,
     "association": str,
     "constellation": bool,
+    "landmark_existence": str,
     "out": str,
     "plot": bool,
 }
@@ -110,7 +111,7 @@ def parser() -> argparse.ArgumentParser:
     def own(key: str, value: object) -> str:
         """The filters whose default of option ``key`` is ``value``, as a phrase."""
         names = [e for e in estimators() if e != "dr" and option_defaults(e)[key] == value]
-        return ", ".join(names[:-1]) + " and " + names[-1]
+        return " and ".join(filter(None, [", ".join(names[:-1]), names[-1]]))
 
     r.add_argument(
         "--association",
@@ -127,6 +128,16 @@ def parser() -> argparse.ArgumentParser:
         help="match a scan whose readings mostly fall between the gates (the pose far off "
         "after a sharp turn) to the map as a rigid constellation; default: each filter's "
         f"own (on for {own('constellation', True)})",
+    )
+    r.add_argument(
+        "--landmark-existence",
+        default=None,
+        metavar="{counts,evidence}",
+        help="when a landmark found without ids enters the map and goes: counts (after two "
+        "sightings; a tentative one missed three times goes) or evidence (a log-odds "
+        "existence filter on the sensor's detection and clutter rates); default: each "
+        f"filter's own (evidence for {own('landmark_existence', 'evidence')}, counts for the "
+        "others)",
     )
     r.add_argument(
         "--config",
@@ -246,11 +257,14 @@ def command_run(args: argparse.Namespace) -> int:
     constellation = option("constellation", None)
     if isinstance(constellation, str):
         constellation = constellation == "on"
+    existence = option("landmark_existence", None)
     try:  # the core's checks, under the flags' names
-        given = {"association": association} if association is not None else {}
+        chosen = {"association": association, "landmark_existence": existence}
+        given = {k: v for k, v in chosen.items() if v is not None}
         check_options("dr", seed=seed, particles=particles, **given)
     except InputError as e:
-        raise InputError(f"--{e}") from None
+        flag, _, reason = str(e).partition(":")
+        raise InputError(f"--{flag.replace('_', '-')}:{reason}") from None
     filters = parse_filters(option("filters", default_filters()))
     name = option("scenario", "paper-sim2")
     source = load(name, seed)
@@ -265,6 +279,7 @@ def command_run(args: argparse.Namespace) -> int:
         known_correspondences=bool(option("known_correspondences", False)),
         association=association,
         constellation=constellation,
+        landmark_existence=existence,
         out=out,
         plot=not args.no_plot and config.get("plot", True),
         progress=not args.json and sys.stderr.isatty(),

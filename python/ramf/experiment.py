@@ -57,6 +57,7 @@ def run_experiment(
     known_correspondences: bool = False,
     association: str | None = None,
     constellation: bool | None = None,
+    landmark_existence: str | None = None,
     out: Path | None = None,
     plot: bool = True,
     progress: bool = False,
@@ -66,9 +67,9 @@ def run_experiment(
     ``out`` if given, and a Rerun recording to ``rerun`` (:mod:`ramf.recording`).
     ``progress`` shows a bar per filter on runs of 10,000 steps or more.
 
-    ``particles`` None takes the core's default, ``association`` (``"ml"`` or ``"jcbb"``)
-    and ``constellation`` None each filter's own; each filter's entry in the summary says
-    which it used.
+    ``particles`` None takes the core's default, ``association`` (``"ml"`` or ``"jcbb"``),
+    ``constellation`` and ``landmark_existence`` (``"counts"`` or ``"evidence"``) None each
+    filter's own; each filter's entry in the summary says which it used.
     Returns the summary (the content of summary.json).
     """
     if particles is None:
@@ -81,7 +82,10 @@ def run_experiment(
     for name in filters:
         if name != REFERENCE:
             check_options(
-                name, seed=seed, particles=particles, **_association(association, constellation)
+                name,
+                seed=seed,
+                particles=particles,
+                **_association(association, constellation, landmark_existence),
             )
     if out is not None:
         check_run_folder(out)
@@ -98,7 +102,7 @@ def run_experiment(
             options = {
                 "particles": particles,
                 "known_correspondences": known_correspondences,
-                **_association(association, constellation),
+                **_association(association, constellation, landmark_existence),
             }
             r = _run_one(scenario, name, seed, options, progress)
         except Exception as e:  # noqa: BLE001 - stored in summary.json, reported by the CLI
@@ -109,6 +113,7 @@ def run_experiment(
             **evaluate(r, scenario, times=times, reference=reference),
             "association": _method(name, association, known_correspondences),
             "constellation": _constellation(name, constellation, known_correspondences),
+            **_existence(name, landmark_existence, known_correspondences),
             "diagnostics": r.diagnostics,
             "error": None,
         }
@@ -148,9 +153,15 @@ def run_experiment(
     return summary
 
 
-def _association(method: str | None, constellation: bool | None = None) -> dict[str, Any]:
+def _association(
+    method: str | None, constellation: bool | None = None, existence: str | None = None
+) -> dict[str, Any]:
     """The association keywords: none (each filter's default) for those not chosen."""
-    chosen = {"association": method, "constellation": constellation}
+    chosen = {
+        "association": method,
+        "constellation": constellation,
+        "landmark_existence": existence,
+    }
     return {k: v for k, v in chosen.items() if v is not None}
 
 
@@ -169,6 +180,18 @@ def _constellation(name: str, chosen: bool | None, known_correspondences: bool) 
     if _method(name, None, known_correspondences) in (None, "known"):
         return None
     return bool(option_defaults(name)["constellation"]) if chosen is None else chosen
+
+
+def _existence(name: str, chosen: str | None, known_correspondences: bool) -> dict[str, Any]:
+    """How filter ``name`` kept its landmarks (``landmark_existence`` and its
+    ``existence_concentration``): None where nothing is associated."""
+    if _method(name, None, known_correspondences) in (None, "known"):
+        return {"landmark_existence": None, "existence_concentration": None}
+    own = option_defaults(name)
+    return {
+        "landmark_existence": chosen or own["landmark_existence"],
+        "existence_concentration": own["existence_concentration"],
+    }
 
 
 def failed(summary: dict[str, Any]) -> dict[str, str]:
@@ -196,7 +219,11 @@ def _run_one(
             return smooth(scenario)
         # No true ids: the reference takes EKF-SLAM's associations to the landmarks of its
         # final map (not the tentative ones it dropped) and starts from its path.
-        chosen = _association(options.get("association"), options.get("constellation"))
+        chosen = _association(
+            options.get("association"),
+            options.get("constellation"),
+            options.get("landmark_existence"),
+        )
         ekf = run(scenario, "ekf", seed=seed, **chosen)
         labels = final_map_associations(ekf)
         return smooth(scenario, associations=labels, initial_poses=ekf.poses)

@@ -48,6 +48,7 @@ LABELS = {
     "association": ("association", ""),
     "constellation": ("constellation", ""),
     "landmark_existence": ("existence", ""),
+    "existence_concentration": ("κ", ""),
     "gate_probability": ("gate", ""),
     "resample_threshold": ("resample", ""),
 }

@@ -18,8 +18,9 @@ in ``OUT/results.parquet``. Example (the built-in ``noise-ladder``)::
 
 Parameters (:data:`PARAMETERS`): ``particles``, ``known_correspondences``,
 ``association`` (``"ml"`` or ``"jcbb"``), ``constellation``, ``landmark_existence``
-(``"counts"`` or ``"evidence"``), ``gate_probability``, ``resample_threshold`` (passed to
-:func:`ramf.run`);
+(``"counts"`` or ``"evidence"``), ``existence_concentration`` (κ > 0; a sweep cannot set
+None, a run that leaves it alone stores its estimator's default, None as null),
+``gate_probability``, ``resample_threshold`` (passed to :func:`ramf.run`);
 ``sigma_distance`` [m] and ``sigma_turn_deg`` (the paper-step motion noise, simulated and
 assumed by the filters); ``sigma_range`` [m], ``sigma_bearing_deg``,
 ``field_of_view_deg``, ``detection_probability`` and ``clutter_rate`` (the sensor). A value
@@ -107,6 +108,9 @@ PARAMETERS: dict[str, Parameter] = {
     "association": Parameter(str, "ml or jcbb: how readings are matched without ids"),
     "constellation": Parameter(bool, "match a scan far off its prediction as a whole"),
     "landmark_existence": Parameter(str, "counts or evidence: when landmarks are kept"),
+    "existence_concentration": Parameter(
+        float, "κ of each landmark's own detection rate (evidence)", positive=True
+    ),
     "gate_probability": Parameter(float, "χ² gate mass of the association"),
     "resample_threshold": Parameter(float, "resample below this N_eff fraction"),
     "sigma_distance": Parameter(float, "σ of the distance per step [m] (paper-step)", minimum=0),
@@ -129,6 +133,7 @@ RUN_PARAMETERS = (
     "association",
     "constellation",
     "landmark_existence",
+    "existence_concentration",
     "gate_probability",
     "resample_threshold",
 )
@@ -496,6 +501,7 @@ def schema() -> Any:
         ("association", pa.string()),
         ("constellation", pa.bool_()),
         ("landmark_existence", pa.string()),
+        ("existence_concentration", pa.float64()),
         ("gate_probability", pa.float64()),
         ("resample_threshold", pa.float64()),
         *((n, pa.float64()) for n in WORLD_PARAMETERS),
