@@ -177,6 +177,28 @@ def test_models_are_reachable_from_python():
     assert _core.__version__ == ramf.__version__
 
 
+def test_in_view_is_the_sensors_range_and_field_of_view_from_its_mount():
+    # Mounted 1 m ahead, looking left: from the origin it sits at (1, 0) facing +y.
+    sensor = ramf.RangeBearingSensor(
+        max_range=5,
+        min_range=1,
+        field_of_view=math.pi,
+        sigma_range=0.1,
+        sigma_bearing=0.01,
+        offset=[1.0, 0.0, math.pi / 2],
+    )
+    landmarks = [[1, 3], [1, -3], [1, 0.5], [1, 6], [4, 0], [1, 5]]
+    # ahead; behind; too near; too far; at the view's right edge; at max range
+    view = sensor.in_view([[0, 0, 0], [0, 0, math.pi]], landmarks)
+    assert view.dtype == bool and view.shape == (2, 6)
+    assert view[0].tolist() == [True, False, False, False, True, True]
+    # Turned around, the sensor sits at (-1, 0) facing -y: (1, -3) ahead, (4, 0) 5 m off at
+    # its left edge.
+    assert view[1].tolist() == [False, True, False, False, True, False]
+    with pytest.raises(ValueError, match="poses: expected an \\(n, 3\\) array"):
+        sensor.in_view([[0, 0]], landmarks)
+
+
 def test_every_array_valued_result_is_numpy(paper2):
     # INTERFACE.md: "ramf.Filter.pose() and every array-valued result are numpy arrays".
     m, s = paper2.motion, paper2.sensor

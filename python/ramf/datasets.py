@@ -197,20 +197,12 @@ def detection_rate(
         poses, landmarks = result.poses, result.landmark_means
         index = {int(i): k for k, i in enumerate(result.landmark_ids)}
         ids = np.array([index.get(int(a), -1) for a in result.associations], int)
-    sensor = scenario.sensor
-    ox, oy, oth = sensor.offset
     labelled = ids >= 0
     steps, ids = scenario.observations[labelled, 0].astype(int), ids[labelled]
     hits = total = 0
     for start in range(0, len(poses), 4096):  # blocks of steps: memory ∝ block × landmarks
         x = poses[start : start + 4096]
-        c, s = np.cos(x[:, 2]), np.sin(x[:, 2])
-        dx = landmarks[None, :, 0] - (x[:, 0] + c * ox - s * oy)[:, None]
-        dy = landmarks[None, :, 1] - (x[:, 1] + s * ox + c * oy)[:, None]
-        r = np.hypot(dx, dy)
-        b = np.mod(np.arctan2(dy, dx) - (x[:, 2] + oth)[:, None] + np.pi, 2 * np.pi) - np.pi
-        view = (r >= sensor.min_range) & (r <= sensor.max_range)
-        view &= np.abs(b) <= 0.5 * sensor.field_of_view + 1e-12
+        view = scenario.sensor.in_view(x, landmarks)
         seen = np.zeros_like(view)
         here = (steps >= start) & (steps < start + len(x))
         seen[steps[here] - start, ids[here]] = True

@@ -377,6 +377,29 @@ impl PySensor {
         )
     }
 
+    /// Whether each landmark (rows of `landmarks`, (K, 2)) lies in view from each pose (rows
+    /// of `poses`, (N, 3)): range within [min_range, max_range], bearing within the field
+    /// of view, as the simulator and the filters decide it; an (N, K) bool array.
+    fn in_view<'py>(
+        &self,
+        py: Python<'py>,
+        poses: &Bound<'py, PyAny>,
+        landmarks: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray2<bool>>> {
+        let poses = rows::<3>("poses", &matrix("poses", poses, &["x", "y", "theta"])?)
+            .map_err(argument_error)?;
+        let landmarks = rows::<2>("landmarks", &matrix("landmarks", landmarks, &["x", "y"])?)
+            .map_err(argument_error)?;
+        let poses: Vec<Pose2> = poses.into_iter().map(pose_of).collect();
+        let landmarks: Vec<Vector2<f64>> = landmarks.into_iter().map(Vector2::from).collect();
+        Ok(
+            Array2::from_shape_fn((poses.len(), landmarks.len()), |(i, k)| {
+                self.0.in_view(&self.0.expected(&poses[i], &landmarks[k]))
+            })
+            .into_pyarray(py),
+        )
+    }
+
     /// f = g(x, z): the landmark that would produce z = (range, bearing) from x.
     fn inverse<'py>(
         &self,
