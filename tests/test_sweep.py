@@ -91,6 +91,29 @@ def test_motion_noise_parameters_need_a_paper_step_world(tmp_path):
         S.load_sweep(path)
 
 
+def test_a_swept_sensor_keeps_what_the_sweep_leaves_alone(tmp_path):
+    # A mounted 180° sensor with beams and a Huber threshold, swept over its noise and P_D.
+    square = (Path(__file__).parents[1] / "examples" / "square.toml").read_text()
+    world = tmp_path / "mounted.toml"
+    world.write_text(
+        square.replace("[sensor]", "[sensor]\nhuber_threshold = 1.856\noffset = [0.5, 0.0, 0.1]")
+    )
+    path = write(
+        tmp_path,
+        f'scenarios = ["{world}"]\nfilters = ["ekf"]\nseeds = 1\n[parameters]\nsigma_range = [0.3]\n'
+        "sigma_bearing_deg = [2.0]\ndetection_probability = [0.9]\n",
+    )
+    (spec,) = S.load_sweep(path).runs()
+    before = ramf.load_world(world).sensor
+    after = S.world_for(spec).sensor
+    assert (after.sigma_range, after.detection_probability) == (0.3, 0.9)
+    assert after.sigma_bearing == pytest.approx(math.radians(2.0))
+    for kept in ("huber_threshold", "max_range", "min_range", "field_of_view", "beam_resolution"):
+        assert getattr(after, kept) == getattr(before, kept), kept
+    np.testing.assert_array_equal(after.offset, before.offset)
+    assert after.huber_threshold == 1.856
+
+
 def test_the_grid_is_the_product_of_parameters_and_the_ladder(tmp_path):
     path = write(
         tmp_path,

@@ -59,6 +59,15 @@ class RangeBearingSensor:
     @property
     def huber_threshold(self) -> float | None: ...
     def with_huber_threshold(self, k: float | None) -> RangeBearingSensor: ...
+    def replace(
+        self,
+        *,
+        sigma_range: float | None = None,
+        sigma_bearing: float | None = None,
+        field_of_view: float | None = None,
+        detection_probability: float | None = None,
+        clutter_rate: float | None = None,
+    ) -> RangeBearingSensor: ...
     @property
     def max_range(self) -> float: ...
     @property

@@ -375,21 +375,13 @@ def world_for(spec: RunSpec) -> _core.World:
             math.radians(p["sigma_turn_deg"]) if "sigma_turn_deg" in p else sigma_turn,
         )
     if any(n in p for n in SENSOR_PARAMETERS):
-        s = world.sensor
-        sensor = _core.RangeBearingSensor(
-            max_range=s.max_range,
-            min_range=s.min_range,
-            sigma_range=p.get("sigma_range", s.sigma_range),
-            sigma_bearing=math.radians(p["sigma_bearing_deg"])
-            if "sigma_bearing_deg" in p
-            else s.sigma_bearing,
-            field_of_view=math.radians(p["field_of_view_deg"])
-            if "field_of_view_deg" in p
-            else s.field_of_view,
-            beam_resolution=s.beam_resolution,
-            offset=s.offset,
-            detection_probability=p.get("detection_probability", s.detection_probability),
-            clutter_rate=p.get("clutter_rate", s.clutter_rate),
+        degrees = {"sigma_bearing_deg": "sigma_bearing", "field_of_view_deg": "field_of_view"}
+        sensor = world.sensor.replace(
+            **{
+                degrees.get(n, n): math.radians(v) if n in degrees else v
+                for n, v in p.items()
+                if n in SENSOR_PARAMETERS
+            }
         )
     return world.replace(motion=motion, sensor=sensor)
 

@@ -333,6 +333,39 @@ impl PySensor {
         Ok(Self(self.0.with_huber_threshold(k).py()?))
     }
 
+    /// This sensor with the fields given changed and every other kept (its mount, beams
+    /// and Huber threshold among them), checked as the constructor checks them.
+    #[pyo3(signature = (*, sigma_range=None, sigma_bearing=None, field_of_view=None, detection_probability=None, clutter_rate=None))]
+    fn replace(
+        &self,
+        sigma_range: Option<f64>,
+        sigma_bearing: Option<f64>,
+        field_of_view: Option<f64>,
+        detection_probability: Option<f64>,
+        clutter_rate: Option<f64>,
+    ) -> PyResult<Self> {
+        let s = &self.0;
+        Ok(Self(
+            RangeBearing::new(
+                s.max_range,
+                s.min_range,
+                field_of_view.unwrap_or(s.field_of_view),
+                s.beam_resolution,
+                sigma_range.unwrap_or(s.sigma_range),
+                sigma_bearing.unwrap_or(s.sigma_bearing),
+                s.offset,
+            )
+            .and_then(|n| {
+                n.with_detection(
+                    detection_probability.unwrap_or(s.detection_probability),
+                    clutter_rate.unwrap_or(s.clutter_rate),
+                )
+            })
+            .and_then(|n| n.with_huber_threshold(s.huber_threshold))
+            .py()?,
+        ))
+    }
+
     #[getter]
     fn max_range(&self) -> f64 {
         self.0.max_range
