@@ -100,8 +100,8 @@ def test_a_swept_sensor_keeps_what_the_sweep_leaves_alone(tmp_path):
     )
     path = write(
         tmp_path,
-        f'scenarios = ["{world}"]\nfilters = ["ekf"]\nseeds = 1\n[parameters]\nsigma_range = [0.3]\n'
-        "sigma_bearing_deg = [2.0]\ndetection_probability = [0.9]\n",
+        f'scenarios = ["{world}"]\nfilters = ["ekf"]\nseeds = 1\n[parameters]\n'
+        "sigma_range = [0.3]\nsigma_bearing_deg = [2.0]\ndetection_probability = [0.9]\n",
     )
     (spec,) = S.load_sweep(path).runs()
     before = ramf.load_world(world).sensor
