@@ -375,6 +375,17 @@ def test_victoria_park_is_solved_by_the_joint_filters_and_the_smoother():
 
 
 @needs("victoria-park")
+def test_victoria_parks_trunk_radius_is_half_its_median_kept_diameter():
+    rec = D.load_victoria(FULL / "victoria-park")
+    raw = D.read_table(FULL / "victoria-park" / "rfsslam_preprocessed" / "measurements.dat", 4)
+    r, diameter = raw[:, 1], raw[:, 3]
+    (low, high), (thin, wide) = D.VICTORIA_RANGE, D.VICTORIA_DIAMETER
+    kept = diameter[(r >= low) & (r <= high) & (diameter >= thin) & (diameter <= wide)]
+    assert abs(np.median(kept) / 2 - D.VICTORIA_TRUNK_RADIUS) < 1e-3, np.median(kept) / 2
+    assert rec.scenario.sensor.landmark_radius == D.VICTORIA_TRUNK_RADIUS
+
+
+@needs("victoria-park")
 def test_victoria_park_keeps_its_trees_under_landmark_existence_by_evidence():
     # Victoria Park's steps end at each tree detection and at least every 0.2 s, and a tree
     # in view is detected in about a quarter of them; with the loader's measured P_D a

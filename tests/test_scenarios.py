@@ -151,6 +151,36 @@ def test_a_huber_threshold_from_the_file_reaches_the_estimators_not_the_data(tmp
     assert e.value.key == "[sensor] huber_threshold"
 
 
+def test_landmarks_of_a_radius_hide_what_lies_behind_them(tmp_path):
+    # Trunks of 1 m on a 10 m grid: from the ring, a tree 5-20 m away often stands within
+    # another's shadow, asin(1 / r) of bearing either side of a nearer one.
+    dense = VALID.replace("spacing = 20", "spacing = 10")
+    trunks = dense.replace("sigma_bearing_deg = 1", "sigma_bearing_deg = 1\nlandmark_radius = 1.0")
+    points = ramf.load_scenario(write(tmp_path, dense), seed=4)
+    s = ramf.load_scenario(write(tmp_path, trunks), seed=4)
+    assert s.sensor.landmark_radius == 1.0 and points.sensor.landmark_radius == 0.0
+
+    def hidden_from_truth(step: int) -> tuple[np.ndarray, np.ndarray]:
+        x = s.true_poses[step]
+        d = s.landmarks - x[:2]
+        r = np.hypot(d[:, 0], d[:, 1])
+        b = np.arctan2(d[:, 1], d[:, 0]) - x[2]
+        shadow = np.arcsin(np.minimum(1.0, 1.0 / r))
+        gap = np.abs(np.angle(np.exp(1j * (b[None, :] - b[:, None]))))  # [i, j]
+        hidden = ((r[:, None] < r[None, :]) & (gap < shadow[:, None])).any(axis=0)
+        return hidden, (r >= 1) & (r <= 20)
+
+    read = {(int(k), int(j)) for k, j in s.observations[:, [0, 3]]}
+    expected, occluded = set(), 0
+    for step in range(1, s.steps + 1):
+        hidden, in_view = hidden_from_truth(step)
+        expected |= {(step, int(j)) for j in np.flatnonzero(in_view & ~hidden)}
+        occluded += int(np.sum(in_view & hidden))
+    assert occluded > 50, occluded  # the world has something to hide
+    assert read == expected  # P_D = 1: every landmark in view and not hidden, no other
+    assert len(points.observations) == len(s.observations) + occluded
+
+
 def test_a_scan_at_the_start_from_the_file(tmp_path):
     plain = ramf.load_scenario(write(tmp_path, VALID), seed=3)
     observed = ramf.load_scenario(write(tmp_path, "scan_at_start = true\n" + VALID), seed=3)

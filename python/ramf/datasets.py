@@ -318,6 +318,9 @@ VICTORIA_DETECTION = 0.23
 """P_D per step: the share of (step, landmark in view) pairs with a reading of it, along
 EKF-SLAM's own path, map and associations (``experiments/detection_rates.py``; no
 landmark truth). Only landmark existence by evidence reads it."""
+VICTORIA_TRUNK_RADIUS = 0.164
+"""ρ [m]: half the median diameter of the detections kept (0.329 m): a trunk hides what lies
+behind it, so a tree in its shadow is not counted as missed (docs/datasets.md)."""
 
 
 def load_victoria(directory: str | Path, *, max_step: float = 0.2) -> Recording:
@@ -355,6 +358,7 @@ def load_victoria(directory: str | Path, *, max_step: float = 0.2) -> Recording:
         sigma_bearing=VICTORIA_SENSOR[1],
         field_of_view=math.pi,
         detection_probability=VICTORIA_DETECTION,
+        landmark_radius=VICTORIA_TRUNK_RADIUS,
     )
     scenario = _core.Scenario.from_arrays(
         "victoria-park",

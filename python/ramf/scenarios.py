@@ -192,6 +192,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
             "exceeds k as if its innovation covariance were S d/k (Huber's weight); unset: "
             "Gaussian. The simulated noise stays Gaussian",
         ),
+        "landmark_radius": _num(
+            "ρ [m]: landmarks are disks of this radius (tree trunks) that hide what lies "
+            "behind them, in the simulated scans and in the misses the filters count; 0 = points",
+            0.0,
+        ),
     },
 }
 
@@ -401,6 +406,7 @@ def _world(data: dict[str, Any], source: str, default_name: str) -> _core.World:
             detection_probability=s["detection_probability"],
             clutter_rate=s["clutter_rate"],
             huber_threshold=s["huber_threshold"],
+            landmark_radius=s["landmark_radius"],
         )
     name = top["name"] or default_name
     return _core.World(

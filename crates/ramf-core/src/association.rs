@@ -694,12 +694,13 @@ impl Frontend {
         }
     }
 
-    /// The landmarks among `landmarks` (id, mean, covariance, track) that the sensor at
-    /// x ~ N(x, P_x) should have seen (predicted in view) and this scan did not (`seen(id)`
-    /// false), the tentative ones only unless the policy removes confirmed landmarks too,
-    /// each with its probability of being in view: each is to record a miss
-    /// ([`Track::missed`]) and go if that says so. None with known correspondences, where
-    /// every landmark is real.
+    /// The landmarks among `landmarks` (id, mean, covariance, track: every landmark in
+    /// reach, seen or not) that the sensor at x ~ N(x, P_x) should have seen (predicted in
+    /// view, not hidden behind a nearer one of them: [`RangeBearing::hidden`]) and this
+    /// scan did not (`seen(id)` false), the tentative ones only unless the policy removes
+    /// confirmed landmarks too, each with its probability of being in view: each is to
+    /// record a miss ([`Track::missed`]) and go if that says so. None with known
+    /// correspondences, where every landmark is real.
     pub fn unseen_in_view(
         &self,
         policy: &TrackPolicy,
@@ -710,6 +711,16 @@ impl Frontend {
     ) -> Vec<(usize, f64)> {
         if self.known_correspondences() {
             return Vec::new();
+        }
+        let mut landmarks: Vec<_> = landmarks.into_iter().collect();
+        if self.sensor.landmark_radius > 0.0 {
+            let z: Vec<_> = landmarks
+                .iter()
+                .map(|(_, mean, _, _)| self.sensor.expected(x, mean))
+                .collect();
+            let hidden = self.sensor.hidden(&z);
+            let mut hidden = hidden.into_iter();
+            landmarks.retain(|_| !hidden.next().expect("one flag a landmark"));
         }
         landmarks
             .into_iter()

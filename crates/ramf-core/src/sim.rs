@@ -245,6 +245,7 @@ pub fn paper_world(sim: PaperSim) -> World {
             detection_probability: 1.0,
             clutter_rate: 0.0,
             huber_threshold: None,
+            landmark_radius: 0.0,
         },
         steps: None,
         scan_at_start: false,
@@ -463,10 +464,21 @@ impl World {
         }
         let reach = self.sensor.max_range + self.sensor.offset.position().norm();
         let scan_at = |x: &Pose2, noise: &mut ChaCha8Rng, clutter: &mut ChaCha8Rng| {
-            let mut scan: Vec<Observation> = index
-                .near(&x.position(), reach)
+            let near = index.near(&x.position(), reach);
+            let hidden = match self.sensor.landmark_radius > 0.0 {
+                true => self.sensor.hidden(
+                    &near
+                        .iter()
+                        .map(|&id| self.sensor.expected(x, &self.landmarks[id]))
+                        .collect::<Vec<_>>(),
+                ),
+                false => vec![false; near.len()],
+            };
+            let mut scan: Vec<Observation> = near
                 .into_iter()
-                .filter_map(|id| {
+                .zip(hidden)
+                .filter(|&(_, hidden)| !hidden)
+                .filter_map(|(id, _)| {
                     self.sensor
                         .observe(x, &self.landmarks[id], noise)
                         .map(|z| Observation {

@@ -591,3 +591,76 @@ fn the_huber_noise_is_hubers_weight_on_the_whitened_innovation() {
         );
     }
 }
+
+/// Landmarks as disks of radius ρ (`RangeBearing::landmark_radius`): what a nearer one
+/// hides is neither read by the simulator nor counted as missed by the filters.
+mod occlusion {
+    use nalgebra::{Matrix2, Matrix3, Vector2};
+    use ramf_core::association::{AssociationOptions, Frontend};
+    use ramf_core::geometry::Pose2;
+    use ramf_core::map::{Existence, Track, TrackPolicy};
+    use ramf_core::models::RangeBearing;
+    use std::f64::consts::PI;
+
+    fn sensor(radius: f64) -> RangeBearing {
+        RangeBearing::new(25.0, 1.0, PI, 0.0, 0.2, 0.02, Pose2::default())
+            .unwrap()
+            .with_landmark_radius(radius)
+            .unwrap()
+    }
+
+    #[test]
+    fn a_nearer_disk_hides_the_centres_within_its_angular_radius() {
+        // A trunk of 0.2 m at 5 m spans ±asin(0.04) = ±0.0400 rad.
+        let z = [
+            Vector2::new(5.0, 0.0),
+            Vector2::new(10.0, 0.039),  // behind it, inside the shadow
+            Vector2::new(10.0, -0.041), // just outside it
+            Vector2::new(4.0, 0.1),     // nearer, beside it (its own shadow 0.05 rad)
+            Vector2::new(12.0, 0.3),
+        ];
+        assert_eq!(
+            sensor(0.2).hidden(&z),
+            vec![false, true, false, false, false]
+        );
+        assert_eq!(
+            sensor(0.0).hidden(&z),
+            vec![false; 5],
+            "points hide nothing"
+        );
+        // Within its own radius a trunk hides the whole half-plane behind it.
+        let inside = [Vector2::new(0.1, 0.0), Vector2::new(3.0, 1.5)];
+        assert_eq!(sensor(0.2).hidden(&inside), vec![false, true]);
+        assert!(sensor(0.0).with_landmark_radius(-0.1).is_err());
+    }
+
+    #[test]
+    fn a_hidden_landmark_records_no_miss() {
+        // At the origin facing +x: a tree 5 m ahead, seen; a tentative one 10 m behind it,
+        // unseen. With trunks of 0.2 m the second is hidden, not missed.
+        let mut policy = TrackPolicy::default();
+        policy.existence = Existence::Evidence;
+        let unseen = |radius: f64| {
+            let s = sensor(radius);
+            let frontend =
+                Frontend::new(AssociationOptions::default(), s, s.noise_covariance(true));
+            let policy = policy.for_sensor(&s, &AssociationOptions::default());
+            let cov = Matrix2::identity() * 1e-4;
+            let landmarks = [
+                (0, Vector2::new(5.0, 0.0), cov, Track::first_sighting()),
+                (1, Vector2::new(10.0, 0.1), cov, Track::first_sighting()),
+            ];
+            frontend.unseen_in_view(
+                &policy,
+                &Pose2::default(),
+                &Matrix3::zeros(),
+                landmarks,
+                |id| id == 0,
+            )
+        };
+        assert!(unseen(0.2).is_empty());
+        let missed = unseen(0.0);
+        assert_eq!(missed.len(), 1);
+        assert_eq!(missed[0].0, 1);
+    }
+}

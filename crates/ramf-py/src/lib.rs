@@ -282,7 +282,7 @@ struct PySensor(RangeBearing);
 #[pymethods]
 impl PySensor {
     #[new]
-    #[pyo3(signature = (*, max_range, sigma_range, sigma_bearing, min_range=0.0, field_of_view=std::f64::consts::TAU, beam_resolution=0.0, offset=[0.0, 0.0, 0.0], detection_probability=1.0, clutter_rate=0.0, huber_threshold=None))]
+    #[pyo3(signature = (*, max_range, sigma_range, sigma_bearing, min_range=0.0, field_of_view=std::f64::consts::TAU, beam_resolution=0.0, offset=[0.0, 0.0, 0.0], detection_probability=1.0, clutter_rate=0.0, huber_threshold=None, landmark_radius=0.0))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         max_range: f64,
@@ -295,6 +295,7 @@ impl PySensor {
         detection_probability: f64,
         clutter_rate: f64,
         huber_threshold: Option<f64>,
+        landmark_radius: f64,
     ) -> PyResult<Self> {
         Ok(Self(
             RangeBearing::new(
@@ -308,6 +309,7 @@ impl PySensor {
             )
             .and_then(|s| s.with_detection(detection_probability, clutter_rate))
             .and_then(|s| s.with_huber_threshold(huber_threshold))
+            .and_then(|s| s.with_landmark_radius(landmark_radius))
             .py()?,
         ))
     }
@@ -327,14 +329,20 @@ impl PySensor {
     fn huber_threshold(&self) -> Option<f64> {
         self.0.huber_threshold
     }
+    /// ρ [m]: landmarks are disks of this radius that hide what lies behind them (0: points).
+    #[getter]
+    fn landmark_radius(&self) -> f64 {
+        self.0.landmark_radius
+    }
     /// This sensor with the estimators' Huber threshold k > 0 (None: Gaussian).
     #[pyo3(signature = (k))]
     fn with_huber_threshold(&self, k: Option<f64>) -> PyResult<Self> {
         Ok(Self(self.0.with_huber_threshold(k).py()?))
     }
 
-    /// This sensor with the fields given changed and every other kept (its mount, beams
-    /// and Huber threshold among them), checked as the constructor checks them.
+    /// This sensor with the fields given changed and every other kept (its mount, beams,
+    /// Huber threshold and landmark radius among them), checked as the constructor checks
+    /// them.
     #[pyo3(signature = (*, sigma_range=None, sigma_bearing=None, field_of_view=None, detection_probability=None, clutter_rate=None))]
     fn replace(
         &self,
@@ -362,6 +370,7 @@ impl PySensor {
                 )
             })
             .and_then(|n| n.with_huber_threshold(s.huber_threshold))
+            .and_then(|n| n.with_landmark_radius(s.landmark_radius))
             .py()?,
         ))
     }
@@ -412,7 +421,7 @@ impl PySensor {
 
     /// Whether each landmark (rows of `landmarks`, (K, 2)) lies in view from each pose (rows
     /// of `poses`, (N, 3)): range within [min_range, max_range], bearing within the field
-    /// of view, as the simulator and the filters decide it; an (N, K) bool array.
+    /// of view (not whether a nearer landmark hides it); an (N, K) bool array.
     fn in_view<'py>(
         &self,
         py: Python<'py>,

@@ -67,6 +67,9 @@ pub struct RangeBearing {
     /// k: the estimators' Huber threshold on a reading's whitened innovation (None: the
     /// Gaussian update). The simulator's noise stays Gaussian either way.
     pub huber_threshold: Option<f64>,
+    /// ρ \[m\]: each landmark is a disk of this radius (a tree trunk) that hides what lies
+    /// behind it ([`RangeBearing::hidden`]); 0: points, nothing hidden.
+    pub landmark_radius: f64,
 }
 
 /// The Huber threshold on a 2-D whitened innovation's norm that keeps the share of
@@ -118,7 +121,35 @@ impl RangeBearing {
             detection_probability: 1.0,
             clutter_rate: 0.0,
             huber_threshold: None,
+            landmark_radius: 0.0,
         })
+    }
+
+    /// This sensor with landmarks of radius ρ ≥ 0 that hide what lies behind them.
+    pub fn with_landmark_radius(self, radius: f64) -> Result<Self> {
+        Ok(Self {
+            landmark_radius: non_negative("landmark_radius", radius)?,
+            ..self
+        })
+    }
+
+    /// Which of a scene's landmarks, seen at z_j = (r_j, b_j), are hidden: landmark i's
+    /// disk covers the direction of j's centre, |b_j − b_i| < asin(ρ / r_i) with r_i < r_j
+    /// (a nearer one inside its own radius hides everything behind it). All false for point
+    /// landmarks. O(n²) in the landmarks given: those in reach of one scan.
+    pub fn hidden(&self, z: &[Vector2<f64>]) -> Vec<bool> {
+        let rho = self.landmark_radius;
+        if rho == 0.0 {
+            return vec![false; z.len()];
+        }
+        let shadow: Vec<f64> = z.iter().map(|zi| (rho / zi[0]).min(1.0).asin()).collect();
+        z.iter()
+            .map(|zj| {
+                z.iter().zip(&shadow).any(|(zi, &half_width)| {
+                    zi[0] < zj[0] && wrap_angle(zj[1] - zi[1]).abs() < half_width
+                })
+            })
+            .collect()
     }
 
     /// This sensor as the estimators model it with Huber threshold k > 0 (None: Gaussian).
