@@ -197,6 +197,22 @@ def test_in_view_is_the_sensors_range_and_field_of_view_from_its_mount():
     assert view[1].tolist() == [False, True, False, False, True, False]
     with pytest.raises(ValueError, match="poses: expected an \\(n, 3\\) array"):
         sensor.in_view([[0, 0]], landmarks)
+    # Trunks of 0.2 m: from the first pose (1, 5) lies behind (1, 3), hidden; so do both
+    # behind the trunk at (1, 0.5), too near to be read but not to hide.
+    trunks = ramf.RangeBearingSensor(
+        max_range=5,
+        min_range=1,
+        field_of_view=math.pi,
+        sigma_range=0.1,
+        sigma_bearing=0.01,
+        offset=[1.0, 0.0, math.pi / 2],
+        landmark_radius=0.2,
+    )
+    hidden = trunks.in_view([[0, 0, 0], [0, 0, math.pi]], landmarks)
+    assert hidden[0].tolist() == [False, False, False, False, True, False]
+    assert hidden[1].tolist() == view[1].tolist()
+    three = trunks.in_view([[0, 0, 0]], [[1, 3], [1, 5], [4, 0]])
+    assert three.tolist() == [[True, False, True]]
 
 
 def test_every_array_valued_result_is_numpy(paper2):

@@ -375,7 +375,7 @@ def test_victoria_park_is_solved_by_the_joint_filters_and_the_smoother():
 
 
 @needs("victoria-park")
-def test_victoria_parks_trunk_radius_is_half_its_median_kept_diameter():
+def test_victoria_parks_trunk_radius_and_detection_rate_are_measured_from_its_data():
     rec = D.load_victoria(FULL / "victoria-park")
     raw = D.read_table(FULL / "victoria-park" / "rfsslam_preprocessed" / "measurements.dat", 4)
     r, diameter = raw[:, 1], raw[:, 3]
@@ -383,6 +383,9 @@ def test_victoria_parks_trunk_radius_is_half_its_median_kept_diameter():
     kept = diameter[(r >= low) & (r <= high) & (diameter >= thin) & (diameter <= wide)]
     assert abs(np.median(kept) / 2 - D.VICTORIA_TRUNK_RADIUS) < 1e-3, np.median(kept) / 2
     assert rec.scenario.sensor.landmark_radius == D.VICTORIA_TRUNK_RADIUS
+    # Its P_D is the rate along EKF-SLAM's estimate, the hidden trees left out (no truth).
+    rate, _, _ = D.detection_rate(rec.scenario, ramf.run(rec.scenario, "ekf"))
+    assert abs(rate - D.VICTORIA_DETECTION) < 5e-4, rate
 
 
 @needs("victoria-park")

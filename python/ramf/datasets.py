@@ -183,8 +183,8 @@ def detection_rate(
 ) -> tuple[float, int, int]:
     """A recording's detection probability per step, the rate landmark existence by evidence
     weighs a miss by: (steps where a landmark in view has a reading) ÷ (steps × landmarks in
-    view), in view as the scenario's sensor defines it (range, field of view; no
-    occlusion). From the scenario's truth (its true poses, landmarks and labelled readings)
+    view), in view as the scenario's sensor defines it (range, field of view, not hidden
+    behind a nearer landmark: :meth:`RangeBearingSensor.in_view`). From the scenario's truth (its true poses, landmarks and labelled readings)
     or, with ``result``, along an estimate's own path, map and associations. Returns
     (P_D, landmark-steps with a reading, landmark-steps in view)."""
     if result is None:
@@ -314,10 +314,11 @@ extracted centres scatter."""
 VICTORIA_DIAMETER = (0.1, 0.6)
 """Detections kept: trunk diameter in [0.1, 0.6] m; wider blobs are mostly merged trunks
 and bushes, thinner ones poles and noise (docs/datasets.md)."""
-VICTORIA_DETECTION = 0.23
-"""P_D per step: the share of (step, landmark in view) pairs with a reading of it, along
-EKF-SLAM's own path, map and associations (``experiments/detection_rates.py``; no
-landmark truth). Only landmark existence by evidence reads it."""
+VICTORIA_DETECTION = 0.237
+"""P_D per step: the share of (step, landmark in view and not hidden behind a trunk) pairs
+with a reading of it, along EKF-SLAM's own path, map and associations
+(``experiments/detection_rates.py``; no landmark truth; 0.234 counting the hidden ones as in
+view). Only landmark existence by evidence reads it."""
 VICTORIA_TRUNK_RADIUS = 0.164
 """ρ [m]: half the median diameter of the detections kept (0.329 m): a trunk hides what lies
 behind it, so a tree in its shadow is not counted as missed (docs/datasets.md)."""

@@ -419,9 +419,10 @@ impl PySensor {
         )
     }
 
-    /// Whether each landmark (rows of `landmarks`, (K, 2)) lies in view from each pose (rows
+    /// Whether each landmark (rows of `landmarks`, (K, 2)) can be read from each pose (rows
     /// of `poses`, (N, 3)): range within [min_range, max_range], bearing within the field
-    /// of view (not whether a nearer landmark hides it); an (N, K) bool array.
+    /// of view, and not hidden behind a nearer one of them (`landmark_radius`), as the
+    /// simulator and the filters decide it; an (N, K) bool array.
     fn in_view<'py>(
         &self,
         py: Python<'py>,
@@ -434,12 +435,21 @@ impl PySensor {
             .map_err(argument_error)?;
         let poses: Vec<Pose2> = poses.into_iter().map(pose_of).collect();
         let landmarks: Vec<Vector2<f64>> = landmarks.into_iter().map(Vector2::from).collect();
-        Ok(
-            Array2::from_shape_fn((poses.len(), landmarks.len()), |(i, k)| {
-                self.0.in_view(&self.0.expected(&poses[i], &landmarks[k]))
-            })
-            .into_pyarray(py),
-        )
+        let mut view = Array2::from_elem((poses.len(), landmarks.len()), false);
+        for (x, mut row) in poses.iter().zip(view.rows_mut()) {
+            let z: Vec<_> = landmarks.iter().map(|f| self.0.expected(x, f)).collect();
+            // The landmarks within range are all that can hide one in view.
+            let reach: Vec<usize> = (0..z.len())
+                .filter(|&k| z[k][0] <= self.0.max_range)
+                .collect();
+            let hidden = self
+                .0
+                .hidden(&reach.iter().map(|&k| z[k]).collect::<Vec<_>>());
+            for (&k, hidden) in reach.iter().zip(hidden) {
+                row[k] = !hidden && self.0.in_view(&z[k]);
+            }
+        }
+        Ok(view.into_pyarray(py))
     }
 
     /// f = g(x, z): the landmark that would produce z = (range, bearing) from x.
