@@ -179,14 +179,9 @@ def test_models_are_reachable_from_python():
 
 def test_in_view_is_the_sensors_range_and_field_of_view_from_its_mount():
     # Mounted 1 m ahead, looking left: from the origin it sits at (1, 0) facing +y.
-    sensor = ramf.RangeBearingSensor(
-        max_range=5,
-        min_range=1,
-        field_of_view=math.pi,
-        sigma_range=0.1,
-        sigma_bearing=0.01,
-        offset=[1.0, 0.0, math.pi / 2],
-    )
+    mounted = {"max_range": 5, "min_range": 1, "field_of_view": math.pi, "sigma_range": 0.1}
+    mounted |= {"sigma_bearing": 0.01, "offset": [1.0, 0.0, math.pi / 2]}
+    sensor = ramf.RangeBearingSensor(**mounted)
     landmarks = [[1, 3], [1, -3], [1, 0.5], [1, 6], [4, 0], [1, 5]]
     # ahead; behind; too near; too far; at the view's right edge; at max range
     view = sensor.in_view([[0, 0, 0], [0, 0, math.pi]], landmarks)
@@ -199,15 +194,7 @@ def test_in_view_is_the_sensors_range_and_field_of_view_from_its_mount():
         sensor.in_view([[0, 0]], landmarks)
     # Trunks of 0.2 m: from the first pose (1, 5) lies behind (1, 3), hidden; so do both
     # behind the trunk at (1, 0.5), too near to be read but not to hide.
-    trunks = ramf.RangeBearingSensor(
-        max_range=5,
-        min_range=1,
-        field_of_view=math.pi,
-        sigma_range=0.1,
-        sigma_bearing=0.01,
-        offset=[1.0, 0.0, math.pi / 2],
-        landmark_radius=0.2,
-    )
+    trunks = ramf.RangeBearingSensor(**mounted, landmark_radius=0.2)
     hidden = trunks.in_view([[0, 0, 0], [0, 0, math.pi]], landmarks)
     assert hidden[0].tolist() == [False, False, False, False, True, False]
     assert hidden[1].tolist() == view[1].tolist()

@@ -184,8 +184,9 @@ def detection_rate(
     """A recording's detection probability per step, the rate landmark existence by evidence
     weighs a miss by: (steps where a landmark in view has a reading) ÷ (steps × landmarks in
     view), in view as the scenario's sensor defines it (range, field of view, not hidden
-    behind a nearer landmark: :meth:`RangeBearingSensor.in_view`). From the scenario's truth (its true poses, landmarks and labelled readings)
-    or, with ``result``, along an estimate's own path, map and associations. Returns
+    behind a nearer landmark: :meth:`RangeBearingSensor.in_view`). From the scenario's truth
+    (its true poses, landmarks and labelled readings) or, with ``result``, along an
+    estimate's own path, map and associations. Returns
     (P_D, landmark-steps with a reading, landmark-steps in view)."""
     if result is None:
         truth = scenario.true_poses is not None and len(scenario.true_poses) == scenario.steps + 1
