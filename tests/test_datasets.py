@@ -375,6 +375,24 @@ def test_victoria_park_is_solved_by_the_joint_filters_and_the_smoother():
 
 
 @needs("victoria-park")
+def test_victoria_park_is_solved_by_the_particle_filters_once_trunks_hide_trees():
+    # The bounds for every estimator (≤ 10 m, 120-200 landmarks), met by FastSLAM
+    # 1.0 and 2.0 since a tree behind a trunk is no miss (with points: 8.6 / 8.7 m, 210 /
+    # 236 landmarks over seeds 1-4). Means over two seeds: a particle filter's run turns
+    # on single association decisions. (The RAMF profiles fail them: docs/datasets.md.)
+    rec = D.load_victoria(FULL / "victoria-park")
+    s = rec.scenario
+    for name in ("fastslam1", "fastslam2"):
+        runs = [
+            ramf.evaluate(ramf.run(s, name, seed=k), s, times=rec.times, reference=rec.reference)
+            for k in (1, 2)
+        ]
+        ate = np.mean([e["ate_rmse_aligned_m"] for e in runs])
+        count = np.mean([e["landmarks_estimated"] for e in runs])
+        assert ate <= 10.0 and 120 <= count <= 200, (name, ate, count)
+
+
+@needs("victoria-park")
 def test_victoria_parks_trunk_radius_and_detection_rate_are_measured_from_its_data():
     rec = D.load_victoria(FULL / "victoria-park")
     raw = D.read_table(FULL / "victoria-park" / "rfsslam_preprocessed" / "measurements.dat", 4)
