@@ -5,7 +5,8 @@ A loader's step is not one scan of the whole view: MR.CLAM's camera reports a la
 a few of the 0.1 s steps it is in view, Victoria Park's steps end at each tree detection
 and at least every 0.2 s. P_D per step (`ramf.datasets.detection_rate`) = the landmark-steps
 in view with a reading ÷ all landmark-steps in view, in view as the loader's sensor defines
-it (range and field of view; no occlusion model). MR.CLAM dataset 7: from Vicon and the
+it (range, field of view, and not hidden behind a nearer landmark of the loader's
+`landmark_radius`). MR.CLAM dataset 7: from Vicon and the
 survey with the readings' own labels. Victoria Park (no landmark truth): from EKF-SLAM's
 own path, map and associations with the default settings (3.2 m from GPS, 156 landmarks);
 Freiburg (no pose truth) from EKF-SLAM's with the known ids.
