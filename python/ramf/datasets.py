@@ -220,10 +220,16 @@ the Vicon velocities over the five robots of dataset 7 (0.018-0.021 m/s, 6.8-9.3
 MRCLAM_SENSOR = (0.2, math.radians(2.5))
 """σ_r [m], σ_b [rad]: the standard deviation of the sightings about Vicon and the survey
 over the five robots of dataset 7 (0.13-0.28 m, 0.7-5.1°, heavy-tailed)."""
-MRCLAM_DETECTION = 0.079
-"""P_D per 0.1 s step: the share of (step, landmark in view) pairs with a reading of it,
-from Vicon, the survey and the labels of dataset 7's five robots pooled (0.058-0.096;
-``experiments/detection_rates.py``). Only landmark existence by evidence reads it."""
+MRCLAM_DETECTION = 0.082
+"""P_D per 0.1 s step: the share of (step, landmark in view and not hidden) pairs with a
+reading of it, from Vicon, the survey and the labels of dataset 7's five robots pooled
+(0.060-0.100; ``experiments/detection_rates.py``; 0.079 counting the hidden ones as in
+view). Only landmark existence by evidence reads it."""
+MRCLAM_LANDMARK_RADIUS = 0.066
+"""ρ [m]: the barcoded cylinders hide each other. From Vicon, the survey and the labels of
+dataset 7's five robots: a landmark whose line of sight passes within 1 cm of a nearer one
+is never read, and the rate reaches half its clear-view rate at this lateral offset
+(``experiments/occlusion.py``; docs/datasets.md)."""
 
 
 def load_mrclam(directory: str | Path, robot: int = 1, *, max_step: float = 0.1) -> Recording:
@@ -286,6 +292,7 @@ def load_mrclam(directory: str | Path, robot: int = 1, *, max_step: float = 0.1)
         sigma_bearing=MRCLAM_SENSOR[1],
         field_of_view=max(2 * float(bearings.max()) + math.radians(2), math.radians(60)),
         detection_probability=MRCLAM_DETECTION,
+        landmark_radius=MRCLAM_LANDMARK_RADIUS,
     )
     scenario = _core.Scenario.from_arrays(
         f"{d.name if 'mrclam' in d.name.lower() else 'mrclam-' + d.name}-robot{robot}",
