@@ -714,22 +714,12 @@ impl Frontend {
         }
         let mut landmarks: Vec<_> = landmarks.into_iter().collect();
         if self.sensor.landmark_radius > 0.0 {
-            // Only landmarks within range can be in view or hide one that is (the joint
-            // filters pass their whole map): the O(n²) test over those alone.
-            let (near, z): (Vec<_>, Vec<_>) = landmarks
-                .into_iter()
-                .map(|l| {
-                    let z = self.sensor.expected(x, &l.1);
-                    (l, z)
-                })
-                .filter(|(_, z)| z[0] <= self.sensor.max_range)
-                .unzip();
-            let hidden = self.sensor.hidden(&z);
-            landmarks = near
-                .into_iter()
-                .zip(hidden)
-                .filter_map(|(l, hidden)| (!hidden).then_some(l))
+            let z: Vec<_> = landmarks
+                .iter()
+                .map(|(_, mean, _, _)| self.sensor.expected(x, mean))
                 .collect();
+            let mut hidden = self.sensor.hidden(&z).into_iter();
+            landmarks.retain(|_| !hidden.next().expect("a flag for each landmark"));
         }
         landmarks
             .into_iter()

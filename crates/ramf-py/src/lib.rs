@@ -353,26 +353,19 @@ impl PySensor {
         clutter_rate: Option<f64>,
     ) -> PyResult<Self> {
         let s = &self.0;
-        Ok(Self(
-            RangeBearing::new(
-                s.max_range,
-                s.min_range,
-                field_of_view.unwrap_or(s.field_of_view),
-                s.beam_resolution,
-                sigma_range.unwrap_or(s.sigma_range),
-                sigma_bearing.unwrap_or(s.sigma_bearing),
-                s.offset,
-            )
-            .and_then(|n| {
-                n.with_detection(
-                    detection_probability.unwrap_or(s.detection_probability),
-                    clutter_rate.unwrap_or(s.clutter_rate),
-                )
-            })
-            .and_then(|n| n.with_huber_threshold(s.huber_threshold))
-            .and_then(|n| n.with_landmark_radius(s.landmark_radius))
-            .py()?,
-        ))
+        Self::new(
+            s.max_range,
+            sigma_range.unwrap_or(s.sigma_range),
+            sigma_bearing.unwrap_or(s.sigma_bearing),
+            s.min_range,
+            field_of_view.unwrap_or(s.field_of_view),
+            s.beam_resolution,
+            array_of_pose(&s.offset),
+            detection_probability.unwrap_or(s.detection_probability),
+            clutter_rate.unwrap_or(s.clutter_rate),
+            s.huber_threshold,
+            s.landmark_radius,
+        )
     }
 
     #[getter]
@@ -438,15 +431,8 @@ impl PySensor {
         let mut view = Array2::from_elem((poses.len(), landmarks.len()), false);
         for (x, mut row) in poses.iter().zip(view.rows_mut()) {
             let z: Vec<_> = landmarks.iter().map(|f| self.0.expected(x, f)).collect();
-            // The landmarks within range are all that can hide one in view.
-            let reach: Vec<usize> = (0..z.len())
-                .filter(|&k| z[k][0] <= self.0.max_range)
-                .collect();
-            let hidden = self
-                .0
-                .hidden(&reach.iter().map(|&k| z[k]).collect::<Vec<_>>());
-            for (&k, hidden) in reach.iter().zip(hidden) {
-                row[k] = !hidden && self.0.in_view(&z[k]);
+            for ((cell, z), hidden) in row.iter_mut().zip(&z).zip(self.0.hidden(&z)) {
+                *cell = !hidden && self.0.in_view(z);
             }
         }
         Ok(view.into_pyarray(py))

@@ -136,18 +136,25 @@ impl RangeBearing {
     /// Which of a scene's landmarks, seen at z_j = (r_j, b_j), are hidden: landmark i's
     /// disk covers the direction of j's centre, |b_j − b_i| < asin(ρ / r_i) with r_i < r_j
     /// (a nearer one inside its own radius hides everything behind it). All false for point
-    /// landmarks. O(n²) in the landmarks given: those in reach of one scan.
+    /// landmarks, and for those beyond max_range, out of view anyway: only the landmarks
+    /// within range can hide one that is in view, so the O(n²) test runs over them alone
+    /// (a joint filter hands over its whole map).
     pub fn hidden(&self, z: &[Vector2<f64>]) -> Vec<bool> {
         let rho = self.landmark_radius;
         if rho == 0.0 {
             return vec![false; z.len()];
         }
-        let shadow: Vec<f64> = z.iter().map(|zi| (rho / zi[0]).min(1.0).asin()).collect();
+        let near: Vec<(&Vector2<f64>, f64)> = z
+            .iter()
+            .filter(|zi| zi[0] <= self.max_range)
+            .map(|zi| (zi, (rho / zi[0]).min(1.0).asin()))
+            .collect();
         z.iter()
             .map(|zj| {
-                z.iter().zip(&shadow).any(|(zi, &half_width)| {
-                    zi[0] < zj[0] && wrap_angle(zj[1] - zi[1]).abs() < half_width
-                })
+                zj[0] <= self.max_range
+                    && near.iter().any(|&(zi, half_width)| {
+                        zi[0] < zj[0] && wrap_angle(zj[1] - zi[1]).abs() < half_width
+                    })
             })
             .collect()
     }
