@@ -712,15 +712,28 @@ impl Frontend {
         if self.known_correspondences() {
             return Vec::new();
         }
-        let mut landmarks: Vec<_> = landmarks.into_iter().collect();
-        if self.sensor.landmark_radius > 0.0 {
-            let z: Vec<_> = landmarks
-                .iter()
-                .map(|(_, mean, _, _)| self.sensor.expected(x, mean))
-                .collect();
-            let mut hidden = self.sensor.hidden(&z).into_iter();
-            landmarks.retain(|_| !hidden.next().expect("a flag for each landmark"));
+        if self.sensor.landmark_radius == 0.0 {
+            return self.missed_among(policy, x, p_x, landmarks, seen);
         }
+        let mut landmarks: Vec<_> = landmarks.into_iter().collect();
+        let z: Vec<_> = landmarks
+            .iter()
+            .map(|(_, mean, _, _)| self.sensor.expected(x, mean))
+            .collect();
+        let mut hidden = self.sensor.hidden(&z).into_iter();
+        landmarks.retain(|_| !hidden.next().expect("a flag for each landmark"));
+        self.missed_among(policy, x, p_x, landmarks, seen)
+    }
+
+    /// [`Frontend::unseen_in_view`] among landmarks none of which is hidden.
+    fn missed_among(
+        &self,
+        policy: &TrackPolicy,
+        x: &Pose2,
+        p_x: &Matrix3<f64>,
+        landmarks: impl IntoIterator<Item = (usize, Vector2<f64>, Matrix2<f64>, Track)>,
+        seen: impl Fn(usize) -> bool,
+    ) -> Vec<(usize, f64)> {
         landmarks
             .into_iter()
             .filter(|(id, _, _, track)| {
