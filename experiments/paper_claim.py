@@ -1,9 +1,12 @@
 """The paper's claim over many seeds: every estimator on paper-sim1 and paper-sim2.
 
-    python experiments/paper_claim.py [--seeds 50] [--fov 360] [--known] [--out FILE.md]
+    python experiments/paper_claim.py [--seeds 50] [--fov 360] [--known | --association ml]
+        [--out FILE.md]
 
 Prints (and writes, with --out) a Markdown table per scenario: mean ATE, mean aligned
 map RMSE, median pose NEES, and the count of runs whose NEES exceeds 1e6 (collapses).
+Without --known every estimator associates by `--association`: `ml`, the paper's setting
+(the default here, as in `ramf sweep paper`), `jcbb`, or `default` (each filter's own).
 """
 
 from __future__ import annotations
@@ -51,21 +54,30 @@ def main() -> None:
     p.add_argument("--seeds", type=int, default=50)
     p.add_argument("--fov", type=float, default=360)
     p.add_argument("--known", action="store_true", help="known correspondences")
+    p.add_argument(
+        "--association",
+        choices=("ml", "jcbb", "default"),
+        default="ml",
+        help="without --known: every estimator's association (default: ml, the paper's)",
+    )
     p.add_argument("--out", type=Path, default=None)
     args = p.parse_args()
     lines = [
         f"ramf {ramf.__version__}: {args.seeds} seeds, field of view {args.fov:g}°, "
-        f"{'known correspondences' if args.known else 'maximum-likelihood association'}, "
+        f"{'known correspondences' if args.known else f'association {args.association}'}, "
         "200 particles",
         "",
     ]
+    association = (
+        {} if args.known or args.association == "default" else {"association": args.association}
+    )
     for sim in (1, 2):
         rows = {e: [] for e in ESTIMATORS}
         start = time.perf_counter()
         for seed in range(args.seeds):
             s = scenario(sim, seed, args.fov)
             for e in ESTIMATORS:
-                r = ramf.run(s, e, seed=seed, known_correspondences=args.known)
+                r = ramf.run(s, e, seed=seed, known_correspondences=args.known, **association)
                 rows[e].append(ramf.evaluate(r, s))
         lines += [
             f"### paper-sim{sim} ({time.perf_counter() - start:.0f} s)",

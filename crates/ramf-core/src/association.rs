@@ -713,19 +713,25 @@ impl Frontend {
             return Vec::new();
         }
         if self.sensor.landmark_radius == 0.0 {
-            return self.missed_among(policy, x, p_x, landmarks, seen);
+            return self.missed_among(policy, x, p_x, landmarks, seen, |_| false);
         }
-        let mut landmarks: Vec<_> = landmarks.into_iter().collect();
-        let z: Vec<_> = landmarks
-            .iter()
-            .map(|(_, mean, _, _)| self.sensor.expected(x, mean))
-            .collect();
-        let mut hidden = self.sensor.hidden(&z).into_iter();
-        landmarks.retain(|_| !hidden.next().expect("a flag for each landmark"));
-        self.missed_among(policy, x, p_x, landmarks, seen)
+        // The occlusion test needs every landmark's predicted reading: formed only once a
+        // landmark to record a miss for is found (most scans have none).
+        let landmarks: Vec<_> = landmarks.into_iter().collect();
+        let mut scene: Option<Vec<Vector2<f64>>> = None;
+        let hidden = |z: &Vector2<f64>| {
+            let scene = scene.get_or_insert_with(|| {
+                landmarks
+                    .iter()
+                    .map(|(_, mean, _, _)| self.sensor.expected(x, mean))
+                    .collect()
+            });
+            self.sensor.hidden_among(scene, z)
+        };
+        self.missed_among(policy, x, p_x, landmarks.iter().copied(), seen, hidden)
     }
 
-    /// [`Frontend::unseen_in_view`] among landmarks none of which is hidden.
+    /// [`Frontend::unseen_in_view`] with the occlusion test `hidden` on a predicted reading.
     fn missed_among(
         &self,
         policy: &TrackPolicy,
@@ -733,6 +739,7 @@ impl Frontend {
         p_x: &Matrix3<f64>,
         landmarks: impl IntoIterator<Item = (usize, Vector2<f64>, Matrix2<f64>, Track)>,
         seen: impl Fn(usize) -> bool,
+        mut hidden: impl FnMut(&Vector2<f64>) -> bool,
     ) -> Vec<(usize, f64)> {
         landmarks
             .into_iter()
@@ -741,7 +748,7 @@ impl Frontend {
             })
             .filter_map(|(id, mean, cov, _)| {
                 let z = self.sensor.expected(x, &mean);
-                if !self.sensor.in_view(&z) {
+                if !self.sensor.in_view(&z) || hidden(&z) {
                     return None;
                 }
                 let in_view = match policy.removes_confirmed() {

@@ -140,23 +140,33 @@ impl RangeBearing {
     /// within range can hide one that is in view, so the O(n²) test runs over them alone
     /// (a joint filter hands over its whole map).
     pub fn hidden(&self, z: &[Vector2<f64>]) -> Vec<bool> {
-        let rho = self.landmark_radius;
-        if rho == 0.0 {
+        if self.landmark_radius == 0.0 {
             return vec![false; z.len()];
         }
-        let near: Vec<(&Vector2<f64>, f64)> = z
-            .iter()
-            .filter(|zi| zi[0] <= self.max_range)
-            .map(|zi| (zi, (rho / zi[0]).min(1.0).asin()))
-            .collect();
+        let near = self.occluders(z);
+        z.iter().map(|zj| self.hidden_by(&near, zj)).collect()
+    }
+
+    /// Whether the landmark seen at `zj` is hidden by one of a scene's landmarks seen at
+    /// `z` ([`RangeBearing::hidden`] for one landmark: O(n), for a few among many).
+    pub fn hidden_among(&self, z: &[Vector2<f64>], zj: &Vector2<f64>) -> bool {
+        self.landmark_radius > 0.0 && self.hidden_by(&self.occluders(z), zj)
+    }
+
+    /// The landmarks within range that can hide another, each with the half-width of its
+    /// shadow, asin(ρ / r_i).
+    fn occluders<'a>(&self, z: &'a [Vector2<f64>]) -> Vec<(&'a Vector2<f64>, f64)> {
         z.iter()
-            .map(|zj| {
-                zj[0] <= self.max_range
-                    && near.iter().any(|&(zi, half_width)| {
-                        zi[0] < zj[0] && wrap_angle(zj[1] - zi[1]).abs() < half_width
-                    })
-            })
+            .filter(|zi| zi[0] <= self.max_range)
+            .map(|zi| (zi, (self.landmark_radius / zi[0]).min(1.0).asin()))
             .collect()
+    }
+
+    fn hidden_by(&self, occluders: &[(&Vector2<f64>, f64)], zj: &Vector2<f64>) -> bool {
+        zj[0] <= self.max_range
+            && occluders.iter().any(|&(zi, half_width)| {
+                zi[0] < zj[0] && wrap_angle(zj[1] - zi[1]).abs() < half_width
+            })
     }
 
     /// This sensor as the estimators model it with Huber threshold k > 0 (None: Gaussian).
