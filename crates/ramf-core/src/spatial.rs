@@ -5,7 +5,7 @@
 //! grid does that in O(log n) where a k-d tree would need rebuilding. Queries return the ids
 //! in the cells a disc overlaps, sorted, so results never depend on hashing order.
 
-use imbl::{OrdMap, OrdSet};
+use imbl::OrdMap;
 use nalgebra::Vector2;
 
 type Cell = (i64, i64);
@@ -14,7 +14,9 @@ type Cell = (i64, i64);
 #[derive(Debug, Clone)]
 pub struct Grid {
     cell_size: f64,
-    cells: OrdMap<Cell, OrdSet<usize>>,
+    /// Each occupied cell's ids, sorted: a cell holds a few, so a plain vector (copied when
+    /// a shared map is written) beats a persistent set in a query's walk.
+    cells: OrdMap<Cell, Vec<usize>>,
     /// The cell each id is in, so a move needs only the new position.
     cell_of: OrdMap<usize, Cell>,
 }
@@ -50,7 +52,10 @@ impl Grid {
         if let Some(old) = self.cell_of.insert(id, cell) {
             self.remove_from_cell(old, id);
         }
-        self.cells.entry(cell).or_default().insert(id);
+        let ids = self.cells.entry(cell).or_default();
+        if let Err(at) = ids.binary_search(&id) {
+            ids.insert(at, id);
+        }
     }
 
     /// Removes `id` (no-op if absent).
@@ -61,9 +66,9 @@ impl Grid {
     }
 
     fn remove_from_cell(&mut self, cell: Cell, id: usize) {
-        if let Some(set) = self.cells.get_mut(&cell) {
-            set.remove(&id);
-            if set.is_empty() {
+        if let Some(ids) = self.cells.get_mut(&cell) {
+            ids.retain(|&other| other != id);
+            if ids.is_empty() {
                 self.cells.remove(&cell);
             }
         }
@@ -76,20 +81,25 @@ impl Grid {
         let lo = self.cell(&(p - Vector2::repeat(radius)));
         let hi = self.cell(&(p + Vector2::repeat(radius)));
         let span = (hi.0 - lo.0 + 1) as f64 * (hi.1 - lo.1 + 1) as f64;
-        let mut out: Vec<usize> = if span > self.cells.len() as f64 {
-            // The disc covers more cells than are occupied: walk the occupied ones.
-            self.cells
-                .iter()
-                .filter(|(c, _)| (lo.0..=hi.0).contains(&c.0) && (lo.1..=hi.1).contains(&c.1))
-                .flat_map(|(_, ids)| ids.iter().copied())
-                .collect()
+        let mut out = Vec::new();
+        if span > self.cells.len() as f64 {
+            // The disc covers more cells than are occupied: walk the occupied ones (most of
+            // the ids are then returned: reserve for all).
+            out.reserve(self.len());
+            for (c, ids) in self.cells.iter() {
+                if (lo.0..=hi.0).contains(&c.0) && (lo.1..=hi.1).contains(&c.1) {
+                    out.extend_from_slice(ids);
+                }
+            }
         } else {
-            (lo.0..=hi.0)
-                .flat_map(|i| (lo.1..=hi.1).map(move |j| (i, j)))
-                .filter_map(|c| self.cells.get(&c))
-                .flat_map(|ids| ids.iter().copied())
-                .collect()
-        };
+            for i in lo.0..=hi.0 {
+                for j in lo.1..=hi.1 {
+                    if let Some(ids) = self.cells.get(&(i, j)) {
+                        out.extend_from_slice(ids);
+                    }
+                }
+            }
+        }
         out.sort_unstable();
         out
     }

@@ -664,3 +664,59 @@ mod occlusion {
         assert_eq!(missed[0].0, 1);
     }
 }
+
+/// The spatial index against a brute-force scan: after random inserts, moves and removals
+/// a query returns, sorted and once each, exactly the ids whose cell the disc's bounding
+/// box overlaps (so every id within the radius), and a clone taken earlier is untouched by
+/// the later edits (each particle owns one).
+#[test]
+fn grid_queries_match_a_brute_force_scan_and_clones_are_independent() {
+    use ramf_core::spatial::Grid;
+    use rand::Rng;
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let cell = 2.5;
+    let cell_of = |p: &Vector2<f64>| ((p[0] / cell).floor() as i64, (p[1] / cell).floor() as i64);
+    let mut grid = Grid::new(cell);
+    let mut truth: std::collections::BTreeMap<usize, Vector2<f64>> = Default::default();
+    let mut snapshot = None;
+    for step in 0..3_000 {
+        let id = rng.random_range(0..60);
+        match rng.random_range(0..4) {
+            0 => {
+                grid.remove(id);
+                truth.remove(&id);
+            }
+            _ => {
+                let p = Vector2::new(rng.random_range(-20.0..20.0), rng.random_range(-20.0..20.0));
+                grid.insert(id, &p);
+                truth.insert(id, p);
+            }
+        }
+        if step == 1_500 {
+            snapshot = Some((grid.clone(), truth.clone()));
+        }
+        let centre = Vector2::new(rng.random_range(-25.0..25.0), rng.random_range(-25.0..25.0));
+        let radius = rng.random_range(0.0..30.0);
+        let (lo, hi) = (
+            cell_of(&(centre - Vector2::repeat(radius))),
+            cell_of(&(centre + Vector2::repeat(radius))),
+        );
+        let expected: Vec<usize> = truth
+            .iter()
+            .filter(|(_, p)| {
+                let c = cell_of(p);
+                (lo.0..=hi.0).contains(&c.0) && (lo.1..=hi.1).contains(&c.1)
+            })
+            .map(|(&id, _)| id)
+            .collect();
+        assert_eq!(grid.near(&centre, radius), expected, "step {step}");
+        assert!(truth
+            .iter()
+            .filter(|(_, p)| (*p - centre).norm() <= radius)
+            .all(|(id, _)| expected.contains(id)));
+        assert_eq!(grid.len(), truth.len());
+    }
+    let (old, old_truth) = snapshot.expect("taken mid-run");
+    let everything: Vec<usize> = old_truth.keys().copied().collect();
+    assert_eq!(old.near(&Vector2::zeros(), 1e3), everything);
+}
