@@ -29,15 +29,7 @@ def scenario(sim: int, seed: int, fov_deg: float) -> ramf.Scenario:
         return ramf.paper_scenario(sim, seed)
     world = ramf.paper_world(sim)
     s = world.simulate(seed)
-    sensor = s.sensor
-    narrow = ramf.RangeBearingSensor(
-        max_range=sensor.max_range,
-        min_range=sensor.min_range,
-        field_of_view=math.radians(fov_deg),
-        beam_resolution=sensor.beam_resolution,
-        sigma_range=sensor.sigma_range,
-        sigma_bearing=sensor.sigma_bearing,
-    )
+    narrow = s.sensor.replace(field_of_view=math.radians(fov_deg))
     # Keep only the readings inside the narrower field of view.
     obs = s.observations
     keep = abs(obs[:, 2]) <= math.radians(fov_deg) / 2
