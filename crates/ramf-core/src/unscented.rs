@@ -11,7 +11,7 @@ use crate::error::{positive, Error, Result};
 use crate::gaussian::check_covariance;
 use crate::geometry::wrap_angle;
 use nalgebra::allocator::Allocator;
-use nalgebra::{DMatrix, DVector, DefaultAllocator, Dim, OMatrix, OVector, U1};
+use nalgebra::{DMatrix, DVector, DefaultAllocator, Dim, Matrix3, OMatrix, OVector, Vector3, U1};
 
 /// The scaling parameters (α, β, κ) of the scaled unscented transform.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -273,13 +273,39 @@ where
 /// Relative size below which an eigenvalue of a PSD matrix counts as zero.
 const PSD_TOLERANCE: f64 = 1e-12;
 
-/// The symmetric square root factor V √Λ of a positive semidefinite matrix; fails if an
-/// eigenvalue is negative beyond round-off (below -1e-9 of the largest).
-pub fn psd_sqrt(what: &'static str, cov: &DMatrix<f64>) -> Result<DMatrix<f64>> {
-    Ok(psd_root(what, cov)?.0)
+/// The symmetric square root factor V √Λ of a 3 × 3 positive semidefinite matrix (FastSLAM
+/// 2.0 draws each particle's pose with one), on the stack; where the eigensolver's result
+/// fails [`symmetric_eigen`]'s checks, that routine decides (its SVD fallback, its errors).
+pub fn psd_sqrt(what: &'static str, cov: &Matrix3<f64>) -> Result<Matrix3<f64>> {
+    let sym = 0.5 * (cov + cov.transpose());
+    let checked = cov
+        .iter()
+        .all(|v| v.is_finite())
+        .then(|| nalgebra::SymmetricEigen::new(sym))
+        .filter(|eig| {
+            let back = eig.eigenvectors
+                * Matrix3::from_diagonal(&eig.eigenvalues)
+                * eig.eigenvectors.transpose();
+            (back - sym).amax() <= 1e-8 * sym.amax().max(f64::MIN_POSITIVE)
+                && definite_enough(eig.eigenvalues.iter())
+        });
+    let (mut root, values) = match checked {
+        Some(eig) => (eig.eigenvectors, eig.eigenvalues),
+        None => {
+            let eig = symmetric_eigen(what, &DMatrix::from_column_slice(3, 3, cov.as_slice()))?;
+            (
+                Matrix3::from_iterator(eig.eigenvectors.iter().copied()),
+                Vector3::from_iterator(eig.eigenvalues.iter().copied()),
+            )
+        }
+    };
+    for (mut col, &l) in root.column_iter_mut().zip(values.iter()) {
+        col *= l.max(0.0).sqrt();
+    }
+    Ok(root)
 }
 
-/// The root of [`psd_sqrt`] and whether eigenvalues below round-off (-1e-12 of the
+/// [`psd_sqrt`] of any size, and whether eigenvalues below round-off (-1e-12 of the
 /// largest) had to be clipped: a repair of a covariance that lost definiteness.
 fn psd_root(what: &'static str, cov: &DMatrix<f64>) -> Result<(DMatrix<f64>, bool)> {
     let eig = symmetric_eigen(what, cov)?;
@@ -360,18 +386,20 @@ fn symmetric_eigen(
             return Err(Error::NotPositiveDefinite { what });
         }
     }
-    let largest = eig.eigenvalues.iter().fold(0.0f64, |a, &b| a.max(b.abs()));
-    // Long joint-filter runs accumulate round-off in P (P - Cᵀ C, hundreds of states, many
-    // updates); its blocks may then carry small negative eigenvalues. Down to -1e-3 of the
-    // largest they are clipped to 0 by the callers (a bounded repair); below, a real fault.
-    if eig
-        .eigenvalues
-        .iter()
-        .any(|&l| l < -1e-3 * largest.max(f64::MIN_POSITIVE))
-    {
-        return Err(Error::NotPositiveDefinite { what });
+    match definite_enough(eig.eigenvalues.iter()) {
+        true => Ok(eig),
+        false => Err(Error::NotPositiveDefinite { what }),
     }
-    Ok(eig)
+}
+
+/// Long joint-filter runs accumulate round-off in P (P - Cᵀ C, hundreds of states, many
+/// updates); its blocks may then carry small negative eigenvalues. Down to -1e-3 of the
+/// largest they are clipped to 0 by the callers (a bounded repair); below, a real fault.
+fn definite_enough<'a>(eigenvalues: impl Iterator<Item = &'a f64> + Clone) -> bool {
+    let largest = eigenvalues.clone().fold(0.0f64, |a, &b| a.max(b.abs()));
+    eigenvalues
+        .into_iter()
+        .all(|&l| l >= -1e-3 * largest.max(f64::MIN_POSITIVE))
 }
 
 /// The moments of y = f(x) estimated by the unscented transform.

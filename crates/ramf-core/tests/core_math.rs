@@ -373,24 +373,20 @@ fn psd_root_of_the_matrix_nalgebras_eigensolver_mispairs() {
     // FastSLAM 2.0's proposal covariance on Victoria Park (rank 2, badly scaled): nalgebra's
     // symmetric eigensolver returns eigenvectors that do not reproduce it (nalgebra#1109);
     // the SVD fallback gives a root R with R Rᵀ = Σ.
-    let sigma = DMatrix::from_row_slice(
-        3,
-        3,
-        &[
-            0.0016835694679491313,
-            -0.000006336915954936528,
-            0.000010833174759653591,
-            -0.000006336915954936528,
-            0.000000023949442604119436,
-            -0.000000040750047949759544,
-            0.000010833174759653591,
-            -0.000000040750047949759544,
-            0.00000006971446658397163,
-        ],
-    );
+    let sigma = Matrix3::from_row_slice(&[
+        0.0016835694679491313,
+        -0.000006336915954936528,
+        0.000010833174759653591,
+        -0.000006336915954936528,
+        0.000000023949442604119436,
+        -0.000000040750047949759544,
+        0.000010833174759653591,
+        -0.000000040750047949759544,
+        0.00000006971446658397163,
+    ]);
     let root = ramf_core::unscented::psd_sqrt("proposal", &sigma).unwrap();
-    let back = &root * root.transpose();
-    assert!((back - &sigma).amax() < 1e-9 * sigma.amax());
+    let back = root * root.transpose();
+    assert!((back - sigma).amax() < 1e-9 * sigma.amax());
 }
 
 mod landmark_existence {

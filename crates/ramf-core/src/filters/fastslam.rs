@@ -31,7 +31,7 @@ use crate::random::{generator, particle_generator, Stream};
 use crate::spatial::Grid;
 use crate::unscented::psd_sqrt;
 use imbl::{OrdMap, Vector as PVector};
-use nalgebra::{DMatrix, Matrix2, Matrix3, Vector2, Vector3};
+use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
@@ -328,12 +328,9 @@ impl FastSlam {
             }
         }
         let mut rng = particle_generator(self.options.seed, self.step, 1, index);
-        let root = psd_sqrt(
-            "FastSLAM 2.0 proposal",
-            &DMatrix::from_column_slice(3, 3, sigma.as_slice()),
-        )?;
+        let root = psd_sqrt("FastSLAM 2.0 proposal", &sigma)?;
         let n = Vector3::from_fn(|_, _| rng.sample::<f64, _>(StandardNormal));
-        p.pose = mu.plus(&(Matrix3::from_iterator(root.iter().copied()) * n));
+        p.pose = mu.plus(&(root * n));
         Ok(())
     }
 
