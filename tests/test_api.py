@@ -202,6 +202,30 @@ def test_in_view_is_the_sensors_range_and_field_of_view_from_its_mount():
     assert three.tolist() == [[True, False, True]]
 
 
+def test_sensor_replace_changes_what_it_is_given_and_keeps_the_rest():
+    base = {"max_range": 5.0, "min_range": 1.0, "field_of_view": math.pi, "sigma_range": 0.1}
+    base |= {"sigma_bearing": 0.01, "beam_resolution": 0.002, "offset": (1.0, 0.5, 0.25)}
+    base |= {"detection_probability": 0.9, "clutter_rate": 2.0, "landmark_radius": 0.2}
+    sensor = ramf.RangeBearingSensor(**base, huber_threshold=1.856)
+    other = {"max_range": 8.0, "min_range": 0.5, "field_of_view": 2.0, "sigma_range": 0.3}
+    other |= {"sigma_bearing": 0.02, "beam_resolution": 0.01, "offset": (0.0, -1.0, 0.0)}
+    other |= {"detection_probability": 0.5, "clutter_rate": 0.0, "landmark_radius": 0.0}
+
+    def fields(s: ramf.RangeBearingSensor) -> dict:
+        return {k: tuple(getattr(s, k)) if k == "offset" else getattr(s, k) for k in base}
+
+    assert fields(sensor) == base
+    for key, value in other.items():
+        changed = sensor.replace(**{key: value})
+        assert fields(changed) == base | {key: value}, key
+        assert changed.huber_threshold == 1.856
+    assert sensor.with_huber_threshold(None).huber_threshold is None
+    with pytest.raises(ramf.InputError, match="landmark_radius"):
+        sensor.replace(landmark_radius=-1.0)
+    with pytest.raises(ramf.InputError, match="min_range"):
+        sensor.replace(min_range=6.0)
+
+
 def test_every_array_valued_result_is_numpy(paper2):
     # INTERFACE.md: "ramf.Filter.pose() and every array-valued result are numpy arrays".
     m, s = paper2.motion, paper2.sensor

@@ -42,16 +42,7 @@ def mean(runs, key):
 def paper_scenario_180(sim: int, seed: int) -> ramf.Scenario:
     """The paper's world simulated with a 180° sensor (otherwise the paper's sensor)."""
     world = ramf.paper_world(sim)
-    sensor = world.sensor
-    narrow = ramf.RangeBearingSensor(
-        max_range=sensor.max_range,
-        min_range=sensor.min_range,
-        field_of_view=math.pi,
-        beam_resolution=sensor.beam_resolution,
-        sigma_range=sensor.sigma_range,
-        sigma_bearing=sensor.sigma_bearing,
-    )
-    return world.replace(sensor=narrow).simulate(seed)
+    return world.replace(sensor=world.sensor.replace(field_of_view=math.pi)).simulate(seed)
 
 
 def test_ramf_localizes_at_least_as_well_as_ukf_slam_and_better_than_fastslam(sim2):

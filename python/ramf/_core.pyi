@@ -65,11 +65,16 @@ class RangeBearingSensor:
     def replace(
         self,
         *,
+        max_range: float | None = None,
         sigma_range: float | None = None,
         sigma_bearing: float | None = None,
+        min_range: float | None = None,
         field_of_view: float | None = None,
+        beam_resolution: float | None = None,
+        offset: Vec3 | None = None,
         detection_probability: float | None = None,
         clutter_rate: float | None = None,
+        landmark_radius: float | None = None,
     ) -> RangeBearingSensor: ...
     @property
     def max_range(self) -> float: ...

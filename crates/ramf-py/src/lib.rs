@@ -340,31 +340,37 @@ impl PySensor {
         Ok(Self(self.0.with_huber_threshold(k).py()?))
     }
 
-    /// This sensor with the fields given changed and every other kept (its mount, beams,
-    /// Huber threshold and landmark radius among them), checked as the constructor checks
-    /// them.
-    #[pyo3(signature = (*, sigma_range=None, sigma_bearing=None, field_of_view=None, detection_probability=None, clutter_rate=None))]
+    /// This sensor with the fields given changed and every other kept, checked as the
+    /// constructor checks them. The Huber threshold has its own setter,
+    /// `with_huber_threshold` (None there means Gaussian, here "keep").
+    #[pyo3(signature = (*, max_range=None, sigma_range=None, sigma_bearing=None, min_range=None, field_of_view=None, beam_resolution=None, offset=None, detection_probability=None, clutter_rate=None, landmark_radius=None))]
+    #[allow(clippy::too_many_arguments)]
     fn replace(
         &self,
+        max_range: Option<f64>,
         sigma_range: Option<f64>,
         sigma_bearing: Option<f64>,
+        min_range: Option<f64>,
         field_of_view: Option<f64>,
+        beam_resolution: Option<f64>,
+        offset: Option<[f64; 3]>,
         detection_probability: Option<f64>,
         clutter_rate: Option<f64>,
+        landmark_radius: Option<f64>,
     ) -> PyResult<Self> {
         let s = &self.0;
         Self::new(
-            s.max_range,
+            max_range.unwrap_or(s.max_range),
             sigma_range.unwrap_or(s.sigma_range),
             sigma_bearing.unwrap_or(s.sigma_bearing),
-            s.min_range,
+            min_range.unwrap_or(s.min_range),
             field_of_view.unwrap_or(s.field_of_view),
-            s.beam_resolution,
-            array_of_pose(&s.offset),
+            beam_resolution.unwrap_or(s.beam_resolution),
+            offset.unwrap_or_else(|| array_of_pose(&s.offset)),
             detection_probability.unwrap_or(s.detection_probability),
             clutter_rate.unwrap_or(s.clutter_rate),
             s.huber_threshold,
-            s.landmark_radius,
+            landmark_radius.unwrap_or(s.landmark_radius),
         )
     }
 
