@@ -715,18 +715,19 @@ impl Frontend {
         if self.sensor.landmark_radius == 0.0 {
             return self.missed_among(policy, x, p_x, landmarks, seen, |_| false);
         }
-        // The occlusion test needs every landmark's predicted reading: formed only once a
-        // landmark to record a miss for is found (most scans have none).
+        // The occlusion test needs every landmark's shadow: cast only once a landmark to
+        // record a miss for is found (most scans have none), then shared by all of them.
         let landmarks: Vec<_> = landmarks.into_iter().collect();
-        let mut scene: Option<Vec<Vector2<f64>>> = None;
+        let mut shadows = None;
         let hidden = |z: &Vector2<f64>| {
-            let scene = scene.get_or_insert_with(|| {
-                landmarks
+            let shadows = shadows.get_or_insert_with(|| {
+                let scene: Vec<_> = landmarks
                     .iter()
                     .map(|(_, mean, _, _)| self.sensor.expected(x, mean))
-                    .collect()
+                    .collect();
+                self.sensor.shadows(&scene)
             });
-            self.sensor.hidden_among(scene, z)
+            self.sensor.hidden_by(shadows, z)
         };
         self.missed_among(policy, x, p_x, landmarks.iter().copied(), seen, hidden)
     }

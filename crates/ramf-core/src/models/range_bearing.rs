@@ -140,32 +140,28 @@ impl RangeBearing {
     /// within range can hide one that is in view, so the O(n²) test runs over them alone
     /// (a joint filter hands over its whole map).
     pub fn hidden(&self, z: &[Vector2<f64>]) -> Vec<bool> {
+        let shadows = self.shadows(z);
+        z.iter().map(|zj| self.hidden_by(&shadows, zj)).collect()
+    }
+
+    /// The shadows a scene's landmarks, seen at `z`, cast: each one within range with the
+    /// half-width of its shadow, asin(ρ / r_i) (none for point landmarks). With
+    /// [`RangeBearing::hidden_by`], [`RangeBearing::hidden`] for a few landmarks of a scene.
+    pub fn shadows(&self, z: &[Vector2<f64>]) -> Vec<(Vector2<f64>, f64)> {
         if self.landmark_radius == 0.0 {
-            return vec![false; z.len()];
+            return Vec::new();
         }
-        let near = self.occluders(z);
-        z.iter().map(|zj| self.hidden_by(&near, zj)).collect()
-    }
-
-    /// Whether the landmark seen at `zj` is hidden by one of a scene's landmarks seen at
-    /// `z` ([`RangeBearing::hidden`] for one landmark: O(n), for a few among many).
-    pub fn hidden_among(&self, z: &[Vector2<f64>], zj: &Vector2<f64>) -> bool {
-        self.landmark_radius > 0.0 && self.hidden_by(&self.occluders(z), zj)
-    }
-
-    /// The landmarks within range that can hide another, each with the half-width of its
-    /// shadow, asin(ρ / r_i).
-    fn occluders<'a>(&self, z: &'a [Vector2<f64>]) -> Vec<(&'a Vector2<f64>, f64)> {
         z.iter()
             .filter(|zi| zi[0] <= self.max_range)
-            .map(|zi| (zi, (self.landmark_radius / zi[0]).min(1.0).asin()))
+            .map(|zi| (*zi, (self.landmark_radius / zi[0]).min(1.0).asin()))
             .collect()
     }
 
-    fn hidden_by(&self, occluders: &[(&Vector2<f64>, f64)], zj: &Vector2<f64>) -> bool {
+    /// Whether the landmark seen at `zj` lies in one of the `shadows` (of its scene).
+    pub fn hidden_by(&self, shadows: &[(Vector2<f64>, f64)], zj: &Vector2<f64>) -> bool {
         zj[0] <= self.max_range
-            && occluders.iter().any(|&(zi, half_width)| {
-                zi[0] < zj[0] && wrap_angle(zj[1] - zi[1]).abs() < half_width
+            && shadows.iter().any(|(zi, half_width)| {
+                zi[0] < zj[0] && wrap_angle(zj[1] - zi[1]).abs() < *half_width
             })
     }
 
