@@ -53,22 +53,11 @@ def varied(
     return replaced(s, controls=controls, motion=motion, sensor=sensor)
 
 
-# Dataset 1's survey holds subjects 11 and 17 at each other's positions: every robot's
-# map with ids puts each of the two within 0.1 m of the other's surveyed place (the other
-# 13 landmarks within 0.05-0.13 m RMS), so its scores use the survey with the two exchanged.
-EXCHANGED = {"mrclam-dataset1": (11, 17)}
-
-
 @functools.cache
 def recording(data: Path, robot: int) -> ramf.Scenario:
-    """A robot's recording, parsed once per worker process (its survey corrected)."""
-    s = load_mrclam(data, robot).scenario
-    if data.name not in EXCHANGED:
-        return s
-    a, b = (subject - 6 for subject in EXCHANGED[data.name])  # landmarks are subjects 6-20
-    survey = s.landmarks.copy()
-    survey[[a, b]] = survey[[b, a]]
-    return replaced(s, landmarks=survey)
+    """A robot's recording, parsed once per worker process (dataset 1's survey corrected by
+    the loader, ramf.datasets.MRCLAM_SURVEY_ERRATA)."""
+    return load_mrclam(data, robot).scenario
 
 
 def has_vicon(s: ramf.Scenario) -> bool:

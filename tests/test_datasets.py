@@ -3,6 +3,7 @@ smoothing reference."""
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import shutil
@@ -88,6 +89,56 @@ def test_mrclam_robot_numbers_and_names():
     with pytest.raises(ScenarioError, match="Robot2_Odometry.dat"):
         D.recording_by_name(f"mrclam:{DATA / 'mrclam'}:robot2")
     assert D.recording_by_name(f"mrclam:{DATA / 'mrclam'}:1").scenario.steps > 0
+
+
+def _survey_with(tmp_path: Path, rows: dict[int, tuple[float, float]]) -> Path:
+    """The committed MR.CLAM slice with the survey rows of `rows` (subject: x, y) replaced."""
+    d = tmp_path / "mrclam"
+    shutil.copytree(DATA / "mrclam", d)
+    survey = D.read_table(d / "Landmark_Groundtruth.dat", 5, time_column=None)
+    for subject, (x, y) in rows.items():
+        survey[survey[:, 0] == subject, 1:3] = (x, y)
+    lines = [f"{int(s)} {x:.8f} {y:.8f} {sx:.8f} {sy:.8f}" for s, x, y, sx, sy in survey]
+    (d / "Landmark_Groundtruth.dat").write_text("\n".join(lines) + "\n")
+    return d
+
+
+def test_dataset1s_exchanged_survey_rows_are_corrected_and_reported(tmp_path):
+    (a, xa, ya), (b, xb, yb) = D.MRCLAM_SURVEY_ERRATA[0]
+    d = _survey_with(tmp_path, {a: (xa, ya), b: (xb, yb)})
+    rec = D.load_mrclam(d, 1)
+    # landmarks are subjects 6-20, in order
+    np.testing.assert_array_equal(rec.scenario.landmarks[[a - 6, b - 6]], [[xb, yb], [xa, ya]])
+    assert len(rec.corrections) == 1 and f"subjects {a} and {b}" in rec.corrections[0]
+    published = D.load_mrclam(d, 1, correct_survey=False)
+    assert published.corrections == []
+    np.testing.assert_array_equal(
+        published.scenario.landmarks[[a - 6, b - 6]], [[xa, ya], [xb, yb]]
+    )
+    # only that survey: one row a millimetre off, and nothing is exchanged
+    near = D.load_mrclam(_survey_with(tmp_path / "near", {a: (xa + 1e-3, ya), b: (xb, yb)}), 1)
+    assert near.corrections == [] and D.load_mrclam(DATA / "mrclam", 1).corrections == []
+    out = tmp_path / "out"
+    assert main(["run", f"mrclam:{d}", "--filters", "dr", "--no-plot", "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["corrections"] == rec.corrections
+
+
+@needs("mrclam-dataset1")
+def test_dataset1s_maps_with_ids_fit_the_corrected_survey():
+    # With the true ids every robot's EKF-SLAM map, aligned, puts each landmark within 1 m
+    # of its surveyed place (5 σ_r of a single reading; a landmark is read hundreds of
+    # times). As published, subjects 11 and 17 are 6 m from theirs.
+    for robot in range(1, 6):
+        s = D.load_mrclam(FULL / "mrclam-dataset1", robot).scenario
+        r = ramf.run(s, "ekf", known_correspondences=True)
+        pairs = ramf.metrics.match_landmarks(r, s)
+        assert len(pairs) == 15, robot
+        est = r.landmark_means[[e for e, _ in pairs]]
+        survey = s.landmarks[[t for _, t in pairs]]
+        rotation, shift = ramf.metrics.align_se2(est, survey)
+        error = np.linalg.norm(est @ rotation.T + shift - survey, axis=1)
+        assert error.max() < 1.0, (robot, error.round(2))
 
 
 def test_victoria_slice():
@@ -191,8 +242,6 @@ def test_the_cli_reports_a_bad_dataset_in_one_line(tmp_path, capsys):
 
 
 def test_the_cli_runs_a_dataset_and_writes_dropped_counts(tmp_path):
-    import json
-
     out = tmp_path / "out"
     code = main(["run", f"freiburg:{DATA / 'freiburg'}", "--filters", "dr,ekf,gtsam",
                  "--known-correspondences", "--out", str(out)])  # fmt: skip

@@ -292,6 +292,8 @@ def command_run(args: argparse.Namespace) -> int:
             f"{scenario.name}, seed {seed}: {scenario.steps} steps, "
             f"{len(scenario.landmarks)} landmarks"
         )
+        for note in summary.get("corrections", []):
+            print(f"corrected: {note}")
         print(table(summary["filters"]))
         print(f"written to {out}/")
     for name, error in failed(summary).items():

@@ -3,9 +3,9 @@
 Command-line names: ``mrclam:DIR[:robotN]`` (robot 1 by default), ``victoria:DIR``,
 ``freiburg:DIR``. Each loader returns a :class:`Recording`: the scenario the estimators
 run on, the time of every estimate, the reference to evaluate against where the data have
-one, and how many records it left out, by reason (never silently: the counts go to
-summary.json). A malformed file raises :class:`~ramf.errors.ScenarioError` naming the file
-and the line.
+one, how many records it left out, by reason, and every correction it made to a
+published file (never silently: both go to summary.json). A malformed file raises
+:class:`~ramf.errors.ScenarioError` naming the file and the line.
 
 Asynchronous streams (MR.CLAM, Victoria Park) become steps that end at every measurement
 time and at least every ``max_step`` seconds; each step's control is the time average of
@@ -38,6 +38,7 @@ class Recording:
     reference: Array | None = None  # (G, 3): t, x, y of a position reference (GPS)
     dropped: dict[str, int] = field(default_factory=dict)  # records left out, by reason
     source: str = ""
+    corrections: list[str] = field(default_factory=list)  # changes to the published files
 
 
 # --- reading ---------------------------------------------------------------------------
@@ -232,11 +233,47 @@ is never read, and the rate reaches half its clear-view rate at this lateral off
 (``experiments/occlusion.py``; docs/datasets.md)."""
 
 
-def load_mrclam(directory: str | Path, robot: int = 1, *, max_step: float = 0.1) -> Recording:
+MRCLAM_SURVEY_ERRATA = (
+    # Dataset 1 as published: subjects 11 and 17 at each other's places.
+    ((11, 3.15071999, 2.38294871), (17, 0.03596156, -2.84396626)),
+)
+"""Pairs of landmark-survey rows (subject, x [m], y [m], as published) that hold each other's
+positions; a survey with both rows of a pair (to 1e-6 m) gets the two positions exchanged.
+Dataset 1: with the true ids every robot's map (EKF-SLAM, seed 1) puts 11 and 17 each within
+0.2 m of the other's surveyed place and 6 m from its own, the other 13 landmarks within
+0.28 m (aligned map RMSE 2.2 m as published, 0.04-0.12 m exchanged; docs/datasets.md)."""
+
+
+def _survey_corrections(survey: Array) -> tuple[Array, list[str]]:
+    """The survey with MRCLAM_SURVEY_ERRATA applied, and a note for each exchange made."""
+    survey, notes = survey.copy(), []
+    row_of = {int(s): i for i, s in enumerate(survey[:, 0])}
+    for pair in MRCLAM_SURVEY_ERRATA:
+        rows = [row_of.get(subject) for subject, _, _ in pair]
+        if None in rows or any(
+            np.max(np.abs(survey[r, 1:3] - (x, y))) > 1e-6
+            for r, (_, x, y) in zip(rows, pair, strict=True)
+        ):
+            continue
+        a, b = rows
+        survey[[a, b], 1:3] = survey[[b, a], 1:3]
+        notes.append(
+            f"Landmark_Groundtruth.dat: the positions of subjects {pair[0][0]} and {pair[1][0]} "
+            "exchanged (as published they hold each other's; ramf.datasets.MRCLAM_SURVEY_ERRATA)"
+        )
+    return survey, notes
+
+
+def load_mrclam(
+    directory: str | Path, robot: int = 1, *, max_step: float = 0.1, correct_survey: bool = True
+) -> Recording:
     """MR.CLAM (Leung et al. 2011): one robot, its commanded velocities as a unicycle,
     barcodes mapped to subjects, other robots' sightings left out (counted), the landmark
     survey as the map, Vicon interpolated at every step time as the truth (where the
     dataset has it; else the start pose is the origin and only the map is evaluated).
+    With ``correct_survey`` the survey's known errata (:data:`MRCLAM_SURVEY_ERRATA`,
+    dataset 1) are corrected and listed in the recording's ``corrections``; the estimators
+    never see the survey, only the scores do.
     """
     d = Path(directory)
     if robot not in range(1, 6):
@@ -248,6 +285,7 @@ def load_mrclam(directory: str | Path, robot: int = 1, *, max_step: float = 0.1)
     survey = read_table(d / "Landmark_Groundtruth.dat", 5, time_column=None)
     survey = survey[np.argsort(survey[:, 0])]
     surveyed = integer_ids(survey[:, 0], d / "Landmark_Groundtruth.dat", unique=True)
+    survey, corrections = _survey_corrections(survey) if correct_survey else (survey, [])
     index_of = {s: i for i, s in enumerate(surveyed)}
     odometry = read_table(d / f"Robot{robot}_Odometry.dat", 3)
     check_span(d / f"Robot{robot}_Odometry.dat", odometry[:, 0], max_step)
@@ -304,7 +342,7 @@ def load_mrclam(directory: str | Path, robot: int = 1, *, max_step: float = 0.1)
         landmarks=survey[:, 1:3],
         true_poses=true_poses,
     )
-    return Recording(scenario, knots - knots[0], None, dropped, str(d))
+    return Recording(scenario, knots - knots[0], None, dropped, str(d), corrections)
 
 
 # --- Victoria Park ----------------------------------------------------------------------

@@ -130,6 +130,7 @@ def run_experiment(
     if recording is not None:
         summary["source"] = recording.source
         summary["dropped"] = recording.dropped
+        summary["corrections"] = recording.corrections
         summary["reference"] = "gps" if reference is not None else None
     summary["filters"] = metrics
 
