@@ -208,6 +208,21 @@ def test_a_bad_mrclam_file_names_file_and_line(tmp_path, edit, message):
         assert f"line {line}" in str(e.value)
 
 
+def test_a_freiburg_noise_realization_is_named_by_its_folder(tmp_path):
+    d = tmp_path / "course"
+    shutil.copytree(DATA / "freiburg", d)
+    (d / "second").mkdir()
+    shutil.copy(d / "sensor_data.dat", d / "second" / "sensor_data.dat")
+    rec = D.recording_by_name(f"freiburg:{d}:second")
+    assert rec.scenario.name == "freiburg-second"
+    np.testing.assert_array_equal(
+        rec.scenario.observations, D.load_freiburg(d).scenario.observations
+    )
+    # the realization's own folder has no world.dat: the error says how to name it
+    with pytest.raises(ScenarioError, match=f"freiburg:{d}:second"):
+        D.recording_by_name(f"freiburg:{d / 'second'}")
+
+
 @pytest.mark.parametrize(
     ("text", "message"),
     [

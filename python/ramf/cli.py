@@ -41,7 +41,7 @@ examples:
 
 scenarios: paper-sim1, paper-sim2 (default), paper-noiseless, a scenario file *.toml
 (every key: docs/scenarios.md), or a dataset:
-mrclam:DIR[:robotN], victoria:DIR, freiburg:DIR (python -c "import ramf.datasets;
+mrclam:DIR[:robotN], victoria:DIR, freiburg:DIR[:VARIANT] (python -c "import ramf.datasets;
 help(ramf.datasets)"). gtsam, the smoothing reference, needs pip install 'gtsam>=4.2'.
 sweep files: the built-ins paper, noise-ladder, suite (the association suite), or a file *.toml
 (its format: python -c "import ramf.sweep; help(ramf.sweep)").

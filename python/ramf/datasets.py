@@ -1,11 +1,12 @@
 """Recorded datasets as scenarios: UTIAS MR.CLAM, Victoria Park, the Freiburg course data.
 
 Command-line names: ``mrclam:DIR[:robotN]`` (robot 1 by default), ``victoria:DIR``,
-``freiburg:DIR``. Each loader returns a :class:`Recording`: the scenario the estimators
-run on, the time of every estimate, the reference to evaluate against where the data have
-one, how many records it left out, by reason, and every correction it made to a
-published file (never silently: both go to summary.json). A malformed file raises
-:class:`~ramf.errors.ScenarioError` naming the file and the line.
+``freiburg:DIR[:VARIANT]`` (VARIANT: a sub-folder holding another ``sensor_data.dat`` of
+the same world, e.g. ``python_kf_variant``). Each loader returns a :class:`Recording`: the
+scenario the estimators run on, the time of every estimate, the reference to evaluate
+against where the data have one, how many records it left out, by reason, and every
+correction it made to a published file (never silently: both go to summary.json). A
+malformed file raises :class:`~ramf.errors.ScenarioError` naming the file and the line.
 
 Asynchronous streams (MR.CLAM, Victoria Park) become steps that end at every measurement
 time and at least every ``max_step`` seconds; each step's control is the time average of
@@ -439,6 +440,12 @@ def load_freiburg(directory: str | Path, *, variant: str | None = None) -> Recor
     the origin; no pose ground truth. ``variant="python_kf_variant"`` reads the second
     noise realization."""
     d = Path(directory)
+    if not (d / "world.dat").exists() and (d.parent / "world.dat").exists():
+        raise ScenarioError(
+            f"no world.dat here; a noise realization beside the course data is read as "
+            f"freiburg:{d.parent}:{d.name} (load_freiburg(..., variant={d.name!r}))",
+            source=str(d),
+        )
     world = read_table(d / "world.dat", 3, time_column=None)
     index_of = {i: k for k, i in enumerate(integer_ids(world[:, 0], d / "world.dat", unique=True))}
     path = (d / variant if variant else d) / "sensor_data.dat"
@@ -492,6 +499,13 @@ def load_freiburg(directory: str | Path, *, variant: str | None = None) -> Recor
 # --- by name -------------------------------------------------------------------------------
 
 
+def _freiburg_by_name(rest: str, name: str) -> Recording:
+    head, _, tail = rest.rpartition(":")
+    if head and tail and (Path(head) / tail).is_dir():
+        return load_freiburg(head, variant=tail)
+    return load_freiburg(rest)
+
+
 def _mrclam_by_name(rest: str, name: str) -> Recording:
     folder, robot = rest, 1
     head, _, tail = rest.rpartition(":")
@@ -517,7 +531,7 @@ DATASETS: dict[str, Dataset] = {
     for d in (
         Dataset("mrclam", "mrclam:DIR[:robotN]", _mrclam_by_name),
         Dataset("victoria", "victoria:DIR", lambda rest, _: load_victoria(rest)),
-        Dataset("freiburg", "freiburg:DIR", lambda rest, _: load_freiburg(rest)),
+        Dataset("freiburg", "freiburg:DIR[:VARIANT]", _freiburg_by_name),
     )
 }
 """Every dataset loader by its name's prefix: the one registry of datasets."""
@@ -531,7 +545,7 @@ def is_dataset_name(name: str) -> bool:
 
 def recording_by_name(name: str) -> Recording:
     """A dataset by its command-line name (:data:`DATASETS`: ``mrclam:DIR[:robotN]``,
-    ``victoria:DIR``, ``freiburg:DIR``)."""
+    ``victoria:DIR``, ``freiburg:DIR[:VARIANT]``)."""
     kind, _, rest = name.partition(":")
     if kind not in DATASETS:
         raise ScenarioError(f"'{name}': unknown dataset (known: {', '.join(DATASETS)})")
