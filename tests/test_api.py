@@ -162,6 +162,20 @@ def test_bad_input_raises_input_error(paper2, call, message):
     assert isinstance(info.value, ValueError)
 
 
+def test_the_estimators_refuse_a_sensor_without_noise_and_dead_reckoning_runs(paper2):
+    # A simulation may read without noise; an estimator weighs each reading by its noise
+    # covariance, which must then be positive definite: a clear error before the first
+    # step, not a failed factorization at some step.
+    from ramf.scenarios import replaced
+
+    for key in ("sigma_range", "sigma_bearing"):
+        s = replaced(paper2, sensor=paper2.sensor.replace(**{key: 0.0}))
+        assert len(ramf.run(s, "dr").poses) == s.steps + 1
+        for name in ("ekf", "ukf", "fastslam1", "fastslam2", "ramf", "ramf-paper"):
+            with pytest.raises(ramf.InputError, match=key):
+                ramf.run(s, name, particles=10)
+
+
 def test_models_are_reachable_from_python():
     m = ramf.MotionModel.unicycle(0.1, 0.01)
     # A quarter circle of radius 2: v = 1, ω = 0.5, Δt = π.

@@ -291,6 +291,29 @@ def test_the_huber_threshold_reaches_the_kernel():
             smooth(s, huber_threshold=bad)
 
 
+def test_the_reference_with_true_ids_leaves_clutter_out():
+    # With the true ids a clutter reading (id -1) belongs to no landmark: the smoother
+    # leaves it unassociated, as the filters do; data with no ids at all still need
+    # associations, and a sensor without noise is refused.
+    s = suite_worlds()["clutter"].simulate(0)
+    ids = s.observations[:, 3]
+    assert (ids < 0).any() and (ids >= 0).any()
+    r = smooth(s, marginals=False)
+    np.testing.assert_array_equal(r.associations < 0, ids < 0)
+    assert len(r.landmark_ids) == len(np.unique(ids[ids >= 0]))
+    no_ids = s.observations.copy()
+    no_ids[:, 3] = -1
+    blind = ramf.Scenario.from_arrays(
+        "no-ids", s.initial_pose, s.controls, no_ids, s.motion, s.sensor, landmarks=s.landmarks
+    )
+    with pytest.raises(ramf.InputError, match="lack true ids"):
+        smooth(blind)
+    from ramf.scenarios import replaced
+
+    with pytest.raises(ramf.InputError, match="sigma_range and sigma_bearing must be > 0"):
+        smooth(replaced(s, sensor=s.sensor.replace(sigma_bearing=0.0)))
+
+
 @pytest.mark.parametrize("sim", [1, 2])
 def test_smoothing_is_consistent_on_the_simulation(sim):
     # The paper's world is simulated by the very models the smoother uses, so at the optimum

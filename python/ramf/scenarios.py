@@ -176,8 +176,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "min_range": _num("nearest range [m]", 0.0),
         "field_of_view_deg": _num("full field of view [deg]", 360.0, positive=True),
         "beam_resolution_deg": _num("angle between beams [deg], 0 = continuous", 0.0),
-        "sigma_range": _num("σ_r [m]"),
-        "sigma_bearing_deg": _num("σ_b [deg]"),
+        "sigma_range": _num("σ_r [m] (0: exact ranges, which only dead reckoning can run on)"),
+        "sigma_bearing_deg": _num("σ_b [deg] (0: exact bearings, likewise)"),
         "offset": Key("pose", default=[0.0, 0.0, 0.0], doc="mounting [x, y, θ_deg]"),
         "detection_probability": _num(
             "P_D, the chance a landmark in view is detected at a scan (0 < P_D <= 1)",

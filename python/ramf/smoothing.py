@@ -90,7 +90,8 @@ def smooth(
 
     Args:
         associations: a landmark number per observation row (-1: unassociated); default
-            the observations' true ids, which the scenario must then have.
+            the observations' true ids (clutter, -1, left out), which the scenario must
+            then have.
         initial_poses: (T+1, 3) poses to start from; default EKF-SLAM's estimate with
             known correspondences when the associations are the true ids, else dead
             reckoning. (From dead reckoning LM stops in a local minimum on MR.CLAM: final
@@ -115,11 +116,17 @@ def smooth(
     motion, sensor = scenario.motion, scenario.sensor
     if any(sensor.offset):
         raise InputError("the gtsam reference does not model a sensor mounting offset")
+    if not (sensor.sigma_range > 0 and sensor.sigma_bearing > 0):
+        raise InputError(
+            "the gtsam reference weighs readings by their noise: sigma_range and "
+            f"sigma_bearing must be > 0 (got {sensor.sigma_range}, {sensor.sigma_bearing})"
+        )
     observations = scenario.observations
     labels = observations[:, 3].astype(int) if associations is None else np.asarray(associations)
     if len(labels) != len(observations):
         raise InputError(f"associations: {len(labels)} labels for {len(observations)} observations")
-    if associations is None and len(labels) and labels.min() < 0:
+    # With the true ids a clutter reading (-1) is left out, as the filters leave it.
+    if associations is None and len(labels) and labels.max() < 0:
         raise InputError("the scenario's observations lack true ids: pass associations")
 
     graph = gtsam.NonlinearFactorGraph()

@@ -309,6 +309,20 @@ impl Setup {
 /// Builds the estimator called `name` (one of [`ESTIMATORS`]).
 pub fn build(name: &str, setup: &Setup, options: &EstimatorOptions) -> Result<Box<dyn Estimator>> {
     options.validate()?;
+    // Every estimator but dead reckoning weighs a reading by its noise covariance, which
+    // must be positive definite (a simulation may still read without noise).
+    for (key, value) in [
+        ("sigma_range", setup.sensor.sigma_range),
+        ("sigma_bearing", setup.sensor.sigma_bearing),
+    ] {
+        if name != "dr" && !(value > 0.0) {
+            return Err(Error::InvalidParameter {
+                name: key,
+                value,
+                reason: "the estimators weigh readings by their noise: it must be > 0",
+            });
+        }
+    }
     let (setup, options) = (*setup, options.clone());
     Ok(match name {
         "dr" => Box::new(DeadReckoning::new(setup.motion, setup.initial_pose)),
