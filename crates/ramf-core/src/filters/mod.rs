@@ -315,7 +315,7 @@ pub fn build(name: &str, setup: &Setup, options: &EstimatorOptions) -> Result<Bo
         ("sigma_range", setup.sensor.sigma_range),
         ("sigma_bearing", setup.sensor.sigma_bearing),
     ] {
-        if name != "dr" && !(value > 0.0) {
+        if name != "dr" && (value.is_nan() || value <= 0.0) {
             return Err(Error::InvalidParameter {
                 name: key,
                 value,
