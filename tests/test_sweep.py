@@ -392,6 +392,48 @@ def test_a_damaged_results_file_is_named_with_the_way_on(tmp_path, capsys):
     assert "not a file" in capsys.readouterr().err
 
 
+def test_a_sweep_runs_datasets_as_ramf_run_scores_them(tmp_path):
+    # The committed slices: MR.CLAM (Vicon truth, ids) and Victoria Park (GPS, no ids).
+    # Each row is the run ramf.run gives with that seed, scored as `ramf run` scores it;
+    # the recording is read once (its seeds share a batch), and its sensor parameters set
+    # what the estimators assume.
+    data = Path(__file__).parent / "data"
+    mrclam, victoria = f"mrclam:{data / 'mrclam'}:1", f"victoria:{data / 'victoria'}"
+    text = (
+        f'scenarios = ["{mrclam}", "{victoria}"]\nfilters = ["dr", "ekf"]\nseeds = [1, 2]\n'
+        "runs_per_task = 8\n[parameters]\nsigma_range = [0.3]\n"
+    )
+    sweep = S.load_sweep(write(tmp_path, text))
+    specs = sweep.runs()
+    assert len({s.world_key() for s in specs}) == 2  # one per recording, whatever the seed
+    rows = {(r["scenario"], r["estimator"], r["seed"]): r for r in serial_rows(sweep)}
+    assert len(rows) == 8 and not any(r["error"] for r in rows.values())
+    for name in (mrclam, victoria):
+        rec = ramf.datasets.recording_by_name(name)
+        s = ramf.scenarios.replaced(
+            rec.scenario, sensor=rec.scenario.sensor.replace(sigma_range=0.3)
+        )
+        for seed in (1, 2):
+            expected = ramf.evaluate(
+                ramf.run(s, "ekf", seed=seed), s, times=rec.times, reference=rec.reference
+            )
+            row = rows[(name, "ekf", seed)]
+            assert row["sigma_range"] == 0.3
+            for key in (
+                "ate_rmse_m",
+                "ate_rmse_aligned_m",
+                "map_rmse_aligned_m",
+                "landmarks_estimated",
+            ):
+                assert row.get(key) == expected.get(key), (name, key)
+    assert rows[(victoria, "ekf", 1)]["ate_rmse_aligned_m"] is not None  # against GPS
+    # the paper-step motion noise does not apply to a recording
+    with pytest.raises(InputError, match="paper-step"):
+        S.load_sweep(write(tmp_path, text.replace("sigma_range", "sigma_turn_deg")))
+    with pytest.raises(InputError, match="scenarios"):
+        S.load_sweep(write(tmp_path, text.replace(str(data / "victoria"), str(tmp_path))))
+
+
 def test_a_panicking_run_is_an_error_row_not_a_crash(tmp_path, monkeypatch):
     def panics(*args, **kwargs):
         raise ramf.InternalError("internal error: a core panic")

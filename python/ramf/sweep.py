@@ -5,6 +5,7 @@ in ``OUT/results.parquet``. Example (the built-in ``noise-ladder``)::
 
     name = "noise-ladder"
     scenarios = ["paper-sim2"]           # paper-sim1 | paper-sim2 | paper-noiseless | *.toml
+                                         # | a dataset: mrclam:DIR[:robotN] | victoria:DIR | ...
     filters = ["dr", "ukf", "ramf"]      # default: every estimator
     seeds = 50                           # seeds 0..49, or a list [3, 7, 11]
     runs_per_task = 16                   # runs batched into one Dask task (default 16)
@@ -26,7 +27,12 @@ assumed by the filters); ``sigma_range`` [m], ``sigma_bearing_deg``,
 ``field_of_view_deg``, ``detection_probability`` and ``clutter_rate`` (the sensor). A value
 given once (not as a list) is fixed.
 
-The seed seeds the simulation and every estimator, as in ``ramf run``. A run that raises
+The seed seeds the simulation and every estimator, as in ``ramf run``. A dataset
+(``kind:DIR...``, :data:`ramf.datasets.DATASETS`) is read once per worker process and
+scored as ``ramf run`` scores it (against its reference, e.g. Victoria Park's GPS); there
+the seed seeds the estimators only, the sensor parameters set what the estimators assume
+(the readings are the recording's), and the motion parameters, which set the paper-step
+model, are refused. On a cluster every worker must see DIR at the same path. A run that raises
 is stored with its error message in the ``error`` column and the sweep goes on. Rows are
 written in atomic batches (a temporary file renamed over ``results.parquet``), so an
 interrupted sweep keeps every finished row and ``--resume`` runs only the missing ones.
@@ -54,11 +60,12 @@ from typing import Any
 
 from . import __version__, _core, metrics
 from .config import read_toml
+from .datasets import Recording, is_dataset_name, recording_by_name
 from .errors import InputError
 from .metrics import evaluate
 from .output import replacing
 from .runner import check_options, option_defaults, ramf_defaults, run
-from .scenarios import world_by_name
+from .scenarios import replaced, world_by_name
 
 RESULTS = "results.parquet"
 """The file a sweep writes in its output folder."""
@@ -192,9 +199,11 @@ class RunSpec:
         return f"{self.scenario}|{self.estimator}|{self.seed}|{params}"
 
     def world_key(self) -> tuple[Any, ...]:
-        """What the simulated scenario depends on (runs sharing it are batched together)."""
+        """What the scenario depends on (runs sharing it are batched together): a recording
+        does not depend on the seed."""
         p = dict(self.parameters)
-        return (self.scenario, tuple(p.get(n) for n in WORLD_PARAMETERS), self.seed)
+        seed = None if is_dataset_name(self.scenario) else self.seed
+        return (self.scenario, tuple(p.get(n) for n in WORLD_PARAMETERS), seed)
 
 
 @dataclass(frozen=True)
@@ -289,7 +298,7 @@ def load_sweep(source: str | Path) -> Sweep:
     )
     for s in resolved:
         try:
-            world = world_by_name(s)
+            world = recording(s).scenario if is_dataset_name(s) else world_by_name(s)
         except InputError as e:
             raise fail("scenarios", str(e)) from None
         if set(MOTION_PARAMETERS) & (set(grid) | set(ladder)) and world.motion.kind != "paper_step":
@@ -367,28 +376,75 @@ def world_for(spec: RunSpec) -> _core.World:
     """The spec's world with its noise and sensor parameters applied."""
     p = dict(spec.parameters)
     world = world_by_name(spec.scenario)
-    motion = sensor = None
+    motion = None
     if any(n in p for n in MOTION_PARAMETERS):
         sigma_distance, sigma_turn, _ = world.motion.control_sigmas
         motion = _core.MotionModel.paper_step(
             p.get("sigma_distance", sigma_distance),
             math.radians(p["sigma_turn_deg"]) if "sigma_turn_deg" in p else sigma_turn,
         )
-    if any(n in p for n in SENSOR_PARAMETERS):
-        degrees = {"sigma_bearing_deg": "sigma_bearing", "field_of_view_deg": "field_of_view"}
-        sensor = world.sensor.replace(
-            **{
-                degrees.get(n, n): math.radians(v) if n in degrees else v
-                for n, v in p.items()
-                if n in SENSOR_PARAMETERS
-            }
-        )
-    return world.replace(motion=motion, sensor=sensor)
+    return world.replace(motion=motion, sensor=_sensor_for(world.sensor, p))
 
 
-def _effective_noise(world: _core.World) -> dict[str, float | None]:
-    """The motion and sensor noise a run used, for the report's plots."""
+def _sensor_for(sensor: _core.RangeBearingSensor, p: dict[str, Any]) -> Any:
+    """``sensor`` with the sweep's sensor parameters in ``p`` applied (None: none given)."""
+    if not any(n in p for n in SENSOR_PARAMETERS):
+        return None
+    degrees = {"sigma_bearing_deg": "sigma_bearing", "field_of_view_deg": "field_of_view"}
+    return sensor.replace(
+        **{
+            degrees.get(n, n): math.radians(v) if n in degrees else v
+            for n, v in p.items()
+            if n in SENSOR_PARAMETERS
+        }
+    )
+
+
+@functools.lru_cache(maxsize=8)
+def recording(name: str) -> Recording:
+    """A dataset by name, read once per process (a worker runs many seeds of it)."""
+    return recording_by_name(name)
+
+
+@dataclass(frozen=True)
+class Prepared:
+    """What the runs of one world key share: the scenario (or the exception making it
+    raised), the models it was made with (for the noise columns), and for a recording the
+    time of every estimate and its position reference."""
+
+    scenario: _core.Scenario | Exception
+    models: Any  # a World or a Scenario (its .motion and .sensor); None if unknown
+    times: Any = None
+    reference: Any = None
+
+
+def prepare(spec: RunSpec, error: Exception | None = None) -> Prepared:
+    """The spec's scenario: a simulation of its world with its seed, or its recording with
+    the sweep's sensor parameters as the estimators' assumptions. With ``error`` only the
+    models, and the error in place of the scenario."""
+    if is_dataset_name(spec.scenario):
+        try:
+            rec = recording(spec.scenario)
+        except Exception as e:
+            return Prepared(error or e, None)
+        sensor = _sensor_for(rec.scenario.sensor, dict(spec.parameters))
+        s = rec.scenario if sensor is None else replaced(rec.scenario, sensor=sensor)
+        return Prepared(error or s, s, rec.times, rec.reference)
+    world = world_for(spec)
+    if error is not None:
+        return Prepared(error, world)
+    try:
+        return Prepared(world.simulate(spec.seed), world)
+    except Exception as e:
+        return Prepared(e, world)
+
+
+def _effective_noise(world: Any) -> dict[str, float | None]:
+    """The motion and sensor noise a run used (a World's or a Scenario's models), for the
+    report's plots."""
     out: dict[str, float | None] = dict.fromkeys(WORLD_PARAMETERS)
+    if world is None:
+        return out
     if world.motion.kind == "paper_step":
         sigma_distance, sigma_turn, _ = world.motion.control_sigmas
         out["sigma_distance"] = sigma_distance
@@ -407,13 +463,10 @@ def _degrees(radians: float) -> float:
     return round(math.degrees(radians), 9)
 
 
-def run_one(
-    spec: RunSpec, scenario: _core.Scenario | Exception, world: _core.World
-) -> dict[str, Any]:
-    """One run's row: identity, effective parameters, metrics or the error it raised.
-
-    ``scenario`` is the exception its simulation raised, if it did.
-    """
+def run_one(spec: RunSpec, prepared: Prepared) -> dict[str, Any]:
+    """One run's row: identity, effective parameters, metrics or the error it raised
+    (``prepared.scenario`` is the exception making the scenario raised, if it did)."""
+    scenario = prepared.scenario
     p = dict(spec.parameters)
     started = time.perf_counter()
     row: dict[str, Any] = {
@@ -422,7 +475,7 @@ def run_one(
         "estimator": spec.estimator,
         "seed": spec.seed,
         **{n: p.get(n, d) for n, d in run_defaults(spec.estimator).items()},
-        **_effective_noise(world),
+        **_effective_noise(prepared.models),
         **dict.fromkeys(METRICS),
         "error": None,
         "ramf_version": __version__,
@@ -438,7 +491,7 @@ def run_one(
             seed=spec.seed,
             **{n: p[n] for n in RUN_PARAMETERS if n in p},
         )
-        metrics = evaluate(result, scenario)
+        metrics = evaluate(result, scenario, times=prepared.times, reference=prepared.reference)
         row.update({k: metrics[k] for k in METRICS})
     except Exception as e:  # stored in the row; the sweep goes on
         row["error"] = f"{type(e).__name__}: {e}"
@@ -447,18 +500,14 @@ def run_one(
 
 
 def run_batch(specs: Sequence[RunSpec]) -> list[dict[str, Any]]:
-    """The rows of a batch (one Dask task); each scenario is simulated once per batch."""
-    cache: dict[tuple[Any, ...], tuple[_core.Scenario | Exception, _core.World]] = {}
+    """The rows of a batch (one Dask task); each scenario is made once per batch."""
+    cache: dict[tuple[Any, ...], Prepared] = {}
     rows = []
     for spec in specs:
         key = spec.world_key()
         if key not in cache:
-            world = world_for(spec)
-            try:
-                cache[key] = (world.simulate(spec.seed), world)
-            except Exception as e:
-                cache[key] = (e, world)
-        rows.append(run_one(spec, *cache[key]))
+            cache[key] = prepare(spec)
+        rows.append(run_one(spec, cache[key]))
     return rows
 
 
@@ -759,7 +808,7 @@ def _execute(
 def crashed_row(spec: RunSpec, error: BaseException) -> dict[str, Any]:
     """The error row of a run whose task crashed its worker process."""
     message = f"its task crashed the worker process each time it ran ({error})"
-    return run_one(spec, WorkerCrash(message), world_for(spec))
+    return run_one(spec, prepare(spec, WorkerCrash(message)))
 
 
 class WorkerCrash(Exception):
