@@ -340,6 +340,24 @@ def test_smoothing_is_consistent_on_the_simulation(sim):
     )
 
 
+def test_smoothing_a_mounted_sensor_is_consistent(tmp_path):
+    # A sensor 0.8 m ahead and 0.3 m left of the robot, turned by 10°: the simulation reads
+    # from the sensor's pose, and at the smoother's optimum (least squares) 2 × GTSAM's
+    # error is χ²-distributed with (measurements − unknowns) degrees of freedom, as on
+    # the paper's world (above); reading from the robot's pose instead leaves it far out.
+    square = (Path(__file__).parents[1] / "examples" / "square.toml").read_text()
+    path = tmp_path / "mounted.toml"
+    path.write_text(square.replace("[sensor]", "[sensor]\noffset = [0.8, 0.3, 10]"))
+    s = ramf.load_world(path).simulate(2)
+    r = smooth(s, marginals=False, robust=False)
+    dof = 2 * len(s.observations) - 2 * len(r.landmark_ids)
+    assert r.diagnostics["dof"] == dof
+    chi2 = r.diagnostics["chi2"]
+    assert stats.chi2.ppf(0.001, dof) < chi2 < stats.chi2.ppf(0.999, dof) * 1.1, (chi2, dof)
+    ekf = ramf.evaluate(ramf.run(s, "ekf", known_correspondences=True), s)
+    assert ramf.evaluate(r, s)["map_rmse_aligned_m"] < 1.5 * ekf["map_rmse_aligned_m"]
+
+
 def test_smoothing_pose_covariances_cover_the_errors():
     # Monte-Carlo over seeds on Sim I: the mean NEES of the smoothed final poses lies in
     # the 99.9% band of the mean of N χ²(3) draws.

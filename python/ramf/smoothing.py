@@ -14,7 +14,9 @@ all the data at once, with the filters' own noise models and given associations.
   quantization res²/12 added to σ_b², as the filters do), under a Huber kernel
   (:data:`HUBER`) by default: real bearings are heavy-tailed (MR.CLAM's robust spread is
   0.3-1.1° against a 2.5° standard deviation), and on MR.CLAM robots 4 and 5 the
-  least-squares solution lost to filters (docs/datasets.md).
+  least-squares solution lost to filters (docs/datasets.md). A mounted sensor (its
+  ``offset``) reads from its own pose s_k, held at x_k ⊕ offset by a ``BetweenFactorPose2``
+  of σ 1e-4 (m, rad).
 - Associations: the observations' true ids (known correspondences), or another
   estimator's (``associations``: a landmark number per observation, -1 for none).
 - Initial values: EKF-SLAM's path (known correspondences) or dead reckoning, and each
@@ -111,11 +113,9 @@ def smooth(
         import gtsam
     except ImportError:
         raise InputError(INSTALL_HINT) from None
-    X, L = gtsam.symbol_shorthand.X, gtsam.symbol_shorthand.L
+    X, L, S = gtsam.symbol_shorthand.X, gtsam.symbol_shorthand.L, gtsam.symbol_shorthand.S
     started = time.perf_counter()
     motion, sensor = scenario.motion, scenario.sensor
-    if any(sensor.offset):
-        raise InputError("the gtsam reference does not model a sensor mounting offset")
     if not (sensor.sigma_range > 0 and sensor.sigma_bearing > 0):
         raise InputError(
             "the gtsam reference weighs readings by their noise: sigma_range and "
@@ -153,13 +153,26 @@ def smooth(
     measurement = measurement_noise(sensor)
     kernel = gtsam.noiseModel.mEstimator.Huber.Create(huber_threshold)
     weighted = gtsam.noiseModel.Robust.Create(kernel, measurement) if robust else measurement
+    # A mounted sensor reads from its own pose s_k = x_k ⊕ offset, held to x_k by a between
+    # factor of σ 1e-4 (3 residuals for 3 unknowns: the χ²'s dof are unchanged; at the
+    # start prior's 1e-6 the elimination found a car world's system indeterminate).
+    offset = gtsam.Pose2(*sensor.offset)
+    mounted = any(sensor.offset)
     seen: set[int] = set()
     for (step, r, b, _), j in zip(observations, labels, strict=True):
         if j < 0:
             continue
         k, j = int(step), int(j)
-        graph.add(gtsam.BearingRangeFactor2D(X(k), L(j), gtsam.Rot2(b), r, weighted))
-        gaussian.add(gtsam.BearingRangeFactor2D(X(k), L(j), gtsam.Rot2(b), r, measurement))
+        reader = X(k)
+        if mounted:
+            reader = S(k)
+            if not initial.exists(S(k)):
+                initial.insert(S(k), gtsam.Pose2(*start[k]).compose(offset))
+                rigid = gtsam.noiseModel.Isotropic.Sigma(3, 1e-4)
+                for g in (graph, gaussian):
+                    g.add(gtsam.BetweenFactorPose2(X(k), S(k), offset, rigid))
+        graph.add(gtsam.BearingRangeFactor2D(reader, L(j), gtsam.Rot2(b), r, weighted))
+        gaussian.add(gtsam.BearingRangeFactor2D(reader, L(j), gtsam.Rot2(b), r, measurement))
         if j not in seen:
             seen.add(j)
             initial.insert(L(j), gtsam.Point2(*sensor.inverse(list(start[k]), [r, b])))
