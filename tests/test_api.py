@@ -253,3 +253,62 @@ def test_every_array_valued_result_is_numpy(paper2):
     values += [r.poses, r.pose_covs, r.landmark_ids, r.landmark_means, r.landmark_covs]
     values += [r.associations, r.step_seconds]
     assert all(isinstance(v, np.ndarray) for v in values), [type(v) for v in values]
+
+
+# --- the typed estimator classes --------------------------------------------------------
+
+
+def test_every_estimator_has_one_typed_class_with_the_cores_options():
+    import typing
+
+    from ramf import filters
+
+    assert set(filters.CLASSES) == set(ramf.estimators())
+    assert all(getattr(ramf, c.__name__) is c for c in filters.CLASSES.values())
+    # the typed keys are the core's keys, and each choice the core's choices
+    assert set(filters.EstimatorOptions.__annotations__) == set(ramf.option_defaults())
+    assert set(filters.RamfSettings.__annotations__) == set(ramf.ramf_defaults())
+    hints = {
+        **{("", k): v for k, v in typing.get_type_hints(filters.EstimatorOptions).items()},
+        **{("ramf", k): v for k, v in typing.get_type_hints(filters.RamfSettings).items()},
+    }
+    for (scope, key), hint in hints.items():
+        if typing.get_origin(hint) is not typing.Literal:
+            continue
+        options = {"ramf_options": {key: "nope"}} if scope else {key: "nope"}
+        with pytest.raises(ramf.InputError) as info:
+            ramf.runner.check_options("ramf", **options)
+        choices = str(info.value).rsplit("is not one of ", 1)[1].split(", ")
+        assert set(typing.get_args(hint)) == set(choices), key
+    assert "gate_probability (default 0.99)" in ramf.EKFSLAM.__doc__
+
+
+def test_a_typed_estimator_runs_and_steps_as_run_and_filter_do(paper2):
+    s = paper2
+    options = {"seed": 3, "particles": 30, "association": "jcbb"}
+    settings = {"fusion_model": "distances"}
+    batch = ramf.run(s, "ramf", ramf_options=settings, **options)
+    typed = ramf.RAMF(ramf_options=settings, **options)
+    np.testing.assert_array_equal(typed.run(s).poses, batch.poses)
+    assert typed.options["association"] == "jcbb" and typed.options["constellation"] is True
+    assert typed.settings["fusion_model"] == "distances" and typed.settings["fusion"] == "loop"
+    for cls in (ramf.UKFSLAM, ramf.FastSLAM2):
+        f = cls.for_scenario(s, seed=3, particles=30)
+        obs = s.observations
+        for k, u in enumerate(s.controls, start=1):
+            f.predict(u)
+            f.update(obs[obs[:, 0] == k][:, 1:3])
+        whole = cls(seed=3, particles=30).run(s)
+        np.testing.assert_array_equal(f.pose()[0], whole.poses[-1])
+        np.testing.assert_array_equal(f.estimate()["landmark_means"], whole.landmark_means)
+
+
+def test_a_typed_estimator_refuses_what_it_cannot_do(paper2):
+    with pytest.raises(ramf.InputError, match="unknown key 'particle'"):
+        ramf.FastSLAM1(particle=10)
+    with pytest.raises(ramf.InputError, match="ramf_options: fusion"):
+        ramf.RAMF(ramf_options={"fusion": "sometimes"})
+    with pytest.raises(ramf.InputError, match="without a motion model and a sensor"):
+        ramf.EKFSLAM().predict([1.0, 0.0, 1.0])
+    with pytest.raises(ramf.InputError, match="both motion and sensor"):
+        ramf.EKFSLAM(paper2.motion)

@@ -7,7 +7,8 @@ Quick start::
     result = ramf.run(scenario, "dr", seed=0)          # dead reckoning
     metrics = ramf.evaluate(result, scenario)          # the keys of summary.json
 
-Arrays are numpy, lengths metres, angles radians. Estimators: :func:`estimators`.
+Arrays are numpy, lengths metres, angles radians. Estimators: :func:`estimators`, and as
+classes with typed options (``ramf.RAMF(particles=200).run(scenario)``, :mod:`ramf.filters`).
 """
 
 from __future__ import annotations
@@ -25,6 +26,16 @@ from ._core import (
     paper_world,
 )
 from .errors import InputError, InternalError, NumericalError, RamfError, ScenarioError
+from .filters import (
+    EKFSLAM,
+    RAMF,
+    UKFSLAM,
+    DeadReckoning,
+    Estimator,
+    FastSLAM1,
+    FastSLAM2,
+    RAMFPaper,
+)
 from .metrics import evaluate
 from .runner import estimators, option_defaults, ramf_defaults, run
 from .scenarios import load_scenario, load_world, paper_scenario
@@ -36,14 +47,22 @@ PAPER_COMPARISON: tuple[str, ...] = ("dr", "ukf", "fastslam1", "ramf")
 
 
 __all__ = [
+    "EKFSLAM",
     "HUBER_THRESHOLD_2D",
     "PAPER_COMPARISON",
+    "RAMF",
+    "UKFSLAM",
+    "DeadReckoning",
+    "Estimator",
+    "FastSLAM1",
+    "FastSLAM2",
     "Filter",
     "InputError",
     "InternalError",
     "MotionModel",
     "NumericalError",
     "Path",
+    "RAMFPaper",
     "RamfError",
     "RangeBearingSensor",
     "RunResult",
