@@ -465,3 +465,17 @@ def test_a_run_that_crashes_its_worker_is_stored_as_an_error_row(tmp_path):
     row = S.crashed_row(spec, RuntimeError("Attempted to run task batch on 3 different workers"))
     assert row["run_key"] == spec.key and row["ate_rmse_m"] is None
     assert row["error"].startswith("WorkerCrash: its task crashed the worker process")
+
+
+def test_the_box_plot_names_recordings_shortly_and_shows_the_map_without_pose_truth():
+    from ramf.report import box_metric, short_name
+
+    assert short_name("mrclam:/data/x/mrclam-dataset7:3") == "mrclam:mrclam-dataset7:3"
+    assert (
+        short_name("worlds/square.toml") == "square.toml"
+        and short_name("paper-sim2") == "paper-sim2"
+    )
+    freiburg = [{"ate_rmse_m": None, "map_rmse_aligned_m": 0.02}]
+    assert box_metric(freiburg) == "map_rmse_aligned_m"
+    assert box_metric([{"ate_rmse_m": 1.0, "map_rmse_aligned_m": 0.2}]) == "ate_rmse_m"
+    assert box_metric([{"ate_rmse_m": None, "map_rmse_aligned_m": None}]) is None

@@ -9,7 +9,8 @@
 - On one scenario, a parameter that varies alone, or parameters stepped together (a noise
   ladder), also get one compact table per metric: a row per rung, a column per estimator.
 - Plots: ``noise.png`` (error against motion noise, when that varies), ``box.png`` (ATE
-  per estimator for each setting), ``runtime.png`` (µs per step against particles, when
+  per estimator for each setting; the aligned map RMSE where a recording has no pose
+  truth), ``runtime.png`` (µs per step against particles, when
   those vary).
 
 Everything is written to ``DIR/report.md`` and the figures beside it.
@@ -18,6 +19,7 @@ Everything is written to ``DIR/report.md`` and the figures beside it.
 from __future__ import annotations
 
 import math
+import textwrap
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -94,6 +96,21 @@ def setting_label(scenario: str, names: Sequence[str], values: Sequence[Any]) ->
         symbol, unit = LABELS[n]
         parts.append(f"{symbol} = {v:g}{unit}" if isinstance(v, float) else f"{symbol} = {v}")
     return ", ".join(parts)
+
+
+def short_name(scenario: str) -> str:
+    """A scenario's name with each folder or file in it cut to its last component
+    (``mrclam:/data/mrclam-dataset7:3`` → ``mrclam:mrclam-dataset7:3``), for plot titles."""
+    return ":".join(Path(part).name if "/" in part else part for part in scenario.split(":"))
+
+
+def box_metric(group: Sequence[dict[str, Any]]) -> str | None:
+    """What a setting's box plot shows: the ATE where any run has one, else the aligned
+    map RMSE, else nothing."""
+    for metric in ("ate_rmse_m", "map_rmse_aligned_m"):
+        if any(r.get(metric) is not None for r in group):
+            return metric
+    return None
 
 
 def ordered(names: set[str]) -> list[str]:
@@ -281,27 +298,30 @@ def plots(
         plt.close(fig)
         written.append("noise.png")
 
-    shown = list(keys)[:12]
-    cols = min(3, len(shown))
-    nrows = math.ceil(len(shown) / cols)
-    fig, axes = plt.subplots(nrows, cols, figsize=(5 * cols, 3.6 * nrows), squeeze=False)
-    for ax, key in zip(axes.flat, shown, strict=False):
-        group = settings[key]
-        data = [
-            [r["ate_rmse_m"] for r in group if r["estimator"] == n and r["ate_rmse_m"] is not None]
-            for n in names
-        ]
-        ax.boxplot(data, tick_labels=names, showfliers=True)
-        ax.set_title(setting_label(key[0], params, key[1:]), fontsize=9)
-        ax.set_ylabel("ATE [m]")
-        ax.set_yscale("log")
-        ax.tick_params(axis="x", labelrotation=45, labelsize=8)
-    for ax in list(axes.flat)[len(shown) :]:
-        ax.set_visible(False)
-    fig.tight_layout()
-    fig.savefig(directory / "box.png", dpi=110)
-    plt.close(fig)
-    written.append("box.png")
+    # Each setting's ATE, or where it has none (no pose truth: Freiburg) its aligned map.
+    panels = [(key, m) for key in keys if (m := box_metric(settings[key])) is not None][:12]
+    if panels:
+        cols = min(3, len(panels))
+        nrows = math.ceil(len(panels) / cols)
+        fig, axes = plt.subplots(nrows, cols, figsize=(5 * cols, 3.6 * nrows), squeeze=False)
+        for ax, (key, metric) in zip(axes.flat, panels, strict=False):
+            group = settings[key]
+            data = [
+                [r[metric] for r in group if r["estimator"] == n and r[metric] is not None]
+                for n in names
+            ]
+            ax.boxplot(data, tick_labels=names, showfliers=True)
+            label = setting_label(short_name(key[0]), params, key[1:])
+            ax.set_title(textwrap.fill(label, 60), fontsize=9)
+            ax.set_ylabel(COLUMNS[metric])
+            ax.set_yscale("log")
+            ax.tick_params(axis="x", labelrotation=45, labelsize=8)
+        for ax in list(axes.flat)[len(panels) :]:
+            ax.set_visible(False)
+        fig.tight_layout()
+        fig.savefig(directory / "box.png", dpi=110)
+        plt.close(fig)
+        written.append("box.png")
 
     if "particles" in params:
         fig, ax = plt.subplots(figsize=(6, 4.2))
