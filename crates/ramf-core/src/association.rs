@@ -22,6 +22,7 @@ use nalgebra::{Matrix2, Matrix3, Vector2};
 use statrs::distribution::{ChiSquared, ContinuousCDF};
 use std::cmp::Ordering;
 use std::sync::atomic::{AtomicU64, Ordering::Relaxed};
+use std::sync::OnceLock;
 
 /// The χ² quantile with `dof` degrees of freedom at probability p.
 fn chi2_quantile(dof: usize, p: f64) -> f64 {
@@ -326,10 +327,12 @@ pub struct Frontend {
     pub sensor: RangeBearing,
     /// R as the estimator assumes it.
     pub noise: Matrix2<f64>,
-    /// χ²_{2k}(p_gate) for k = 1, …, [`JCBB_MAX_READINGS`] (JCBB's joint gates).
-    joint_gates: Vec<f64>,
-    /// The constellation match's gates; None without `constellation`.
-    constellation_gates: Option<ConstellationGates>,
+    /// χ²_{2k}(p_gate) for k = 1, …, [`JCBB_MAX_READINGS`] (JCBB's joint gates), computed
+    /// at the first scan JCBB searches (a table of quantiles costs ≈ 3 % of a paper run).
+    joint_gates: OnceLock<Vec<f64>>,
+    /// The constellation match's gates, computed at its first trigger (used only with
+    /// `constellation`).
+    constellation_gates: OnceLock<ConstellationGates>,
     pub counters: AssociationCounters,
 }
 
@@ -371,21 +374,12 @@ impl ConstellationGates {
 
 impl Frontend {
     pub fn new(options: AssociationOptions, sensor: RangeBearing, noise: Matrix2<f64>) -> Self {
-        let joint_gates = match options.method {
-            Method::Ml => Vec::new(),
-            Method::Jcbb => (1..=JCBB_MAX_READINGS)
-                .map(|k| chi2_quantile(2 * k, options.gate_probability))
-                .collect(),
-        };
-        let constellation_gates = options
-            .constellation
-            .then(|| ConstellationGates::new(&options));
         Self {
             options,
             sensor,
             noise,
-            joint_gates,
-            constellation_gates,
+            joint_gates: OnceLock::new(),
+            constellation_gates: OnceLock::new(),
             counters: AssociationCounters::default(),
         }
     }
@@ -516,9 +510,10 @@ impl Frontend {
             Method::Ml => maximum_likelihood(&self.options, &candidates),
             Method::Jcbb => self.jcbb(&candidates, correlations),
         };
-        Ok(match &self.constellation_gates {
-            Some(gates) => self.constellation(scan, &candidates, correlations, decisions, gates),
-            None => decisions,
+        Ok(if self.options.constellation {
+            self.constellation(scan, &candidates, correlations, decisions)
+        } else {
+            decisions
         })
     }
 
@@ -556,7 +551,6 @@ impl Frontend {
         candidates: &[Vec<Candidate>],
         correlations: &impl Correlations,
         decisions: Vec<Decision>,
-        gates: &ConstellationGates,
     ) -> Vec<Decision> {
         let paired = decisions
             .iter()
@@ -569,6 +563,9 @@ impl Frontend {
         if discarded < 2 || discarded <= paired {
             return decisions;
         }
+        let gates = self
+            .constellation_gates
+            .get_or_init(|| ConstellationGates::new(&self.options));
         let new_gate = self.options.new_landmark_gate();
         let origin = Pose2::default();
         let pairs: Vec<Vec<Pair>> = candidates
@@ -655,7 +652,11 @@ impl Frontend {
         let found = joint_compatibility(
             &pairings,
             correlations,
-            &self.joint_gates,
+            self.joint_gates.get_or_init(|| {
+                (1..=JCBB_MAX_READINGS)
+                    .map(|k| chi2_quantile(2 * k, self.options.gate_probability))
+                    .collect()
+            }),
             self.options.jcbb_max_nodes,
         );
         let c = &self.counters;
