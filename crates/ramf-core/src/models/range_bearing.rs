@@ -248,8 +248,17 @@ impl RangeBearing {
             .collect()
     }
 
-    /// The sensor pose s = x ⊕ o and ∂t_s/∂θ.
+    /// The sensor pose s = x ⊕ o and ∂t_s/∂θ (x and 0 for an unmounted sensor, without
+    /// the trigonometry: the particle filters ask for it per particle and reading).
     fn sensor_pose(&self, x: &Pose2) -> (Pose2, Vector2<f64>) {
+        if self.offset == Pose2::default() {
+            return (*x, Vector2::zeros());
+        }
+        self.mounted_pose(x)
+    }
+
+    #[inline(never)] // as `mounted`: kept out of the callers' loops
+    fn mounted_pose(&self, x: &Pose2) -> (Pose2, Vector2<f64>) {
         let s = x.compose(&self.offset);
         let (sn, cs) = x.theta.sin_cos();
         let (ox, oy) = (self.offset.x, self.offset.y);
@@ -262,11 +271,19 @@ impl RangeBearing {
         let (t, theta) = if self.offset == Pose2::default() {
             (x.position(), x.theta)
         } else {
-            let s = x.compose(&self.offset);
-            (s.position(), s.theta)
+            self.mounted(x)
         };
         let d = f - t;
         Vector2::new(d.norm(), wrap_angle(d[1].atan2(d[0]) - theta))
+    }
+
+    /// The sensor's position and heading at x ⊕ o. Not inlined: inlined, LLVM hoisted its
+    /// sin_cos and angle wrap out of the particle filters' loops over readings and ran them
+    /// for every particle, mounted sensor or not (≈ 6 % of a paper Sim II run of `ramf`).
+    #[inline(never)]
+    fn mounted(&self, x: &Pose2) -> (Vector2<f64>, f64) {
+        let s = x.compose(&self.offset);
+        (s.position(), s.theta)
     }
 
     /// (H_x, H_f) = (∂h/∂x, ∂h/∂f). Undefined at zero range (the caller's min_range > 0
