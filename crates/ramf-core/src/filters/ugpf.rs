@@ -152,6 +152,9 @@ pub struct Ugpf {
     step: u64,
     particles: Vec<Pose2>,
     log_weights: Vec<f64>,
+    /// `normalize(log_weights)`, kept from the update's moments for the next prediction
+    /// (None once the log-weights change).
+    normalized: Option<(Vec<f64>, f64)>,
     mean: Pose2,
     cov: Matrix3<f64>,
     /// Times the eigenvalue floor raised a covariance.
@@ -179,6 +182,7 @@ impl Ugpf {
             step: 0,
             particles: vec![x0; n],
             log_weights: vec![0.0; n],
+            normalized: None,
             mean: x0,
             cov: Matrix3::identity() * options.covariance_floor,
             options,
@@ -220,8 +224,19 @@ impl Ugpf {
 
     fn redraw_from_belief(&mut self, phase: u64) -> Result<()> {
         self.particles = self.draw(&self.mean, &self.cov, phase)?;
-        self.log_weights.iter_mut().for_each(|w| *w = 0.0);
+        self.set_log_weights(vec![0.0; self.particles.len()]);
         Ok(())
+    }
+
+    fn set_log_weights(&mut self, log_weights: Vec<f64>) {
+        self.log_weights = log_weights;
+        self.normalized = None;
+    }
+
+    /// The normalized weights and N_eff of the current log-weights (computed once).
+    fn normalized(&mut self) -> &(Vec<f64>, f64) {
+        self.normalized
+            .get_or_insert_with(|| normalize(&self.log_weights))
     }
 
     /// Step 1: prediction with the measured control.
@@ -243,7 +258,7 @@ impl Ugpf {
             self.cov = self.floored(t.cov);
             return Ok(());
         }
-        let (mut w, ess) = normalize(&self.log_weights);
+        let (mut w, ess) = self.normalized().clone();
         let collapsed = self
             .options
             .redraw_below
@@ -251,7 +266,7 @@ impl Ugpf {
         if self.options.prediction == Prediction::Redraw || collapsed {
             self.redraws += (collapsed && self.options.prediction == Prediction::Retained) as usize;
             self.redraw_from_belief(0)?;
-            w = normalize(&self.log_weights).0;
+            w = self.normalized().0.clone();
         }
         let sigmas = motion.control_sigmas();
         let mut rng = particle_generator(self.seed, self.step, 1, 0);
@@ -330,7 +345,7 @@ impl Ugpf {
                 ))
             })
             .collect::<Result<_>>()?;
-        self.log_weights = particles
+        let log_weights = particles
             .iter()
             .map(|x| {
                 let mut lw = prior.log_pdf_of_residual(&x.residual(&prior_mean))
@@ -342,6 +357,7 @@ impl Ugpf {
                 lw
             })
             .collect();
+        self.set_log_weights(log_weights);
         self.particles = particles;
         self.take_moments();
         Ok(())
@@ -352,10 +368,11 @@ impl Ugpf {
         if !self.log_weights.iter().any(|l| l.is_finite()) {
             // Every likelihood underflowed: the weights fall back to uniform, counted.
             self.weight_resets += 1;
-            self.log_weights.iter_mut().for_each(|w| *w = 0.0);
+            self.set_log_weights(vec![0.0; self.particles.len()]);
         }
-        let (w, _) = normalize(&self.log_weights);
-        let (mean, cov) = weighted_moments(&self.particles, &w);
+        let normalized = normalize(&self.log_weights);
+        let (mean, cov) = weighted_moments(&self.particles, &normalized.0);
+        self.normalized = Some(normalized);
         self.mean = mean;
         self.cov = self.floored(cov);
     }
@@ -393,7 +410,7 @@ impl Ugpf {
         let prior = Gaussian::new(Vector3::zeros(), prior_cov)?;
         let proposal = Gaussian::new(Vector3::zeros(), sigma)?;
         let likelihood = Gaussian::new(DVector::zeros(z.len()), joint.covariance(sensor, &mu))?;
-        self.log_weights = particles
+        let log_weights = particles
             .iter()
             .map(|x| {
                 prior.log_pdf_of_residual(&x.residual(&prior_mean))
@@ -402,6 +419,7 @@ impl Ugpf {
                         .log_pdf_of_residual(&readings.residual(&z, &joint.expected(sensor, x)))
             })
             .collect();
+        self.set_log_weights(log_weights);
         self.particles = particles;
         self.take_moments();
         Ok(())
