@@ -483,14 +483,17 @@ def test_victoria_park_is_solved_by_the_joint_filters_and_the_smoother():
 def test_victoria_park_is_solved_by_the_particle_filters_once_trunks_hide_trees():
     # The issue's bounds for every estimator (≤ 10 m, 120-200 landmarks), met by FastSLAM
     # 1.0 and 2.0 since a tree behind a trunk is no miss (with points: 8.6 / 8.7 m, 210 /
-    # 236 landmarks over seeds 1-4). Means over two seeds: a particle filter's run turns
-    # on single association decisions. (The RAMF profiles fail them: docs/datasets.md.)
+    # 236 landmarks over seeds 1-4). Means over seeds 1-4, the seeds of docs/datasets.md's
+    # table: a particle filter's run turns on single association decisions, and its
+    # landmark count is bimodal (≈ 155 or ≈ 200 a seed), so two seeds' mean leaves the
+    # bound by chance. (The RAMF profiles meet the 10 m since session 24's steering noise,
+    # not the count: 242 over seeds 9-24, docs/datasets.md.)
     rec = D.load_victoria(FULL / "victoria-park")
     s = rec.scenario
     for name in ("fastslam1", "fastslam2"):
         runs = [
             ramf.evaluate(ramf.run(s, name, seed=k), s, times=rec.times, reference=rec.reference)
-            for k in (1, 2)
+            for k in (1, 2, 3, 4)
         ]
         ate = np.mean([e["ate_rmse_aligned_m"] for e in runs])
         count = np.mean([e["landmarks_estimated"] for e in runs])

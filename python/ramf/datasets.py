@@ -348,10 +348,13 @@ def load_mrclam(
 
 # --- Victoria Park ----------------------------------------------------------------------
 
-VICTORIA_MOTION = (0.5, math.radians(1.0))
-"""σ of the encoder speed [m/s] and of the steering [rad]: of 108 settings
-(experiments/victoria_noise.py, docs/datasets.md), the one whose worst EKF-SLAM path
-against GPS over itself and its grid neighbours is best (3.2 m; 3.9 m at worst)."""
+VICTORIA_MOTION = (0.5, math.radians(2.0))
+"""σ of the encoder speed [m/s] and of the steering [rad]. Session 17 chose (0.5 m/s, 1°) of
+108 settings by EKF-SLAM alone (experiments/victoria_noise.py: the best worst path against
+GPS over a setting and its grid neighbours, 3.2 m); session 24 raised the steering σ to 2°
+by a rule over every SLAM filter written before its runs on unseen particle seeds 9-24
+(docs/datasets.md, "The motion noise for every filter"): each within the association
+issue's bounds, the five filters' geometric-mean ATE 4.96 → 4.89 m, none worse by > 25 %."""
 VICTORIA_SENSOR = (1.0, math.radians(1.0))
 """σ_r [m], σ_b [rad] of a tree detection (chosen with VICTORIA_MOTION)."""
 VICTORIA_RANGE = (1.0, 20.0)
@@ -361,11 +364,11 @@ extracted centres scatter."""
 VICTORIA_DIAMETER = (0.1, 0.6)
 """Detections kept: trunk diameter in [0.1, 0.6] m; wider blobs are mostly merged trunks
 and bushes, thinner ones poles and noise (docs/datasets.md)."""
-VICTORIA_DETECTION = 0.237
+VICTORIA_DETECTION = 0.239
 """P_D per step: the share of (step, landmark in view and not hidden behind a trunk) pairs
 with a reading of it, along EKF-SLAM's own path, map and associations
-(``experiments/detection_rates.py``; no landmark truth; 0.234 counting the hidden ones as in
-view). Only landmark existence by evidence reads it."""
+(``experiments/detection_rates.py``; no landmark truth; 0.237 with session 17's 1° of
+steering noise). Only landmark existence by evidence reads it."""
 VICTORIA_TRUNK_RADIUS = 0.164
 """ρ [m]: half the median diameter of the detections kept (0.329 m): a trunk hides what lies
 behind it, so a tree in its shadow is not counted as missed (docs/datasets.md)."""
