@@ -356,7 +356,8 @@ by a rule over every SLAM filter written before its runs on unseen particle seed
 (docs/datasets.md, "The motion noise for every filter"): each within the association
 issue's bounds, the five filters' geometric-mean ATE 4.96 → 4.89 m, none worse by > 25 %."""
 VICTORIA_SENSOR = (1.0, math.radians(1.0))
-"""σ_r [m], σ_b [rad] of a tree detection (chosen with VICTORIA_MOTION)."""
+"""σ_r [m], σ_b [rad] of a tree detection (chosen in session 17 with VICTORIA_MOTION's 1° of
+steering noise; kept when session 24 raised it to 2°)."""
 VICTORIA_RANGE = (1.0, 20.0)
 """Detections kept: range in [1, 20] m, the span of the landmark sightings in GTSAM's
 Victoria Park graph (4.6-20.7 m); farther trunks are a few 0.5° beams wide and their
