@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import os
+import shutil
 import signal
 from pathlib import Path
 
@@ -427,6 +428,13 @@ def test_a_sweep_runs_datasets_as_ramf_run_scores_them(tmp_path):
             ):
                 assert row.get(key) == expected.get(key), (name, key)
     assert rows[(victoria, "ekf", 1)]["ate_rmse_aligned_m"] is not None  # against GPS
+    # a relative DIR is the sweep file's, as a scenario file's path is
+    beside = tmp_path / "beside"
+    shutil.copytree(data / "mrclam", beside / "mrclam")
+    relative = S.load_sweep(
+        write(beside, 'scenarios = ["mrclam:mrclam:1"]\nfilters = ["dr"]\nseeds = 1\n')
+    )
+    assert relative.scenarios == (f"mrclam:{beside / 'mrclam'}:1",)
     # the paper-step motion noise does not apply to a recording
     with pytest.raises(InputError, match="paper-step"):
         S.load_sweep(write(tmp_path, text.replace("sigma_range", "sigma_turn_deg")))

@@ -32,7 +32,8 @@ The seed seeds the simulation and every estimator, as in ``ramf run``. A dataset
 scored as ``ramf run`` scores it (against its reference, e.g. Victoria Park's GPS); there
 the seed seeds the estimators only, the sensor parameters set what the estimators assume
 (the readings are the recording's), and the motion parameters, which set the paper-step
-model, are refused. On a cluster every worker must see DIR at the same path. A run that raises
+model, are refused. DIR, like a scenario file's path, is taken relative to the sweep file
+unless absolute; on a cluster every worker must see it at the same path. A run that raises
 is stored with its error message in the ``error`` column and the sweep goes on. Rows are
 written in atomic batches (a temporary file renamed over ``results.parquet``), so an
 interrupted sweep keeps every finished row and ``--resume`` runs only the missing ones.
@@ -291,11 +292,7 @@ def load_sweep(source: str | Path) -> Sweep:
     both = set(grid) & set(ladder)
     if both:
         raise fail("ladder", f"{', '.join(sorted(both))} also in [parameters]")
-    relative = path.parent
-    resolved = tuple(
-        str(relative / s) if s.endswith(".toml") and not Path(s).is_absolute() else s
-        for s in scenarios
-    )
+    resolved = tuple(_relative_to(path.parent, s) for s in scenarios)
     for s in resolved:
         try:
             world = recording(s).scenario if is_dataset_name(s) else world_by_name(s)
@@ -312,6 +309,20 @@ def load_sweep(source: str | Path) -> Sweep:
     if runs > MAX_RUNS:
         raise fail("seeds", f"{runs:,} runs; at most {MAX_RUNS:,} a sweep: split it into several")
     return sweep
+
+
+def _relative_to(folder: Path, scenario: str) -> str:
+    """A scenario file's path, or a dataset's folder (``kind:DIR[:...]``), taken relative to
+    the sweep file's ``folder`` unless absolute; other names as they are."""
+    if is_dataset_name(scenario):
+        kind, _, rest = scenario.partition(":")
+        directory, colon, tail = rest.partition(":")
+        if directory and not Path(directory).is_absolute():
+            return f"{kind}:{folder / directory}{colon}{tail}"
+        return scenario
+    if scenario.endswith(".toml") and not Path(scenario).is_absolute():
+        return str(folder / scenario)
+    return scenario
 
 
 def _strings(value: Any, key: str, fail: Callable[[str, str], InputError]) -> list[str]:
