@@ -158,6 +158,7 @@ def smooth(
     # start prior's 1e-6 the elimination found a car world's system indeterminate).
     offset = gtsam.Pose2(*sensor.offset)
     mounted = any(sensor.offset)
+    rigid = gtsam.noiseModel.Isotropic.Sigma(3, 1e-4)
     seen: set[int] = set()
     for (step, r, b, _), j in zip(observations, labels, strict=True):
         if j < 0:
@@ -168,7 +169,6 @@ def smooth(
             reader = S(k)
             if not initial.exists(S(k)):
                 initial.insert(S(k), gtsam.Pose2(*start[k]).compose(offset))
-                rigid = gtsam.noiseModel.Isotropic.Sigma(3, 1e-4)
                 for g in (graph, gaussian):
                     g.add(gtsam.BetweenFactorPose2(X(k), S(k), offset, rigid))
         graph.add(gtsam.BearingRangeFactor2D(reader, L(j), gtsam.Rot2(b), r, weighted))
