@@ -11,7 +11,7 @@ broken runs, and no world's mean ATE or mean map loses by more than 2 paired sta
 errors.
 
     python experiments/constellation_rule.py [--seeds 100] [--first-seed 0] [--workers 2]
-        [--filters ekf,ukf] [--off '{}'] [--on '{"constellation": true}']
+        [--filters ekf,ukf] [--off '{}'] [--on '{"constellation": true}'] [--save RUNS.npz]
     (FastSLAM 2.0 alone, 100 seeds: 12 minutes on 2 cores)
 """
 
@@ -77,6 +77,9 @@ def main() -> int:
     parser.add_argument(
         "--filters", default=",".join(FILTERS), help="comma-separated, default every filter"
     )
+    parser.add_argument(
+        "--save", help="also write every run's (ATE, aligned map) to this .npz, with the mean maps"
+    )
     args = parser.parse_args()
     filters = args.filters.split(",")
     if unknown := set(filters) - set(FILTERS):
@@ -94,6 +97,16 @@ def main() -> int:
     with ProcessPoolExecutor(args.workers) as pool:
         out = list(pool.map(measure, *zip(*jobs, strict=True), chunksize=8))
     runs = np.array(out).reshape(len(WORLDS), len(filters), len(ARMS), args.seeds, 2)
+    if args.save:
+        np.savez(args.save, runs=runs, worlds=WORLDS, filters=filters, arms=ARMS, seeds=seeds)
+    print("mean ATE / aligned map, m, off | on | ids:")
+    for j, name in enumerate(filters):
+        for i, world in enumerate(WORLDS):
+            means = [
+                f"{np.nanmean(runs[i, j, a, :, 0]):.3f} / {np.nanmean(runs[i, j, a, :, 1]):.3f}"
+                for a in range(len(ARMS))
+            ]
+            print(f"  {name} {world}: {' | '.join(means)}")
     print("| filter | broken runs off → on, by world | discordant: fixed / broken | p |", end="")
     print(" worst world | losing cells | verdict |")
     print("| --- | --- | --- | --- | --- | --- | --- |")

@@ -255,6 +255,15 @@ fn decisions(
         .collect()
 }
 
+/// The constellation match's trigger: a scan with at least two readings discarded between
+/// the gates and more discarded than paired, the signature of a prediction far off.
+pub fn far_off(decisions: &[Decision]) -> bool {
+    let count = |f: fn(&Decision) -> bool| decisions.iter().filter(|d| f(d)).count();
+    let paired = count(|d| matches!(d, Decision::Landmark(_)));
+    let discarded = count(|d| *d == Decision::Discard);
+    discarded >= 2 && discarded > paired
+}
+
 /// Known correspondences: the landmark already made for the observation's true id, a new
 /// one for an id not seen before, and discard for an observation without an id or whose
 /// id was already used in this scan.
@@ -458,17 +467,20 @@ impl Frontend {
     /// Step 2, the decisions: by the true ids with known correspondences, otherwise
     /// [`maximum_likelihood`] or JCBB over the candidates `near` (from
     /// [`Frontend::search`]) scored by `innovation(landmark, z) = (ν, S)`, JCBB with the
-    /// filter's `correlations`. A [`Frontend::directionless`] reading is discarded either
-    /// way.
+    /// filter's `correlations`; then the constellation match if `matching` (the
+    /// `constellation` option, which a particle filter's quorum may withhold). A
+    /// [`Frontend::directionless`] reading is discarded either way.
     pub fn decide(
         &self,
+        matching: bool,
         scan: &[Observation],
         truth: &impl TruthIndex,
         near: &[Vec<usize>],
         correlations: &impl Correlations,
         mut innovation: impl FnMut(usize, &Vector2<f64>) -> Result<Innovation>,
     ) -> Result<Vec<Decision>> {
-        let mut decisions = self.decide_all(scan, truth, near, correlations, &mut innovation)?;
+        let mut decisions =
+            self.decide_all(matching, scan, truth, near, correlations, &mut innovation)?;
         for (d, obs) in decisions.iter_mut().zip(scan) {
             if self.directionless(obs) {
                 *d = Decision::Discard;
@@ -479,6 +491,7 @@ impl Frontend {
 
     fn decide_all(
         &self,
+        matching: bool,
         scan: &[Observation],
         truth: &impl TruthIndex,
         near: &[Vec<usize>],
@@ -510,7 +523,7 @@ impl Frontend {
             Method::Ml => maximum_likelihood(&self.options, &candidates),
             Method::Jcbb => self.jcbb(&candidates, correlations),
         };
-        Ok(if self.options.constellation {
+        Ok(if matching {
             self.constellation(scan, &candidates, correlations, decisions)
         } else {
             decisions
@@ -552,17 +565,13 @@ impl Frontend {
         correlations: &impl Correlations,
         decisions: Vec<Decision>,
     ) -> Vec<Decision> {
+        if !far_off(&decisions) {
+            return decisions;
+        }
         let paired = decisions
             .iter()
             .filter(|d| matches!(d, Decision::Landmark(_)))
             .count();
-        let discarded = decisions
-            .iter()
-            .filter(|d| **d == Decision::Discard)
-            .count();
-        if discarded < 2 || discarded <= paired {
-            return decisions;
-        }
         let gates = self
             .constellation_gates
             .get_or_init(|| ConstellationGates::new(&self.options));
@@ -672,19 +681,18 @@ impl Frontend {
     }
 
     /// Both steps: [`Frontend::search`] then [`Frontend::decide`], from the pose belief of
-    /// `correlations`.
-    pub fn associate(
+    /// `correlations` (with the filter's `max_landmark_trace` for the search).
+    pub fn associate<T: TruthIndex, C: Correlations>(
         &self,
+        matching: bool,
         scan: &[Observation],
-        truth: &impl TruthIndex,
-        correlations: &impl Correlations,
-        max_landmark_trace: f64,
+        (truth, correlations, max_landmark_trace): (&T, &C, f64),
         near: impl Fn(&Vector2<f64>, f64) -> Vec<usize>,
         innovation: impl FnMut(usize, &Vector2<f64>) -> Result<Innovation>,
     ) -> Result<Vec<Decision>> {
         let (x, p_x) = correlations.pose();
         let near = self.search(scan, &x, &p_x, max_landmark_trace, near);
-        self.decide(scan, truth, &near, correlations, innovation)
+        self.decide(matching, scan, truth, &near, correlations, innovation)
     }
 
     /// Records that reading `obs` started landmark `id` (with known correspondences, the

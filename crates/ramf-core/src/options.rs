@@ -253,8 +253,11 @@ pub const ESTIMATOR_FIELDS: &[Field<EstimatorOptions>] = &[
          at least three and more than the decisions paired, whose rigid fit explains the \
          readings (chi-square at gate_probability) and lies inside the prior's \
          new-landmark gate, replaces the decisions if no other set of its size qualifies \
-         (Bailey's combined constraint data association, 2002). Counted as \
-         constellation_matches. On by default for ekf, ukf and ramf, off for the others \
+         (Bailey's combined constraint data association, 2002). In FastSLAM a particle \
+         runs it only when particles holding at least half the weight carry the trigger \
+         too (a prediction far off for most of the cloud is shared; one particle's alone \
+         is its map's fault). Counted as constellation_matches (FastSLAM: over its \
+         particles). On by default for ekf, ukf and ramf, off for the others \
          (chosen by a count of broken runs over the association suite and paper Sim I/II, \
          docs/results.md).",
         association.constellation

@@ -480,3 +480,46 @@ fn ukf_slam_says_when_it_lost_its_heading() {
         assert_eq!(other, Error::NonFinite { what: "x" });
     }
 }
+
+/// Constellation matches of a FastSLAM 2.0 run (none counted without the option).
+fn constellation_matches(f: &FastSlam) -> f64 {
+    f.diagnostics()
+        .into_iter()
+        .find(|(k, _)| *k == "constellation_matches")
+        .map_or(0.0, |(_, v)| v)
+}
+
+/// The constellation match in FastSLAM's particles (docs/results.md, "The match in the
+/// particle filters: a quorum"): a particle whose scan says its prediction is far off
+/// runs the match only if particles holding half the weight or more say so too. One
+/// particle thrown off its heading alone is matched when it holds the weight and not when
+/// the other particles, whose scans fit, do — the per-particle match ran it either way.
+#[test]
+fn fastslam2_matches_a_lone_particle_only_when_the_cloud_agrees() {
+    let s = paper_world(PaperSim::Two).simulate(1).unwrap();
+    let (k, turn) = (10, 30f64.to_radians());
+    let matches_at_k = |lone_log_weight: f64| {
+        let mut options = EstimatorOptions::of("fastslam2");
+        options.particles = 20;
+        options.association.constellation = true;
+        let mut f = FastSlam::new(Proposal::Measurement, Setup::of(&s), options).unwrap();
+        for (u, scan) in s.controls.iter().zip(&s.scans).take(k) {
+            f.predict(u).unwrap();
+            f.update(scan).unwrap();
+        }
+        f.predict(&s.controls[k]).unwrap();
+        let before = constellation_matches(&f);
+        for (i, p) in f.particles_mut().iter_mut().enumerate() {
+            p.log_weight = if i == 0 { lone_log_weight } else { 0.0 };
+        }
+        f.particles_mut()[0].pose.theta += turn;
+        f.update(&s.scans[k]).unwrap();
+        constellation_matches(&f) - before
+    };
+    assert_eq!(matches_at_k(-20.0), 0.0, "a lone particle was matched");
+    assert_eq!(
+        matches_at_k(20.0),
+        1.0,
+        "the particle holding the weight was not matched"
+    );
+}

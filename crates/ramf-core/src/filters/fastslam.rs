@@ -21,7 +21,7 @@
 
 use super::particles::{normalize, normalize_log_weights, weighted_mean};
 use super::{Estimate, Estimator, EstimatorOptions, LandmarkEstimate, Setup, UpdateReport};
-use crate::association::{Candidate, Decision, Frontend};
+use crate::association::{far_off, Candidate, Decision, Frontend};
 use crate::error::{Error, Result};
 use crate::geometry::Pose2;
 use crate::jcbb::Correlations;
@@ -242,9 +242,16 @@ impl FastSlam {
     /// One particle's update, in the steps of the module doc: association from the
     /// predicted pose, (2.0) the pose drawn from the scan-conditioned proposal, the
     /// landmark EKFs and new landmarks from the sampled pose, the tracks.
-    fn update_particle(&self, p: &mut Particle, index: usize, scan: &[Observation]) -> Result<()> {
+    fn update_particle(
+        &self,
+        p: &mut Particle,
+        index: usize,
+        scan: &[Observation],
+        quorum: Option<&[bool]>,
+    ) -> Result<()> {
         let prior = p.prior.take().unwrap_or_else(Matrix3::zeros);
-        let decisions = self.associate(p, &prior, scan)?;
+        let matching = quorum.is_some_and(|far| far[index]);
+        let decisions = self.associate(p, &prior, scan, matching)?;
         if self.proposal == Proposal::Measurement {
             self.sample_measurement_proposal(p, &prior, index, scan, &decisions)?;
         }
@@ -265,12 +272,14 @@ impl FastSlam {
         Ok(())
     }
 
-    /// The scan's decisions from the particle's predicted pose and (2.0) its prior.
+    /// The scan's decisions from the particle's predicted pose and (2.0) its prior, with
+    /// the constellation match if `matching`.
     fn associate(
         &self,
         p: &Particle,
         prior: &Matrix3<f64>,
         scan: &[Observation],
+        matching: bool,
     ) -> Result<Vec<Decision>> {
         let sensor = &self.setup.sensor;
         let predicted = p.pose;
@@ -280,10 +289,9 @@ impl FastSlam {
             landmarks: &p.landmarks,
         };
         self.frontend.associate(
+            matching,
             scan,
-            &p.truth,
-            &correlations,
-            self.max_landmark_trace,
+            (&p.truth, &correlations, self.max_landmark_trace),
             |centre, radius| p.grid.near(centre, radius),
             |id, z| {
                 let lm = &p.landmarks[&id];
@@ -332,6 +340,37 @@ impl FastSlam {
         let n = Vector3::from_fn(|_, _| rng.sample::<f64, _>(StandardNormal));
         p.pose = mu.plus(&(root * n));
         Ok(())
+    }
+
+    /// With the constellation match: which particles may run it on this scan. A particle
+    /// whose own decisions say its prediction is far off ([`far_off`]) runs it only if
+    /// particles holding at least half the weight say so too — a prediction far off for
+    /// most of the cloud is the odometry's or the loop's, shared by every particle, while
+    /// a lone particle whose scan does not fit carries a map that is wrong, which a match
+    /// would keep (docs/results.md, "the constellation match in the particle filters").
+    /// None: no particle runs it.
+    fn quorum(&self, scan: &[Observation]) -> Result<Option<Vec<bool>>> {
+        if !self.frontend.options.constellation || self.frontend.known_correspondences() {
+            return Ok(None);
+        }
+        let far = |p: &Particle| -> Result<bool> {
+            let prior = p.prior.unwrap_or_else(Matrix3::zeros);
+            Ok(far_off(&self.associate(p, &prior, scan, false)?))
+        };
+        let far: Vec<bool> = if rayon::current_num_threads() > 1 {
+            self.particles.par_iter().map(far).collect::<Result<_>>()?
+        } else {
+            self.particles.iter().map(far).collect::<Result<_>>()?
+        };
+        let lw: Vec<f64> = self.particles.iter().map(|p| p.log_weight).collect();
+        let (w, _) = normalize(&lw);
+        let share: f64 = w
+            .iter()
+            .zip(&far)
+            .filter(|(_, f)| **f)
+            .map(|(w, _)| w)
+            .sum();
+        Ok((share >= 0.5).then_some(far))
     }
 
     /// The EKF update of landmark `id` with reading z from the particle's pose; under 1.0
@@ -465,8 +504,12 @@ impl Estimator for FastSlam {
             )));
         }
         self.scans += 1;
+        let quorum = self.quorum(scan)?;
+        let quorum = quorum.as_deref();
         let mut particles = std::mem::take(&mut self.particles);
-        let result = each_particle(&mut particles, |i, p| self.update_particle(p, i, scan));
+        let result = each_particle(&mut particles, |i, p| {
+            self.update_particle(p, i, scan, quorum)
+        });
         self.particles = particles;
         result?;
         let w = self.weights();

@@ -257,10 +257,13 @@ impl<L: Linearization> JointSlam<L> {
             slot_of: &self.slot_of,
         };
         self.frontend.associate(
+            self.frontend.options.constellation,
             scan,
-            &self.landmark_of_truth,
-            &correlations,
-            self.max_landmark_trace,
+            (
+                &self.landmark_of_truth,
+                &correlations,
+                self.max_landmark_trace,
+            ),
             |p, radius| self.grid.near(p, radius),
             |id, z| {
                 let slot = self.slot_of[&id];
