@@ -257,11 +257,25 @@ fn decisions(
 
 /// The constellation match's trigger: a scan with at least two readings discarded between
 /// the gates and more discarded than paired, the signature of a prediction far off.
-pub fn far_off(decisions: &[Decision]) -> bool {
-    let count = |f: fn(&Decision) -> bool| decisions.iter().filter(|d| f(d)).count();
-    let paired = count(|d| matches!(d, Decision::Landmark(_)));
-    let discarded = count(|d| *d == Decision::Discard);
+pub fn far_off<'a>(decisions: impl IntoIterator<Item = &'a Decision>) -> bool {
+    let (mut paired, mut discarded) = (0, 0);
+    for d in decisions {
+        match d {
+            Decision::Landmark(_) => paired += 1,
+            Decision::Discard => discarded += 1,
+            Decision::New => {}
+        }
+    }
     discarded >= 2 && discarded > paired
+}
+
+/// A scan's decisions before the constellation match ([`Frontend::propose`]), with the
+/// candidates they were made from, for [`Frontend::settle`]: a filter that decides on the
+/// match after seeing every decision (FastSLAM's quorum) associates once.
+#[derive(Debug, Clone)]
+pub struct Proposed {
+    candidates: Vec<Vec<Candidate>>,
+    decisions: Vec<Decision>,
 }
 
 /// Known correspondences: the landmark already made for the observation's true id, a new
@@ -464,54 +478,55 @@ impl Frontend {
         obs.range < 2.0 * self.sensor.sigma_range
     }
 
-    /// Step 2, the decisions: by the true ids with known correspondences, otherwise
-    /// [`maximum_likelihood`] or JCBB over the candidates `near` (from
-    /// [`Frontend::search`]) scored by `innovation(landmark, z) = (ν, S)`, JCBB with the
-    /// filter's `correlations`; then the constellation match if `matching` (the
-    /// `constellation` option, which a particle filter's quorum may withhold). A
-    /// [`Frontend::directionless`] reading is discarded either way.
+    /// Step 2, the decisions: [`Frontend::propose`], then [`Frontend::settle`] with the
+    /// constellation match if the `constellation` option is on.
     pub fn decide(
         &self,
-        matching: bool,
+        scan: &[Observation],
+        truth: &impl TruthIndex,
+        near: &[Vec<usize>],
+        correlations: &impl Correlations,
+        innovation: impl FnMut(usize, &Vector2<f64>) -> Result<Innovation>,
+    ) -> Result<Vec<Decision>> {
+        let proposed = self.propose(scan, truth, near, correlations, innovation)?;
+        let matching = self.options.constellation.then_some(correlations);
+        Ok(self.settle(proposed, scan, matching))
+    }
+
+    /// The decisions before the match: by the true ids with known correspondences,
+    /// otherwise [`maximum_likelihood`] or JCBB over the candidates `near` (from
+    /// [`Frontend::search`]) scored by `innovation(landmark, z) = (ν, S)`, JCBB with the
+    /// filter's `correlations`.
+    pub fn propose(
+        &self,
         scan: &[Observation],
         truth: &impl TruthIndex,
         near: &[Vec<usize>],
         correlations: &impl Correlations,
         mut innovation: impl FnMut(usize, &Vector2<f64>) -> Result<Innovation>,
-    ) -> Result<Vec<Decision>> {
-        let mut decisions =
-            self.decide_all(matching, scan, truth, near, correlations, &mut innovation)?;
-        for (d, obs) in decisions.iter_mut().zip(scan) {
-            if self.directionless(obs) {
-                *d = Decision::Discard;
-            }
-        }
-        Ok(decisions)
-    }
-
-    fn decide_all(
-        &self,
-        matching: bool,
-        scan: &[Observation],
-        truth: &impl TruthIndex,
-        near: &[Vec<usize>],
-        correlations: &impl Correlations,
-        innovation: &mut impl FnMut(usize, &Vector2<f64>) -> Result<Innovation>,
-    ) -> Result<Vec<Decision>> {
+    ) -> Result<Proposed> {
         if self.known_correspondences() {
             let ids: Vec<Option<usize>> = scan.iter().map(|z| z.landmark).collect();
             let mut decisions = known(&ids, |t| truth.landmark_of(t));
             if let Some(p) = self.options.known_gate_probability {
-                self.reject_mislabels(scan, &mut decisions, chi2_2dof_quantile(p), innovation)?;
+                self.reject_mislabels(
+                    scan,
+                    &mut decisions,
+                    chi2_2dof_quantile(p),
+                    &mut innovation,
+                )?;
             }
-            return Ok(decisions);
+            return Ok(Proposed {
+                candidates: Vec::new(),
+                decisions,
+            });
         }
         let mut candidates = Vec::with_capacity(scan.len());
         for (obs, ids) in scan.iter().zip(near) {
             let z = obs.z();
             let mut cs = Vec::with_capacity(ids.len());
             if !self.directionless(obs) {
-                // A directionless reading is discarded below and takes no landmark here.
+                // A directionless reading is discarded by `settle` and takes no landmark here.
                 for &id in ids {
                     let (nu, s) = innovation(id, &z)?;
                     cs.extend(Candidate::new(id, &nu, &s));
@@ -523,11 +538,62 @@ impl Frontend {
             Method::Ml => maximum_likelihood(&self.options, &candidates),
             Method::Jcbb => self.jcbb(&candidates, correlations),
         };
-        Ok(if matching {
-            self.constellation(scan, &candidates, correlations, decisions)
-        } else {
-            decisions
+        Ok(Proposed {
+            candidates,
+            decisions,
         })
+    }
+
+    /// The final decisions: the constellation match over the proposed candidates where
+    /// `matching` holds the filter's correlations (never with known correspondences), then
+    /// [`Frontend::unmatched`]'s discards.
+    pub fn settle(
+        &self,
+        proposed: Proposed,
+        scan: &[Observation],
+        matching: Option<&impl Correlations>,
+    ) -> Vec<Decision> {
+        match matching {
+            Some(correlations) if !self.known_correspondences() => {
+                let Proposed {
+                    candidates,
+                    decisions,
+                } = proposed;
+                let matched = self.constellation(scan, &candidates, correlations, decisions);
+                self.without_directionless(scan, matched)
+            }
+            _ => self.unmatched(proposed, scan),
+        }
+    }
+
+    /// The proposed decisions without the match, every [`Frontend::directionless`]
+    /// reading discarded.
+    pub fn unmatched(&self, proposed: Proposed, scan: &[Observation]) -> Vec<Decision> {
+        self.without_directionless(scan, proposed.decisions)
+    }
+
+    /// Whether [`Frontend::unmatched`]'s decisions would trigger the match ([`far_off`]).
+    pub fn far_off(&self, proposed: &Proposed, scan: &[Observation]) -> bool {
+        far_off(proposed.decisions.iter().zip(scan).map(|(d, obs)| {
+            if self.directionless(obs) {
+                &Decision::Discard
+            } else {
+                d
+            }
+        }))
+    }
+
+    fn without_directionless(
+        &self,
+        scan: &[Observation],
+        mut decisions: Vec<Decision>,
+    ) -> Vec<Decision> {
+        for (d, obs) in decisions.iter_mut().zip(scan) {
+            if self.directionless(obs) {
+                *d = Decision::Discard;
+            }
+        }
+        decisions
     }
 
     /// Known ids checked: a labelled reading whose d² = νᵀ S⁻¹ ν against its landmark
@@ -684,7 +750,6 @@ impl Frontend {
     /// `correlations` (with the filter's `max_landmark_trace` for the search).
     pub fn associate<T: TruthIndex, C: Correlations>(
         &self,
-        matching: bool,
         scan: &[Observation],
         (truth, correlations, max_landmark_trace): (&T, &C, f64),
         near: impl Fn(&Vector2<f64>, f64) -> Vec<usize>,
@@ -692,7 +757,7 @@ impl Frontend {
     ) -> Result<Vec<Decision>> {
         let (x, p_x) = correlations.pose();
         let near = self.search(scan, &x, &p_x, max_landmark_trace, near);
-        self.decide(matching, scan, truth, &near, correlations, innovation)
+        self.decide(scan, truth, &near, correlations, innovation)
     }
 
     /// Records that reading `obs` started landmark `id` (with known correspondences, the

@@ -2,6 +2,7 @@
 //! filter, the χ² distribution of NEES, and the particle-independence FastSLAM requires.
 
 use nalgebra::{DMatrix, DVector, Vector2};
+use ramf_core::association::Method;
 use ramf_core::filters::fastslam::{FastSlam, Proposal};
 use ramf_core::filters::kalman::{ekf_update, unscented_update};
 use ramf_core::filters::{build, run, Estimator, EstimatorOptions, Setup};
@@ -487,6 +488,39 @@ fn constellation_matches(f: &FastSlam) -> f64 {
         .into_iter()
         .find(|(k, _)| *k == "constellation_matches")
         .map_or(0.0, |(_, v)| v)
+}
+
+/// With the constellation match on, each particle still associates once a scan: the
+/// quorum decides on the decisions the particles update with (it once ran the association
+/// twice, and JCBB's counters in summary.json counted every scan twice).
+#[test]
+fn fastslam_associates_each_particle_once_a_scan_with_the_match_on() {
+    let s = paper_world(PaperSim::Two).simulate(1).unwrap();
+    let diagnostic = |f: &FastSlam, key: &str| {
+        f.diagnostics()
+            .into_iter()
+            .find(|(k, _)| *k == key)
+            .map_or(0.0, |(_, v)| v)
+    };
+    for proposal in [Proposal::Motion, Proposal::Measurement] {
+        let mut options = EstimatorOptions::of("fastslam2");
+        options.particles = 20;
+        options.association.method = Method::Jcbb;
+        options.association.constellation = true;
+        let mut f = FastSlam::new(proposal, Setup::of(&s), options).unwrap();
+        for (u, scan) in s.controls.iter().zip(&s.scans) {
+            f.predict(u).unwrap();
+            f.update(scan).unwrap();
+        }
+        let scans = (20 * s.scans.len()) as f64;
+        assert_eq!(diagnostic(&f, "jcbb_scans"), scans, "{proposal:?}");
+        if proposal == Proposal::Measurement {
+            assert!(
+                diagnostic(&f, "constellation_matches") > 0.0,
+                "the match never ran"
+            );
+        }
+    }
 }
 
 /// The constellation match in FastSLAM's particles (docs/results.md, "The match in the

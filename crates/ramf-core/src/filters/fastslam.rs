@@ -21,7 +21,7 @@
 
 use super::particles::{normalize, normalize_log_weights, weighted_mean};
 use super::{Estimate, Estimator, EstimatorOptions, LandmarkEstimate, Setup, UpdateReport};
-use crate::association::{far_off, Candidate, Decision, Frontend};
+use crate::association::{Candidate, Decision, Frontend, Proposed};
 use crate::error::{Error, Result};
 use crate::geometry::Pose2;
 use crate::jcbb::Correlations;
@@ -239,24 +239,23 @@ impl FastSlam {
         }
     }
 
-    /// One particle's update, in the steps of the module doc: association from the
-    /// predicted pose, (2.0) the pose drawn from the scan-conditioned proposal, the
-    /// landmark EKFs and new landmarks from the sampled pose, the tracks.
+    /// One particle's update, in the steps of the module doc: its `decisions` on the scan
+    /// (its own, or the [`FastSlam::quorum`]'s), (2.0) the pose drawn from the
+    /// scan-conditioned proposal, the landmark EKFs and new landmarks from the sampled
+    /// pose, the tracks.
     fn update_particle(
         &self,
         p: &mut Particle,
         index: usize,
         scan: &[Observation],
-        quorum: Option<&[bool]>,
+        decisions: &[Decision],
     ) -> Result<()> {
         let prior = p.prior.take().unwrap_or_else(Matrix3::zeros);
-        let matching = quorum.is_some_and(|far| far[index]);
-        let decisions = self.associate(p, &prior, scan, matching)?;
         if self.proposal == Proposal::Measurement {
-            self.sample_measurement_proposal(p, &prior, index, scan, &decisions)?;
+            self.sample_measurement_proposal(p, &prior, index, scan, decisions)?;
         }
         let mut seen = Vec::with_capacity(scan.len());
-        for (m, (obs, d)) in scan.iter().zip(&decisions).enumerate() {
+        for (m, (obs, d)) in scan.iter().zip(decisions).enumerate() {
             let assigned = match d {
                 Decision::Landmark(id) => {
                     self.update_landmark(p, *id, &obs.z())?;
@@ -272,28 +271,31 @@ impl FastSlam {
         Ok(())
     }
 
-    /// The scan's decisions from the particle's predicted pose and (2.0) its prior, with
-    /// the constellation match if `matching`.
-    fn associate(
-        &self,
-        p: &Particle,
-        prior: &Matrix3<f64>,
-        scan: &[Observation],
-        matching: bool,
-    ) -> Result<Vec<Decision>> {
-        let sensor = &self.setup.sensor;
-        let predicted = p.pose;
-        let correlations = ParticleCorrelations {
-            pose: predicted,
-            prior: *prior,
+    /// The particle's pose belief as the association sees it: its predicted pose and
+    /// (2.0) its prior.
+    fn correlations<'a>(&self, p: &'a Particle) -> ParticleCorrelations<'a> {
+        ParticleCorrelations {
+            pose: p.pose,
+            prior: p.prior.unwrap_or_else(Matrix3::zeros),
             landmarks: &p.landmarks,
-        };
-        self.frontend.associate(
-            matching,
+        }
+    }
+
+    /// The particle's decisions before the constellation match, from its predicted pose
+    /// and (2.0) its prior.
+    fn propose(&self, p: &Particle, scan: &[Observation]) -> Result<Proposed> {
+        let sensor = &self.setup.sensor;
+        let correlations = self.correlations(p);
+        let (predicted, prior) = (correlations.pose, correlations.prior);
+        let near = self.frontend.search(
             scan,
-            (&p.truth, &correlations, self.max_landmark_trace),
+            &predicted,
+            &prior,
+            self.max_landmark_trace,
             |centre, radius| p.grid.near(centre, radius),
-            |id, z| {
+        );
+        self.frontend
+            .propose(scan, &p.truth, &near, &correlations, |id, z| {
                 let lm = &p.landmarks[&id];
                 let (h_x, h_f) = sensor.jacobians(&predicted, &lm.mean);
                 let s = h_x * prior * h_x.transpose() + h_f * lm.cov * h_f.transpose() + self.noise;
@@ -301,8 +303,7 @@ impl FastSlam {
                     RangeBearing::residual(z, &sensor.expected(&predicted, &lm.mean)),
                     s,
                 ))
-            },
-        )
+            })
     }
 
     /// FastSLAM 2.0 (thesis eqs. 3.30-3.31, 3.38): the motion prior N(μ, Σ) updated by
@@ -342,26 +343,29 @@ impl FastSlam {
         Ok(())
     }
 
-    /// With the constellation match: which particles may run it on this scan. A particle
-    /// whose own decisions say its prediction is far off ([`far_off`]) runs it only if
-    /// particles holding at least half the weight say so too — a prediction far off for
-    /// most of the cloud is the odometry's or the loop's, shared by every particle, while
-    /// a lone particle whose scan does not fit carries a map that is wrong, which a match
-    /// would keep (docs/results.md, "the constellation match in the particle filters").
-    /// None: no particle runs it.
-    fn quorum(&self, scan: &[Observation]) -> Result<Option<Vec<bool>>> {
-        if !self.frontend.options.constellation || self.frontend.known_correspondences() {
+    /// With the constellation match on, every particle's decisions on the scan, each
+    /// associated once (None with it off: each particle associates as it updates). A particle whose own decisions say its prediction is far off
+    /// ([`Frontend::far_off`])
+    /// runs it only if particles holding at least half the weight say so too (a quorum):
+    /// a prediction far off for most of the cloud is the odometry's or the loop's, shared
+    /// by every particle, while a lone particle whose scan does not fit carries a map that
+    /// is wrong, which a match would keep (docs/results.md, "the constellation match in
+    /// the particle filters").
+    fn quorum(&self, scan: &[Observation]) -> Result<Option<Vec<Vec<Decision>>>> {
+        let frontend = &self.frontend;
+        if !frontend.options.constellation || frontend.known_correspondences() {
             return Ok(None);
         }
-        let far = |p: &Particle| -> Result<bool> {
-            let prior = p.prior.unwrap_or_else(Matrix3::zeros);
-            Ok(far_off(&self.associate(p, &prior, scan, false)?))
-        };
-        let far: Vec<bool> = if rayon::current_num_threads() > 1 {
-            self.particles.par_iter().map(far).collect::<Result<_>>()?
+        let propose = |p: &Particle| self.propose(p, scan);
+        let proposed: Vec<Proposed> = if rayon::current_num_threads() > 1 {
+            self.particles
+                .par_iter()
+                .map(propose)
+                .collect::<Result<_>>()?
         } else {
-            self.particles.iter().map(far).collect::<Result<_>>()?
+            self.particles.iter().map(propose).collect::<Result<_>>()?
         };
+        let far: Vec<bool> = proposed.iter().map(|d| frontend.far_off(d, scan)).collect();
         let lw: Vec<f64> = self.particles.iter().map(|p| p.log_weight).collect();
         let (w, _) = normalize(&lw);
         let share: f64 = w
@@ -370,7 +374,20 @@ impl FastSlam {
             .filter(|(_, f)| **f)
             .map(|(w, _)| w)
             .sum();
-        Ok((share >= 0.5).then_some(far))
+        let quorum = share >= 0.5;
+        let decisions = proposed
+            .into_iter()
+            .zip(&far)
+            .zip(&self.particles)
+            .map(|((d, far), p)| {
+                if quorum && *far {
+                    frontend.settle(d, scan, Some(&self.correlations(p)))
+                } else {
+                    frontend.unmatched(d, scan)
+                }
+            })
+            .collect();
+        Ok(Some(decisions))
     }
 
     /// The EKF update of landmark `id` with reading z from the particle's pose; under 1.0
@@ -505,10 +522,13 @@ impl Estimator for FastSlam {
         }
         self.scans += 1;
         let quorum = self.quorum(scan)?;
-        let quorum = quorum.as_deref();
         let mut particles = std::mem::take(&mut self.particles);
-        let result = each_particle(&mut particles, |i, p| {
-            self.update_particle(p, i, scan, quorum)
+        let result = each_particle(&mut particles, |i, p| match &quorum {
+            Some(decisions) => self.update_particle(p, i, scan, &decisions[i]),
+            None => {
+                let own = self.frontend.unmatched(self.propose(p, scan)?, scan);
+                self.update_particle(p, i, scan, &own)
+            }
         });
         self.particles = particles;
         result?;

@@ -257,7 +257,6 @@ impl<L: Linearization> JointSlam<L> {
             slot_of: &self.slot_of,
         };
         self.frontend.associate(
-            self.frontend.options.constellation,
             scan,
             (
                 &self.landmark_of_truth,

@@ -631,7 +631,6 @@ impl Ramf {
             (RangeBearing::residual(z, &sensor.expected(&x, &f)), s)
         };
         let decisions = self.frontend.decide(
-            self.frontend.options.constellation,
             scan,
             &self.landmark_of_truth,
             &near,
