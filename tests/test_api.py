@@ -141,6 +141,8 @@ def test_from_arrays_round_trip(paper2):
             "min_range",
         ),
         (lambda s: ramf.paper_world(3), "sim"),
+        (lambda s: ramf.paper_world(-1), "sim"),
+        (lambda s: ramf.paper_scenario(2**40), "sim"),
         (
             lambda s: ramf.Filter("dr", s.motion, s.sensor, s.initial_pose).predict(
                 [math.nan, 0, 0]

@@ -623,7 +623,7 @@ impl PyWorld {
 
 /// The paper's world: `sim` is 0 (noise-free, Fig. 7), 1 (Sim I) or 2 (Sim II).
 #[pyfunction]
-fn paper_world(sim: u8) -> PyResult<PyWorld> {
+fn paper_world(sim: i64) -> PyResult<PyWorld> {
     let sim = match sim {
         0 => PaperSim::Noiseless,
         1 => PaperSim::One,
