@@ -149,6 +149,11 @@ def test_evaluate_refuses_another_scenario(paper2, tmp_path):
         ramf.evaluate(ramf.run(paper2, "dr"), other)
 
 
+def test_evaluate_refuses_its_arguments_swapped(paper2):
+    with pytest.raises(ramf.InputError, match=r"^evaluate\(result, scenario\): .*got Scenario and"):
+        ramf.evaluate(paper2, ramf.run(paper2, "dr"))
+
+
 @pytest.mark.parametrize(
     "scan",
     [
