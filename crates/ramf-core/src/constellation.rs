@@ -146,11 +146,15 @@ pub fn fit_residual(pairs: &[Pair], x: &Pose2) -> f64 {
         .sum()
 }
 
-/// Whether pose `x` lies inside the χ² gate `gate` of the prior N(x̂, P).
+/// Whether pose `x` lies inside the χ² gate `gate` of the prior N(x̂, P). A P that is not
+/// positive definite (a point's, or a one-step motion prior, which has no lateral spread)
+/// has no such gate: its numerical inverse can make the quadratic form negative, which would
+/// pass any pose.
 pub fn inside_prior(x: &Pose2, prior: &(Pose2, Matrix3<f64>), gate: f64) -> bool {
     let e = x.residual(&prior.0);
-    prior
-        .1
-        .try_inverse()
-        .is_some_and(|inv| (e.transpose() * inv * e)[0] <= gate)
+    prior.1.cholesky().is_some()
+        && prior.1.try_inverse().is_some_and(|inv| {
+            let d2 = (e.transpose() * inv * e)[0];
+            (0.0..=gate).contains(&d2)
+        })
 }

@@ -525,16 +525,17 @@ fn fastslam_associates_each_particle_once_a_scan_with_the_match_on() {
 
 /// The constellation match in FastSLAM's particles (docs/results.md, "The match in the
 /// particle filters: a quorum"): a particle whose scan says its prediction is far off
-/// runs the match only if particles holding half the weight or more say so too. One
-/// particle thrown off its heading alone is matched when it holds the weight and not when
-/// the other particles, whose scans fit, do — the per-particle match ran it either way.
+/// runs the match only if particles holding half the weight or more say so too, and the
+/// fit must lie inside the filter's belief (the particles' mixture). One particle thrown
+/// 30° off its heading alone is not matched — the per-particle match ran it — while the
+/// whole cloud thrown off is, back inside its own spread (Sim II's 10° a step).
 #[test]
 fn fastslam2_matches_a_lone_particle_only_when_the_cloud_agrees() {
     let s = paper_world(PaperSim::Two).simulate(1).unwrap();
-    let (k, turn) = (10, 30f64.to_radians());
-    let matches_at_k = |lone_log_weight: f64| {
+    let (k, turn, particles) = (10, 30f64.to_radians(), 20);
+    let matches_at_k = |turned: usize| {
         let mut options = EstimatorOptions::of("fastslam2");
-        options.particles = 20;
+        options.particles = particles;
         options.association.constellation = true;
         let mut f = FastSlam::new(Proposal::Measurement, Setup::of(&s), options).unwrap();
         for (u, scan) in s.controls.iter().zip(&s.scans).take(k) {
@@ -543,17 +544,16 @@ fn fastslam2_matches_a_lone_particle_only_when_the_cloud_agrees() {
         }
         f.predict(&s.controls[k]).unwrap();
         let before = constellation_matches(&f);
-        for (i, p) in f.particles_mut().iter_mut().enumerate() {
-            p.log_weight = if i == 0 { lone_log_weight } else { 0.0 };
+        for p in f.particles_mut().iter_mut().take(turned) {
+            p.pose.theta += turn;
         }
-        f.particles_mut()[0].pose.theta += turn;
         f.update(&s.scans[k]).unwrap();
         constellation_matches(&f) - before
     };
-    assert_eq!(matches_at_k(-20.0), 0.0, "a lone particle was matched");
-    assert_eq!(
-        matches_at_k(20.0),
-        1.0,
-        "the particle holding the weight was not matched"
+    assert_eq!(matches_at_k(1), 0.0, "a lone particle was matched");
+    let matched = matches_at_k(particles);
+    assert!(
+        matched > particles as f64 / 2.0,
+        "{matched} of the {particles} particles thrown off were matched"
     );
 }

@@ -169,3 +169,26 @@ fn the_prior_gate_takes_a_three_sigma_turn_and_refuses_a_five_sigma_one() {
         gate
     ));
 }
+
+/// FastSLAM 2.0's prior over a step of MR.CLAM (robot 3, seed 2, traced): rank 2, its
+/// numerical inverse gave d² = −2.5 × 10²⁴ for a fit 3.5 m and 47° away, which the gate
+/// took. A prior that is not positive definite bounds no gate: every pose is refused.
+#[test]
+fn the_prior_gate_refuses_what_a_singular_prior_cannot_bound() {
+    let p = Matrix3::new(
+        1.6755771351539608e-7,
+        -2.5576464642996036e-7,
+        -3.4024007262215447e-8,
+        -2.5576464642996036e-7,
+        3.906092341111542e-7,
+        -2.2388875200330197e-8,
+        -3.4024007262215447e-8,
+        -2.2388875200330197e-8,
+        2.7201801985882038e-5,
+    );
+    let prior = (Pose2::new(3.97, 1.21, 123.6f64.to_radians()), p);
+    let fit = Pose2::new(4.79, 4.63, 170.7f64.to_radians());
+    assert!(!inside_prior(&fit, &prior, 21.107_513_67));
+    // Zero (FastSLAM 1.0's point) bounds nothing either.
+    assert!(!inside_prior(&prior.0, &(prior.0, Matrix3::zeros()), 21.107_513_67));
+}

@@ -375,13 +375,22 @@ impl FastSlam {
             .map(|(w, _)| w)
             .sum();
         let quorum = share >= 0.5;
+        // The fitted pose is judged against the filter's belief, the particles' mixture: a
+        // particle's own prior is a point's (FastSLAM 1.0) or one step's motion noise,
+        // which has no lateral spread (2.0), and bounds no gate.
+        let belief = self.pose();
         let decisions = proposed
             .into_iter()
             .zip(&far)
             .zip(&self.particles)
             .map(|((d, far), p)| {
                 if quorum && *far {
-                    frontend.settle(d, scan, Some(&self.correlations(p)))
+                    let correlations = ParticleCorrelations {
+                        pose: belief.0,
+                        prior: belief.1,
+                        landmarks: &p.landmarks,
+                    };
+                    frontend.settle(d, scan, Some(&correlations))
                 } else {
                     frontend.unmatched(d, scan)
                 }
