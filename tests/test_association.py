@@ -30,7 +30,7 @@ def test_every_filter_takes_both_methods_and_reports_jcbb_work(name, paper2):
 @pytest.mark.parametrize("name", SLAM)
 def test_the_default_is_the_documented_one(name, paper2):
     expected = "jcbb" if name in ("ekf", "ukf", "fastslam2") else "ml"
-    constellation = name in ("ekf", "ukf", "ramf")
+    constellation = name in ("ekf", "ukf", "fastslam2", "ramf")
     assert ramf.option_defaults(name)["association"] == expected
     assert ramf.option_defaults(name)["constellation"] is constellation
     default = ramf.run(paper2, name, particles=20)

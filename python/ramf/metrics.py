@@ -303,10 +303,10 @@ def evaluate(
     estimates' ``times`` gives ``ate_rmse_aligned_m`` (:func:`reference_ate`); the
     reference's frame is arbitrary, so the unaligned ATE stays None.
     """
-    if not isinstance(result, _core.RunResult) or not isinstance(scenario, _core.Scenario):
+    if isinstance(result, _core.Scenario) or isinstance(scenario, _core.RunResult):
         raise InputError(
-            "evaluate(result, scenario): expected a RunResult and the Scenario it ran on, "
-            f"got {type(result).__name__} and {type(scenario).__name__}"
+            "evaluate(result, scenario): expected a run's result and the Scenario it ran "
+            f"on, got {type(result).__name__} and {type(scenario).__name__}"
         )
     truth = scenario.true_poses
     poses = result.poses

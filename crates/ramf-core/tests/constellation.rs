@@ -190,5 +190,9 @@ fn the_prior_gate_refuses_what_a_singular_prior_cannot_bound() {
     let fit = Pose2::new(4.79, 4.63, 170.7f64.to_radians());
     assert!(!inside_prior(&fit, &prior, 21.107_513_67));
     // Zero (FastSLAM 1.0's point) bounds nothing either.
-    assert!(!inside_prior(&prior.0, &(prior.0, Matrix3::zeros()), 21.107_513_67));
+    assert!(!inside_prior(
+        &prior.0,
+        &(prior.0, Matrix3::zeros()),
+        21.107_513_67
+    ));
 }

@@ -183,7 +183,7 @@ impl EstimatorOptions {
 
 /// How estimator `name` associates unless told otherwise: JCBB for EKF-SLAM, UKF-SLAM and
 /// FastSLAM 2.0, ML for the others (dead reckoning associates nothing); the constellation
-/// match on for EKF-SLAM, UKF-SLAM and `ramf`.
+/// match on for EKF-SLAM, UKF-SLAM, FastSLAM 2.0 and `ramf`.
 ///
 /// The method by the two-part rule of docs/results.md ("Association"). (a) On the simulated
 /// grid (the suite, 30 seeds, and paper Sim I/II, 100 seeds), JCBB against ML on equal
@@ -198,15 +198,18 @@ impl EstimatorOptions {
 /// The constellation match by the rare-failure rule of docs/results.md ("Constellation"):
 /// over 100 seeds × 8 worlds, fewer broken runs (map > 3× the same seed's known-id map) by
 /// a sign test at 5%, no world with more than 2 more, no world's mean worse by 2 standard
-/// errors. FastSLAM 2.0 fails (more broken runs on the clustered world), FastSLAM 1.0
-/// shows no difference, and `ramf-paper` stays the printed method.
+/// errors; for a particle filter also the recordings (MR.CLAM 7 robots 1-5, Victoria Park,
+/// particle seeds 1-4: geometric mean of the ATE ratios at most 1.05, none above 1.25).
+/// FastSLAM 2.0 passes with the quorum and its fit judged against the particles' mixture
+/// (session 26; per particle it broke `clustered`), FastSLAM 1.0 showed no difference when
+/// last judged (its match could not act then), and `ramf-paper` stays the printed method.
 pub fn default_association(name: &str) -> AssociationOptions {
     AssociationOptions {
         method: match name {
             "ekf" | "ukf" | "fastslam2" => Method::Jcbb,
             _ => Method::Ml,
         },
-        constellation: matches!(name, "ekf" | "ukf" | "ramf"),
+        constellation: matches!(name, "ekf" | "ukf" | "fastslam2" | "ramf"),
         ..AssociationOptions::default()
     }
 }
