@@ -271,22 +271,16 @@ impl FastSlam {
         Ok(())
     }
 
-    /// The particle's pose belief as the association sees it: its predicted pose and
-    /// (2.0) its prior.
-    fn correlations<'a>(&self, p: &'a Particle) -> ParticleCorrelations<'a> {
-        ParticleCorrelations {
-            pose: p.pose,
-            prior: p.prior.unwrap_or_else(Matrix3::zeros),
-            landmarks: &p.landmarks,
-        }
-    }
-
     /// The particle's decisions before the constellation match, from its predicted pose
     /// and (2.0) its prior.
     fn propose(&self, p: &Particle, scan: &[Observation]) -> Result<Proposed> {
         let sensor = &self.setup.sensor;
-        let correlations = self.correlations(p);
-        let (predicted, prior) = (correlations.pose, correlations.prior);
+        let (predicted, prior) = (p.pose, p.prior.unwrap_or_else(Matrix3::zeros));
+        let correlations = ParticleCorrelations {
+            pose: predicted,
+            prior,
+            landmarks: &p.landmarks,
+        };
         let near = self.frontend.search(
             scan,
             &predicted,
@@ -344,13 +338,13 @@ impl FastSlam {
     }
 
     /// With the constellation match on, every particle's decisions on the scan, each
-    /// associated once (None with it off: each particle associates as it updates). A particle whose own decisions say its prediction is far off
-    /// ([`Frontend::far_off`])
-    /// runs it only if particles holding at least half the weight say so too (a quorum):
-    /// a prediction far off for most of the cloud is the odometry's or the loop's, shared
-    /// by every particle, while a lone particle whose scan does not fit carries a map that
-    /// is wrong, which a match would keep (docs/results.md, "the constellation match in
-    /// the particle filters").
+    /// associated once (None with it off: each particle associates as it updates). A
+    /// particle whose own decisions say its prediction is far off ([`Frontend::far_off`])
+    /// runs the match only if particles holding at least half the weight say so too (a
+    /// quorum): a prediction far off for most of the cloud is the odometry's or the
+    /// loop's, shared by every particle, while a lone particle whose scan does not fit
+    /// carries a map that is wrong, which a match would keep (docs/results.md, "The match
+    /// in the particle filters").
     fn quorum(&self, scan: &[Observation]) -> Result<Option<Vec<Vec<Decision>>>> {
         let frontend = &self.frontend;
         if !frontend.options.constellation || frontend.known_correspondences() {
