@@ -81,7 +81,10 @@ def test_a_tiny_node_budget_keeps_a_hypothesis_and_counts_the_cut(suite_world):
     assert m["association_precision"] > 0.5
 
 
-@pytest.mark.parametrize("name", ["fastslam1", "ramf-paper"])
+# fastslam2 runs the constellation match by default: its quorum holds every particle's
+# proposal at once, trimmed to what the match reads (200 particles on this scan: 734 MB
+# peak, against 779 MB without the match; untrimmed the process was killed for memory).
+@pytest.mark.parametrize("name", ["fastslam1", "fastslam2", "ramf-paper"])
 def test_a_scan_of_thousands_of_readings_falls_back_to_ml(name):
     sensor = ramf.RangeBearingSensor(max_range=100.0, sigma_range=0.1, sigma_bearing=0.01)
     f = ramf.Filter(

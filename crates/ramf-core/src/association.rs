@@ -572,6 +572,23 @@ impl Frontend {
         self.without_directionless(scan, proposed.decisions)
     }
 
+    /// The proposal as [`Frontend::settle`]'s match reads it: the candidates inside the
+    /// new-landmark gate (the match takes no other) if `far`, none otherwise (the match
+    /// will not run). A filter that holds many proposals at once, FastSLAM's quorum, keeps
+    /// them small: a scan of thousands of readings has hundreds of candidates a reading.
+    pub fn for_the_match(&self, mut proposed: Proposed, far: bool) -> Proposed {
+        if far {
+            let new_gate = self.options.new_landmark_gate();
+            for cs in &mut proposed.candidates {
+                cs.retain(|c| c.d2 <= new_gate);
+                cs.shrink_to_fit();
+            }
+        } else {
+            proposed.candidates = Vec::new();
+        }
+        proposed
+    }
+
     /// Whether [`Frontend::unmatched`]'s decisions would trigger the match ([`far_off`]).
     pub fn far_off(&self, proposed: &Proposed, scan: &[Observation]) -> bool {
         far_off(proposed.decisions.iter().zip(scan).map(|(d, obs)| {

@@ -350,16 +350,22 @@ impl FastSlam {
         if !frontend.options.constellation || frontend.known_correspondences() {
             return Ok(None);
         }
-        let propose = |p: &Particle| self.propose(p, scan);
-        let proposed: Vec<Proposed> = if rayon::current_num_threads() > 1 {
-            self.particles
+        let propose = |p: &Particle| -> Result<(Proposed, bool)> {
+            let proposed = self.propose(p, scan)?;
+            let far = frontend.far_off(&proposed, scan);
+            Ok((frontend.for_the_match(proposed, far), far))
+        };
+        let (proposed, far): (Vec<Proposed>, Vec<bool>) = if rayon::current_num_threads() > 1 {
+            let all: Vec<_> = self
+                .particles
                 .par_iter()
                 .map(propose)
-                .collect::<Result<_>>()?
+                .collect::<Result<_>>()?;
+            all.into_iter().unzip()
         } else {
-            self.particles.iter().map(propose).collect::<Result<_>>()?
+            let all: Vec<_> = self.particles.iter().map(propose).collect::<Result<_>>()?;
+            all.into_iter().unzip()
         };
-        let far: Vec<bool> = proposed.iter().map(|d| frontend.far_off(d, scan)).collect();
         let lw: Vec<f64> = self.particles.iter().map(|p| p.log_weight).collect();
         let (w, _) = normalize(&lw);
         let share: f64 = w
