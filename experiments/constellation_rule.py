@@ -77,9 +77,7 @@ def main() -> int:
     parser.add_argument(
         "--filters", default=",".join(FILTERS), help="comma-separated, default every filter"
     )
-    parser.add_argument(
-        "--save", help="also write every run's (ATE, aligned map) to this .npz, with the mean maps"
-    )
+    parser.add_argument("--save", help="also write every run's (ATE, aligned map) to this .npz")
     args = parser.parse_args()
     filters = args.filters.split(",")
     if unknown := set(filters) - set(FILTERS):

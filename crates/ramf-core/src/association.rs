@@ -764,11 +764,13 @@ impl Frontend {
     }
 
     /// Both steps: [`Frontend::search`] then [`Frontend::decide`], from the pose belief of
-    /// `correlations` (with the filter's `max_landmark_trace` for the search).
-    pub fn associate<T: TruthIndex, C: Correlations>(
+    /// `correlations`.
+    pub fn associate(
         &self,
         scan: &[Observation],
-        (truth, correlations, max_landmark_trace): (&T, &C, f64),
+        truth: &impl TruthIndex,
+        correlations: &impl Correlations,
+        max_landmark_trace: f64,
         near: impl Fn(&Vector2<f64>, f64) -> Vec<usize>,
         innovation: impl FnMut(usize, &Vector2<f64>) -> Result<Innovation>,
     ) -> Result<Vec<Decision>> {

@@ -257,8 +257,8 @@ pub const ESTIMATOR_FIELDS: &[Field<EstimatorOptions>] = &[
          runs it only when particles holding at least half the weight carry the trigger \
          too (a prediction far off for most of the cloud is shared; one particle's alone \
          is its map's fault), and its fit must lie inside the gate of the particles' \
-         mixture (a particle's own prior is a point's, or one step's). Counted as constellation_matches (FastSLAM: over its \
-         particles). On by default for ekf, ukf, fastslam2 and ramf, off for the others \
+         mixture (a particle's own prior is a point's, or one step's). Counted as \
+         constellation_matches (FastSLAM: over its particles). On by default for ekf, ukf, fastslam2 and ramf, off for the others \
          (chosen by a count of broken runs over the association suite and paper Sim I/II, \
          docs/results.md).",
         association.constellation

@@ -482,11 +482,12 @@ fn ukf_slam_says_when_it_lost_its_heading() {
     }
 }
 
-/// Constellation matches of a FastSLAM 2.0 run (none counted without the option).
-fn constellation_matches(f: &FastSlam) -> f64 {
+/// A FastSLAM run's diagnostic `key` (0 where it is not counted, e.g. the matches without
+/// the option).
+fn diagnostic(f: &FastSlam, key: &str) -> f64 {
     f.diagnostics()
         .into_iter()
-        .find(|(k, _)| *k == "constellation_matches")
+        .find(|(k, _)| *k == key)
         .map_or(0.0, |(_, v)| v)
 }
 
@@ -496,12 +497,6 @@ fn constellation_matches(f: &FastSlam) -> f64 {
 #[test]
 fn fastslam_associates_each_particle_once_a_scan_with_the_match_on() {
     let s = paper_world(PaperSim::Two).simulate(1).unwrap();
-    let diagnostic = |f: &FastSlam, key: &str| {
-        f.diagnostics()
-            .into_iter()
-            .find(|(k, _)| *k == key)
-            .map_or(0.0, |(_, v)| v)
-    };
     for proposal in [Proposal::Motion, Proposal::Measurement] {
         let mut options = EstimatorOptions::of("fastslam2");
         options.particles = 20;
@@ -543,12 +538,12 @@ fn fastslam2_matches_a_lone_particle_only_when_the_cloud_agrees() {
             f.update(scan).unwrap();
         }
         f.predict(&s.controls[k]).unwrap();
-        let before = constellation_matches(&f);
+        let before = diagnostic(&f, "constellation_matches");
         for p in f.particles_mut().iter_mut().take(turned) {
             p.pose.theta += turn;
         }
         f.update(&s.scans[k]).unwrap();
-        constellation_matches(&f) - before
+        diagnostic(&f, "constellation_matches") - before
     };
     assert_eq!(matches_at_k(1), 0.0, "a lone particle was matched");
     let matched = matches_at_k(particles);

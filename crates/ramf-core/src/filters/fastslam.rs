@@ -374,26 +374,24 @@ impl FastSlam {
             .filter(|(_, f)| **f)
             .map(|(w, _)| w)
             .sum();
-        let quorum = share >= 0.5;
-        // The fitted pose is judged against the filter's belief, the particles' mixture: a
-        // particle's own prior is a point's (FastSLAM 1.0) or one step's motion noise,
-        // which has no lateral spread (2.0), and bounds no gate.
-        let belief = self.pose();
+        // With a quorum the fitted pose is judged against the filter's belief, the
+        // particles' mixture: a particle's own prior is a point's (FastSLAM 1.0) or one
+        // step's motion noise, which has no lateral spread (2.0), and bounds no gate.
+        let belief = (share >= 0.5).then(|| self.pose());
         let decisions = proposed
             .into_iter()
             .zip(&far)
             .zip(&self.particles)
-            .map(|((d, far), p)| {
-                if quorum && *far {
+            .map(|((d, far), p)| match &belief {
+                Some((pose, prior)) if *far => {
                     let correlations = ParticleCorrelations {
-                        pose: belief.0,
-                        prior: belief.1,
+                        pose: *pose,
+                        prior: *prior,
                         landmarks: &p.landmarks,
                     };
                     frontend.settle(d, scan, Some(&correlations))
-                } else {
-                    frontend.unmatched(d, scan)
                 }
+                _ => frontend.unmatched(d, scan),
             })
             .collect();
         Ok(Some(decisions))

@@ -258,11 +258,9 @@ impl<L: Linearization> JointSlam<L> {
         };
         self.frontend.associate(
             scan,
-            (
-                &self.landmark_of_truth,
-                &correlations,
-                self.max_landmark_trace,
-            ),
+            &self.landmark_of_truth,
+            &correlations,
+            self.max_landmark_trace,
             |p, radius| self.grid.near(p, radius),
             |id, z| {
                 let slot = self.slot_of[&id];
