@@ -146,15 +146,17 @@ pub fn fit_residual(pairs: &[Pair], x: &Pose2) -> f64 {
         .sum()
 }
 
-/// Whether pose `x` lies inside the χ² gate `gate` of the prior N(x̂, P). A P that is not
-/// positive definite (a point's, or a one-step motion prior, which has no lateral spread)
-/// has no such gate: its numerical inverse can make the quadratic form negative, which would
-/// pass any pose.
+/// Whether pose `x` lies inside the χ² gate `gate` of the prior N(x̂, P): d² = |L⁻¹ e|²
+/// with P = L Lᵀ, nonnegative by construction. A P that is not positive definite (a
+/// point's, or a one-step motion prior, which has no lateral spread) has no such gate and
+/// passes no pose (its numerical inverse made d² negative, which passed any pose).
 pub fn inside_prior(x: &Pose2, prior: &(Pose2, Matrix3<f64>), gate: f64) -> bool {
     let e = x.residual(&prior.0);
-    prior.1.cholesky().is_some()
-        && prior.1.try_inverse().is_some_and(|inv| {
-            let d2 = (e.transpose() * inv * e)[0];
-            (0.0..=gate).contains(&d2)
-        })
+    prior.1.cholesky().is_some_and(|c| {
+        let d2 = c
+            .l()
+            .solve_lower_triangular(&e)
+            .map_or(f64::INFINITY, |y| y.norm_squared());
+        d2 <= gate
+    })
 }
