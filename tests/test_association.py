@@ -140,13 +140,14 @@ def test_the_constellation_match_repairs_the_broken_sim2_runs(name):
         assert "constellation_matches" not in plain.diagnostics
 
 
-@pytest.mark.parametrize("name", ["ekf", "ukf"])
+@pytest.mark.parametrize("name", ["ekf", "ukf", "fastslam2"])
 def test_the_default_association_maps_sim2_within_the_issues_bound_of_the_true_ids(name):
     """Issue #17's target on paper Sim II: the mean aligned map with the default
     association (JCBB and the constellation match) within 1.5× of the known-id map, over
-    the 100 seeds docs/results.md reports (measured 1.45× / 1.44×). The mean is a few
-    broken runs: on seeds 300-399 and 500-599 it is 1.02-1.03×, on 400-499 1.69-1.89×
-    (two broken runs), so this holds a documented result, not every block of seeds."""
+    the 100 seeds docs/results.md reports (measured 1.45× / 1.44× / 1.48×). The mean is a
+    few broken runs: on seeds 300-399 and 500-599 it is 1.02-1.03× for EKF/UKF-SLAM, on
+    400-499 1.69-1.89× (two broken runs), FastSLAM 2.0's 1.59× on seeds 100-199, so this
+    holds a documented result, not every block of seeds."""
     world = ramf.paper_world(2)
     default, known = [], []
     for seed in range(100):
