@@ -589,15 +589,18 @@ impl Frontend {
         proposed
     }
 
-    /// Whether [`Frontend::unmatched`]'s decisions would trigger the match ([`far_off`]).
+    /// Whether the proposed decisions trigger the match ([`far_off`]) as
+    /// [`Frontend::settle`] judges them: a [`Frontend::directionless`] reading, which took
+    /// no candidate, is no evidence either way.
     pub fn far_off(&self, proposed: &Proposed, scan: &[Observation]) -> bool {
-        far_off(proposed.decisions.iter().zip(scan).map(|(d, obs)| {
-            if self.directionless(obs) {
-                &Decision::Discard
-            } else {
-                d
-            }
-        }))
+        far_off(
+            proposed
+                .decisions
+                .iter()
+                .zip(scan)
+                .filter(|(_, obs)| !self.directionless(obs))
+                .map(|(d, _)| d),
+        )
     }
 
     fn without_directionless(

@@ -1,5 +1,6 @@
 //! The constellation match: the rigid fit, the largest rigid set among distractors, the
-//! refusal of an ambiguous one, and the prior's gate on the fitted pose.
+//! refusal of an ambiguous one, the prior's gate on the fitted pose, and the front end's
+//! trigger.
 
 use nalgebra::{Matrix2, Matrix3, Vector2};
 use ramf_core::constellation::{fit_residual, inside_prior, rigid_fit, unique_rigid_set, Pair};
@@ -12,17 +13,13 @@ const CHI2_1_99: f64 = 6.634_896_601;
 
 /// A 360° sensor (σ_r 0.2 m, σ_b 1°) mounted off the robot's centre.
 fn sensor() -> RangeBearing {
-    let offset = Pose2::new(0.5, 0.2, 0.1);
-    RangeBearing::new(
-        60.0,
-        0.0,
-        std::f64::consts::TAU,
-        0.0,
-        0.2,
-        1f64.to_radians(),
-        offset,
-    )
-    .unwrap()
+    sensor_at(Pose2::new(0.5, 0.2, 0.1))
+}
+
+/// The same sensor mounted at `offset`.
+fn sensor_at(offset: Pose2) -> RangeBearing {
+    let fov = std::f64::consts::TAU;
+    RangeBearing::new(60.0, 0.0, fov, 0.0, 0.2, 1f64.to_radians(), offset).unwrap()
 }
 
 /// Reading m of landmark `f` from robot pose `x`, paired with `landmark` at `mean`: its
@@ -195,4 +192,62 @@ fn the_prior_gate_refuses_what_a_singular_prior_cannot_bound() {
         &(prior.0, Matrix3::zeros()),
         21.107_513_67
     ));
+}
+
+/// One landmark, independent of a nearly certain pose at the origin.
+struct OneLandmark(Vector2<f64>);
+
+impl ramf_core::jcbb::Correlations for OneLandmark {
+    fn pose(&self) -> (Pose2, Matrix3<f64>) {
+        (Pose2::default(), Matrix3::identity() * 1e-8)
+    }
+    fn landmark_mean(&self, _id: usize) -> Vector2<f64> {
+        self.0
+    }
+    fn landmark_cov(&self, _id: usize) -> Matrix2<f64> {
+        Matrix2::identity() * 1e-8
+    }
+}
+
+#[test]
+fn a_directionless_reading_is_no_evidence_of_a_prediction_far_off() {
+    use ramf_core::association::{AssociationOptions, Decision, Frontend};
+    use ramf_core::models::Observation;
+    // Two readings 5 cm from the sensor (within 2σ_r: no direction) and one 3.6σ_b off its
+    // landmark, between the gates (d² ≈ 13): one discard, and the match needs two. FastSLAM's
+    // quorum asks `far_off` and the match asks its own trigger: both must read it alike.
+    let sensor = sensor_at(Pose2::default());
+    let options = AssociationOptions {
+        constellation: true,
+        ..AssociationOptions::default()
+    };
+    let frontend = Frontend::new(options, sensor, sensor.noise_covariance(false));
+    let belief = OneLandmark(Vector2::new(5.0, 0.0));
+    let reading = |range: f64, bearing_deg: f64| Observation {
+        range,
+        bearing: bearing_deg.to_radians(),
+        landmark: None,
+    };
+    let scan = [reading(0.05, 10.0), reading(0.05, -40.0), reading(5.0, 3.6)];
+    let near = vec![vec![0]; scan.len()];
+    let truth = std::collections::HashMap::<usize, usize>::new();
+    let (x, p) = ramf_core::jcbb::Correlations::pose(&belief);
+    let propose = || {
+        frontend
+            .propose(&scan, &truth, &near, &belief, |_, z| {
+                let (h_x, h_f) = sensor.jacobians(&x, &belief.0);
+                let s = h_x * p * h_x.transpose()
+                    + h_f * Matrix2::identity() * 1e-8 * h_f.transpose()
+                    + sensor.noise_covariance(false);
+                Ok((
+                    RangeBearing::residual(z, &sensor.expected(&x, &belief.0)),
+                    s,
+                ))
+            })
+            .unwrap()
+    };
+    assert!(!frontend.far_off(&propose(), &scan));
+    let matched = frontend.settle(propose(), &scan, Some(&belief));
+    assert_eq!(matched, vec![Decision::Discard; 3]);
+    assert_eq!(matched, frontend.unmatched(propose(), &scan));
 }
