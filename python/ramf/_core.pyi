@@ -11,8 +11,10 @@ HUBER_THRESHOLD_2D: float
 Array = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 ArrayLike = npt.ArrayLike  # converted to float64 by numpy
-Vec2 = Sequence[float]
-Vec3 = Sequence[float]
+BoolArray = npt.NDArray[np.bool_]
+# A pose (x, y, θ) or a 2-vector: any sequence of floats, a numpy array among them.
+Vec2 = Sequence[float] | npt.NDArray[np.floating]
+Vec3 = Sequence[float] | npt.NDArray[np.floating]
 
 class MotionModel:
     @staticmethod
@@ -91,7 +93,7 @@ class RangeBearingSensor:
     @property
     def offset(self) -> Array: ...
     def predict(self, pose: Vec3, landmark: Vec2) -> Array: ...
-    def in_view(self, poses: ArrayLike, landmarks: ArrayLike) -> Array: ...
+    def in_view(self, poses: ArrayLike, landmarks: ArrayLike) -> BoolArray: ...
     def inverse(self, pose: Vec3, z: Vec2) -> Array: ...
 
 class Path:

@@ -47,7 +47,7 @@ sweep files: the built-ins paper, noise-ladder, suite (the association suite), o
 (its format: python -c "import ramf.sweep; help(ramf.sweep)").
 """
 
-RUN_CONFIG_KEYS = {
+RUN_CONFIG_KEYS: dict[str, type | tuple[type, ...]] = {
     "scenario": str,
     "filters": (str, list),
     "seed": int,

@@ -250,8 +250,9 @@ def _survey_corrections(survey: Array) -> tuple[Array, list[str]]:
     survey, notes = survey.copy(), []
     row_of = {int(s): i for i, s in enumerate(survey[:, 0])}
     for pair in MRCLAM_SURVEY_ERRATA:
-        rows = [row_of.get(subject) for subject, _, _ in pair]
-        if None in rows or any(
+        found = [row_of.get(subject) for subject, _, _ in pair]
+        rows = [r for r in found if r is not None]
+        if len(rows) < len(found) or any(
             np.max(np.abs(survey[r, 1:3] - (x, y))) > 1e-6
             for r, (_, x, y) in zip(rows, pair, strict=True)
         ):

@@ -75,7 +75,7 @@ def run_experiment(
     if particles is None:
         particles = int(option_defaults()["particles"])  # type: ignore[call-overload]
     recording = source if isinstance(source, Recording) else None
-    scenario = recording.scenario if recording else source
+    scenario = source.scenario if isinstance(source, Recording) else source
     has_ids = bool((scenario.observations[:, 3] >= 0).any())
     if known_correspondences and not has_ids:
         raise InputError(f"--known-correspondences: {scenario.name} has no landmark ids")

@@ -104,7 +104,7 @@ class Estimator:
         self._filter: _core.Filter | None = None
         if (motion is None) != (sensor is None):
             raise InputError(f"{type(self).__name__}: give both motion and sensor, or neither")
-        if motion is not None:
+        if motion is not None and sensor is not None:
             pose = np.zeros(3) if initial_pose is None else initial_pose
             self._filter = _core.Filter(
                 self.name, motion, sensor, pose, ramf_options=settings, **options

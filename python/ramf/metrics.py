@@ -20,8 +20,7 @@ from __future__ import annotations
 import math
 from collections import Counter
 from dataclasses import dataclass
-from types import SimpleNamespace
-from typing import Any
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -148,7 +147,18 @@ def pose_nees(poses: Array, covs: Array, truth: Array) -> Array:
     return np.asarray(out)
 
 
-def majority_ids(result: _core.RunResult, scenario: _core.Scenario) -> dict[int, int]:
+class Labelled(Protocol):
+    """What the association scores read: the readings (step, range, bearing, true id)."""
+
+    @property
+    def observations(self) -> Array: ...
+
+
+class _Readings(NamedTuple):
+    observations: Array
+
+
+def majority_ids(result: _core.RunResult, scenario: Labelled) -> dict[int, int]:
     """For each estimated landmark id, the most frequent true id among its observations."""
     truth_ids = scenario.observations[:, 3].astype(np.int64)
     votes: dict[int, Counter[int]] = {}
@@ -208,7 +218,7 @@ def association_errors(result: _core.RunResult, scenario: _core.Scenario) -> int
 
 
 def association_quality(
-    result: _core.RunResult, scenario: _core.Scenario
+    result: _core.RunResult, scenario: Labelled
 ) -> tuple[float | None, float | None, int | None]:
     """Per reading, against the true ids (None without them): precision = the readings
     associated to a landmark whose majority id is theirs, over the readings associated;
@@ -268,7 +278,7 @@ def _resolvable_scores(
     ids = scenario.observations[:, 3].astype(np.int64)
     known = (ids >= 0) & (ids < len(groups))
     labels = np.where(known, groups[np.clip(ids, 0, len(groups) - 1)], -1)
-    grouped = SimpleNamespace(observations=np.column_stack([scenario.observations[:, :3], labels]))
+    grouped = _Readings(np.column_stack([scenario.observations[:, :3], labels]))
     return (int(groups.max()) + 1, *association_quality(result, grouped))
 
 

@@ -7,10 +7,14 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from . import _core
+
+if TYPE_CHECKING:
+    from matplotlib.artist import Artist
 
 TITLES = {
     "dr": "path without correction",
@@ -84,7 +88,7 @@ def figure(
         ax.plot(poses[:, 0], poses[:, 1], ".", color="tab:blue", ms=dot, label="estimated path")
         means = result.landmark_means
         if len(means):
-            label = "95% ellipses (χ²₂ = 5.99)"
+            label: str | None = "95% ellipses (χ²₂ = 5.99)"
             for m, c in zip(means, result.landmark_covs, strict=True):
                 if not np.all(np.isfinite(c)):
                     continue
@@ -107,7 +111,7 @@ def figure(
         ax.grid(True, lw=0.3)
     for ax in list(axes.flat)[len(results) :]:
         ax.set_visible(False)
-    marks: dict[str, object] = {}
+    marks: dict[str, Artist] = {}
     for ax in list(axes.flat)[: len(results)]:
         for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
             marks.setdefault(label, handle)

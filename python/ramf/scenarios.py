@@ -64,7 +64,7 @@ def replaced(s: _core.Scenario, **changes: Any) -> _core.Scenario:
     """Scenario ``s`` with some of :meth:`Scenario.from_arrays`'s arguments replaced
     (``name``, ``initial_pose``, ``controls``, ``observations``, ``motion``, ``sensor``,
     ``landmarks``, ``true_poses``): a variant of a run, the rest kept."""
-    fields = {
+    fields: dict[str, Any] = {
         "name": s.name,
         "initial_pose": s.initial_pose,
         "controls": s.controls,

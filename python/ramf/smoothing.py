@@ -136,7 +136,7 @@ def smooth(
     graph.add(start_prior(x0))
     gaussian.add(start_prior(x0))
     controls = scenario.controls
-    dead_reckoning = [list(x0)]
+    dead_reckoning = [np.asarray(x0, dtype=float)]
     initial.insert(X(0), gtsam.Pose2(*x0))
     for k, u in enumerate(controls, start=1):
         graph.add(odometry_factor(motion, u, k))

@@ -402,13 +402,12 @@ def _sensor_for(sensor: _core.RangeBearingSensor, p: dict[str, Any]) -> Any:
     if not any(n in p for n in SENSOR_PARAMETERS):
         return None
     degrees = {"sigma_bearing_deg": "sigma_bearing", "field_of_view_deg": "field_of_view"}
-    return sensor.replace(
-        **{
-            degrees.get(n, n): math.radians(v) if n in degrees else v
-            for n, v in p.items()
-            if n in SENSOR_PARAMETERS
-        }
-    )
+    changes: dict[str, Any] = {
+        degrees.get(n, n): math.radians(v) if n in degrees else v
+        for n, v in p.items()
+        if n in SENSOR_PARAMETERS
+    }
+    return sensor.replace(**changes)
 
 
 @functools.lru_cache(maxsize=8)
