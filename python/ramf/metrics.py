@@ -155,6 +155,8 @@ class Labelled(Protocol):
 
 
 class _Readings(NamedTuple):
+    """Readings relabelled (the resolvable groups as true ids), for the same scores."""
+
     observations: Array
 
 
