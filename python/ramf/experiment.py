@@ -74,8 +74,10 @@ def run_experiment(
     """
     if particles is None:
         particles = int(option_defaults()["particles"])  # type: ignore[call-overload]
-    recording = source if isinstance(source, Recording) else None
-    scenario = source.scenario if isinstance(source, Recording) else source
+    if isinstance(source, Recording):
+        recording, scenario = source, source.scenario
+    else:
+        recording, scenario = None, source
     has_ids = bool((scenario.observations[:, 3] >= 0).any())
     if known_correspondences and not has_ids:
         raise InputError(f"--known-correspondences: {scenario.name} has no landmark ids")

@@ -489,8 +489,7 @@ impl Frontend {
         innovation: impl FnMut(usize, &Vector2<f64>) -> Result<Innovation>,
     ) -> Result<Vec<Decision>> {
         let proposed = self.propose(scan, truth, near, correlations, innovation)?;
-        let matching = self.options.constellation.then_some(correlations);
-        Ok(self.settle(proposed, scan, matching))
+        Ok(self.settle_by_option(proposed, scan, correlations))
     }
 
     /// The decisions before the match: by the true ids with known correspondences,
@@ -564,6 +563,17 @@ impl Frontend {
             }
             _ => self.unmatched(proposed, scan),
         }
+    }
+
+    /// [`Frontend::settle`] with the match where the `constellation` option says.
+    fn settle_by_option(
+        &self,
+        proposed: Proposed,
+        scan: &[Observation],
+        correlations: &impl Correlations,
+    ) -> Vec<Decision> {
+        let matching = self.options.constellation.then_some(correlations);
+        self.settle(proposed, scan, matching)
     }
 
     /// The proposed decisions without the match, every [`Frontend::directionless`]
@@ -766,8 +776,24 @@ impl Frontend {
         decisions(&self.options, paired, candidates)
     }
 
-    /// Both steps: [`Frontend::search`] then [`Frontend::decide`], from the pose belief of
+    /// [`Frontend::search`] then [`Frontend::propose`], from the pose belief of
     /// `correlations`.
+    pub fn propose_from_belief(
+        &self,
+        scan: &[Observation],
+        truth: &impl TruthIndex,
+        correlations: &impl Correlations,
+        max_landmark_trace: f64,
+        near: impl Fn(&Vector2<f64>, f64) -> Vec<usize>,
+        innovation: impl FnMut(usize, &Vector2<f64>) -> Result<Innovation>,
+    ) -> Result<Proposed> {
+        let (x, p_x) = correlations.pose();
+        let near = self.search(scan, &x, &p_x, max_landmark_trace, near);
+        self.propose(scan, truth, &near, correlations, innovation)
+    }
+
+    /// Both steps, from the pose belief of `correlations`: [`Frontend::propose_from_belief`],
+    /// then the match where the `constellation` option says (as [`Frontend::decide`]).
     pub fn associate(
         &self,
         scan: &[Observation],
@@ -777,9 +803,15 @@ impl Frontend {
         near: impl Fn(&Vector2<f64>, f64) -> Vec<usize>,
         innovation: impl FnMut(usize, &Vector2<f64>) -> Result<Innovation>,
     ) -> Result<Vec<Decision>> {
-        let (x, p_x) = correlations.pose();
-        let near = self.search(scan, &x, &p_x, max_landmark_trace, near);
-        self.decide(scan, truth, &near, correlations, innovation)
+        let proposed = self.propose_from_belief(
+            scan,
+            truth,
+            correlations,
+            max_landmark_trace,
+            near,
+            innovation,
+        )?;
+        Ok(self.settle_by_option(proposed, scan, correlations))
     }
 
     /// Records that reading `obs` started landmark `id` (with known correspondences, the

@@ -212,6 +212,7 @@ impl ramf_core::jcbb::Correlations for OneLandmark {
 #[test]
 fn a_directionless_reading_is_no_evidence_of_a_prediction_far_off() {
     use ramf_core::association::{AssociationOptions, Decision, Frontend};
+    use ramf_core::jcbb::Correlations;
     use ramf_core::models::Observation;
     // Two readings 5 cm from the sensor (within 2σ_r: no direction) and one 3.6σ_b off its
     // landmark, between the gates (d² ≈ 13): one discard, and the match needs two. FastSLAM's
@@ -231,13 +232,13 @@ fn a_directionless_reading_is_no_evidence_of_a_prediction_far_off() {
     let scan = [reading(0.05, 10.0), reading(0.05, -40.0), reading(5.0, 3.6)];
     let near = vec![vec![0]; scan.len()];
     let truth = std::collections::HashMap::<usize, usize>::new();
-    let (x, p) = ramf_core::jcbb::Correlations::pose(&belief);
+    let (x, p) = belief.pose();
     let propose = || {
         frontend
             .propose(&scan, &truth, &near, &belief, |_, z| {
                 let (h_x, h_f) = sensor.jacobians(&x, &belief.0);
                 let s = h_x * p * h_x.transpose()
-                    + h_f * Matrix2::identity() * 1e-8 * h_f.transpose()
+                    + h_f * belief.landmark_cov(0) * h_f.transpose()
                     + sensor.noise_covariance(false);
                 Ok((
                     RangeBearing::residual(z, &sensor.expected(&x, &belief.0)),

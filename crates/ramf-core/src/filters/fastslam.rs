@@ -281,15 +281,13 @@ impl FastSlam {
             prior,
             landmarks: &p.landmarks,
         };
-        let near = self.frontend.search(
+        self.frontend.propose_from_belief(
             scan,
-            &predicted,
-            &prior,
+            &p.truth,
+            &correlations,
             self.max_landmark_trace,
             |centre, radius| p.grid.near(centre, radius),
-        );
-        self.frontend
-            .propose(scan, &p.truth, &near, &correlations, |id, z| {
+            |id, z| {
                 let lm = &p.landmarks[&id];
                 let (h_x, h_f) = sensor.jacobians(&predicted, &lm.mean);
                 let s = h_x * prior * h_x.transpose() + h_f * lm.cov * h_f.transpose() + self.noise;
@@ -297,7 +295,8 @@ impl FastSlam {
                     RangeBearing::residual(z, &sensor.expected(&predicted, &lm.mean)),
                     s,
                 ))
-            })
+            },
+        )
     }
 
     /// FastSLAM 2.0 (thesis eqs. 3.30-3.31, 3.38): the motion prior N(μ, Σ) updated by
@@ -355,17 +354,15 @@ impl FastSlam {
             let far = frontend.far_off(&proposed, scan);
             Ok((frontend.for_the_match(proposed, far), far))
         };
-        let (proposed, far): (Vec<Proposed>, Vec<bool>) = if rayon::current_num_threads() > 1 {
-            let all: Vec<_> = self
-                .particles
+        let all: Vec<(Proposed, bool)> = if rayon::current_num_threads() > 1 {
+            self.particles
                 .par_iter()
                 .map(propose)
-                .collect::<Result<_>>()?;
-            all.into_iter().unzip()
+                .collect::<Result<_>>()?
         } else {
-            let all: Vec<_> = self.particles.iter().map(propose).collect::<Result<_>>()?;
-            all.into_iter().unzip()
+            self.particles.iter().map(propose).collect::<Result<_>>()?
         };
+        let (proposed, far): (Vec<Proposed>, Vec<bool>) = all.into_iter().unzip();
         let lw: Vec<f64> = self.particles.iter().map(|p| p.log_weight).collect();
         let (w, _) = normalize(&lw);
         let share: f64 = w
