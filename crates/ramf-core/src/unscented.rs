@@ -275,7 +275,8 @@ const PSD_TOLERANCE: f64 = 1e-12;
 
 /// The symmetric square root factor V √Λ of a 3 × 3 positive semidefinite matrix (FastSLAM
 /// 2.0 draws each particle's pose with one), on the stack; where the eigensolver's result
-/// fails [`symmetric_eigen`]'s checks, that routine decides (its SVD fallback, its errors).
+/// fails [`symmetric_eigen`]'s checks, that routine decides (its accurate fallback, its
+/// errors).
 pub fn psd_sqrt(what: &'static str, cov: &Matrix3<f64>) -> Result<Matrix3<f64>> {
     let sym = 0.5 * (cov + cov.transpose());
     let checked = cov
@@ -283,10 +284,7 @@ pub fn psd_sqrt(what: &'static str, cov: &Matrix3<f64>) -> Result<Matrix3<f64>> 
         .all(|v| v.is_finite())
         .then(|| nalgebra::SymmetricEigen::new(sym))
         .filter(|eig| {
-            let back = eig.eigenvectors
-                * Matrix3::from_diagonal(&eig.eigenvalues)
-                * eig.eigenvectors.transpose();
-            (back - sym).amax() <= 1e-8 * sym.amax().max(f64::MIN_POSITIVE)
+            reproduces(&eig.eigenvectors, &eig.eigenvalues, &sym)
                 && definite_enough(eig.eigenvalues.iter())
         });
     let (mut root, values) = match checked {
@@ -360,34 +358,55 @@ fn symmetric_eigen(
         return Err(Error::NonFinite { what });
     }
     let sym = 0.5 * (cov + cov.transpose());
-    let reproduces = |eig: &nalgebra::SymmetricEigen<f64, nalgebra::Dyn>| {
-        let back = &eig.eigenvectors
-            * DMatrix::from_diagonal(&eig.eigenvalues)
-            * eig.eigenvectors.transpose();
-        (&back - &sym).amax() <= 1e-8 * sym.amax().max(f64::MIN_POSITIVE)
+    let eig = nalgebra::SymmetricEigen::new(sym.clone());
+    let eig = if reproduces(&eig.eigenvectors, &eig.eigenvalues, &sym) {
+        eig
+    } else {
+        accurate_eigen(what, &sym)?
     };
-    // nalgebra#1109: the solver may pair eigenvalues with the wrong eigenvectors (seen on a
-    // badly scaled rank-2 3 × 3, FastSLAM 2.0's proposal on Victoria Park). The SVD, another
-    // algorithm, gives them then: for a symmetric matrix U's columns are eigenvectors and
-    // λᵢ = sᵢ sign(uᵢ · vᵢ). A decomposition that reproduces the matrix neither way is refused.
-    let mut eig = nalgebra::SymmetricEigen::new(sym.clone());
-    if !reproduces(&eig) {
-        let svd = sym.clone().svd(true, true);
-        let (u, v_t) = (svd.u.expect("asked for U"), svd.v_t.expect("asked for Vᵀ"));
-        let signs = (0..u.ncols()).map(|i| u.column(i).dot(&v_t.row(i).transpose()).signum());
-        eig = nalgebra::SymmetricEigen {
-            eigenvalues: DVector::from_iterator(
-                u.ncols(),
-                svd.singular_values.iter().zip(signs).map(|(s, g)| s * g),
-            ),
-            eigenvectors: u,
-        };
-        if !reproduces(&eig) {
-            return Err(Error::NotPositiveDefinite { what });
-        }
-    }
     match definite_enough(eig.eigenvalues.iter()) {
         true => Ok(eig),
+        false => Err(Error::NotPositiveDefinite { what }),
+    }
+}
+
+/// Whether V Λ Vᵀ gives `sym` back to 1e-8 of its largest entry. nalgebra's eigensolver
+/// (the fast path) sometimes does not: it may pair eigenvalues with the wrong eigenvectors
+/// (dimforge/nalgebra#1109, seen on a badly scaled rank-2 3 × 3, FastSLAM 2.0's proposal
+/// on Victoria Park), and its closed-form 2 × 2 step loses eight digits of an eigenvector
+/// when two eigenvalues nearly coincide (a rank-2 unicycle motion prior, relative error
+/// 2e-8; `tests/test_fuzz_worlds.py`'s regression).
+fn reproduces<D: Dim>(
+    vectors: &OMatrix<f64, D, D>,
+    values: &OVector<f64, D>,
+    sym: &OMatrix<f64, D, D>,
+) -> bool
+where
+    DefaultAllocator: Allocator<D, D> + Allocator<D>,
+{
+    let back = vectors * OMatrix::from_diagonal(values) * vectors.transpose();
+    (back - sym).amax() <= 1e-8 * sym.amax().max(f64::MIN_POSITIVE)
+}
+
+/// The decomposition by faer's self-adjoint eigensolver (LAPACK's algorithms, backward
+/// stable), where nalgebra's fails [`reproduces`]; refused if even it does not reproduce
+/// the matrix.
+fn accurate_eigen(
+    what: &'static str,
+    sym: &DMatrix<f64>,
+) -> Result<nalgebra::SymmetricEigen<f64, nalgebra::Dyn>> {
+    let n = sym.nrows();
+    let evd = faer::Mat::<f64>::from_fn(n, n, |i, j| sym[(i, j)])
+        .self_adjoint_eigen(faer::Side::Lower)
+        .map_err(|_| Error::NotPositiveDefinite { what })?;
+    let (u, s) = (evd.U(), evd.S());
+    let eigenvectors = DMatrix::from_fn(n, n, |i, j| u[(i, j)]);
+    let eigenvalues = DVector::from_fn(n, |i, _| s[i]);
+    match reproduces(&eigenvectors, &eigenvalues, sym) {
+        true => Ok(nalgebra::SymmetricEigen {
+            eigenvectors,
+            eigenvalues,
+        }),
         false => Err(Error::NotPositiveDefinite { what }),
     }
 }

@@ -372,7 +372,7 @@ fn psd_solve_inverts_the_block_that_broke_ukf_slam() {
 fn psd_root_of_the_matrix_nalgebras_eigensolver_mispairs() {
     // FastSLAM 2.0's proposal covariance on Victoria Park (rank 2, badly scaled): nalgebra's
     // symmetric eigensolver returns eigenvectors that do not reproduce it (nalgebra#1109);
-    // the SVD fallback gives a root R with R Rᵀ = Σ.
+    // the accurate fallback gives a root R with R Rᵀ = Σ.
     let sigma = Matrix3::from_row_slice(&[
         0.0016835694679491313,
         -0.000006336915954936528,
@@ -387,6 +387,29 @@ fn psd_root_of_the_matrix_nalgebras_eigensolver_mispairs() {
     let root = ramf_core::unscented::psd_sqrt("proposal", &sigma).unwrap();
     let back = root * root.transpose();
     assert!((back - sigma).amax() < 1e-9 * sigma.amax());
+}
+
+#[test]
+fn psd_root_of_a_motion_prior_with_two_nearly_equal_eigenvalues() {
+    // FastSLAM 2.0's unicycle motion prior F_u M F_uᵀ (rank 2, eigenvalues 0.01003 and
+    // 0.00994) on a random world of the fuzz survey: nalgebra's closed-form 2 × 2 step
+    // reproduces it only to 2e-8 of its largest entry, which the check refused, so the
+    // run stopped ("covariance is not positive definite"). The root must reproduce Σ to
+    // round-off.
+    let sigma = Matrix3::from_row_slice(&[
+        0.00904668423007634,
+        0.0025243655663845246,
+        0.0014469327780516708,
+        0.0025243655663845246,
+        0.003299625872757302,
+        -0.00397383399503579,
+        0.0014469327780516708,
+        -0.00397383399503579,
+        0.007615435494667714,
+    ]);
+    let root = ramf_core::unscented::psd_sqrt("proposal", &sigma).unwrap();
+    let back = root * root.transpose();
+    assert!((back - sigma).amax() < 1e-14 * sigma.amax());
 }
 
 mod landmark_existence {
