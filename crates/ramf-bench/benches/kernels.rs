@@ -5,6 +5,9 @@
 //! - the unscented transform of a 5-state Gaussian through the range-bearing model (the
 //!   size of RAMF's and UKF-SLAM's per-observation transforms);
 //! - maximum-likelihood association of a 10-observation scan against 5 candidates each;
+//! - joint compatibility over a 30-reading scan, 3 candidates each, landmarks independent
+//!   of the pose (a FastSLAM particle's, RAMF's), scored by Woodbury's identity and by
+//!   S_H's Cholesky factor, 10,000 nodes (the default budget);
 //! - a lap (72 steps: predict + update) of every estimator on the paper's Sim II world,
 //!   200 particles, with maximum-likelihood and with JCBB association (÷ 72 for a step).
 
@@ -15,6 +18,7 @@ use nalgebra::{
 };
 use ramf_core::association::{maximum_likelihood, AssociationOptions, Candidate, Method};
 use ramf_core::filters::{build, EstimatorOptions, Setup, ESTIMATORS};
+use ramf_core::jcbb::{joint_compatibility, Correlations, Pairing};
 use ramf_core::sim::{paper_world, PaperSim};
 use ramf_core::unscented::{unscented_transform, Angles, SigmaPoints, UnscentedParameters};
 use std::hint::black_box;
@@ -84,6 +88,90 @@ fn association(c: &mut Criterion) {
     });
 }
 
+/// A belief whose landmarks are independent of the pose and of each other; `woodbury`
+/// tells the search so.
+struct Independent {
+    pose: ramf_core::geometry::Pose2,
+    pose_cov: nalgebra::Matrix3<f64>,
+    landmarks: Vec<Vector2<f64>>,
+    woodbury: bool,
+}
+
+impl Correlations for Independent {
+    fn pose(&self) -> (ramf_core::geometry::Pose2, nalgebra::Matrix3<f64>) {
+        (self.pose, self.pose_cov)
+    }
+    fn landmark_mean(&self, id: usize) -> Vector2<f64> {
+        self.landmarks[id]
+    }
+    fn landmark_cov(&self, _id: usize) -> nalgebra::Matrix2<f64> {
+        nalgebra::Matrix2::identity() * 0.01
+    }
+    fn independent(&self) -> bool {
+        self.woodbury
+    }
+}
+
+fn joint(c: &mut Criterion) {
+    use ramf_core::geometry::Pose2;
+    use ramf_core::models::RangeBearing;
+    let sensor = RangeBearing::new(
+        30.0,
+        0.0,
+        std::f64::consts::TAU,
+        0.0,
+        0.2,
+        0.02,
+        Pose2::default(),
+    )
+    .unwrap();
+    let r = sensor.noise_covariance(false);
+    // 30 landmarks on a ring 10 m out; reading m sees landmark m and lists its neighbours.
+    let landmarks: Vec<Vector2<f64>> = (0..30)
+        .map(|k| {
+            let a = k as f64 * std::f64::consts::TAU / 30.0;
+            Vector2::new(10.0 * a.cos(), 10.0 * a.sin())
+        })
+        .collect();
+    let pose_cov = nalgebra::Matrix3::from_diagonal(&nalgebra::Vector3::new(0.5, 0.5, 0.05));
+    let gates: Vec<f64> = (1..=30)
+        .map(|k| {
+            use statrs::distribution::{ChiSquared, ContinuousCDF};
+            ChiSquared::new(2.0 * k as f64).unwrap().inverse_cdf(0.99)
+        })
+        .collect();
+    for woodbury in [true, false] {
+        let belief = Independent {
+            pose: Pose2::new(0.1, -0.1, 0.02),
+            pose_cov,
+            landmarks: landmarks.clone(),
+            woodbury,
+        };
+        let candidates: Vec<Vec<Pairing>> = (0..30)
+            .map(|m| {
+                let z = sensor.expected(&Pose2::default(), &landmarks[m]);
+                [m, (m + 1) % 30, (m + 29) % 30]
+                    .iter()
+                    .map(|&id| {
+                        let f = landmarks[id];
+                        let (h_x, h_f) = sensor.jacobians(&belief.pose, &f);
+                        let s = h_x * pose_cov * h_x.transpose()
+                            + h_f * belief.landmark_cov(id) * h_f.transpose()
+                            + r;
+                        let nu = RangeBearing::residual(&z, &sensor.expected(&belief.pose, &f));
+                        Pairing::new(id, nu, s, &belief, |x, f| sensor.jacobians(x, f))
+                    })
+                    .collect()
+            })
+            .collect();
+        let name = if woodbury { "Woodbury" } else { "Cholesky" };
+        c.bench_function(
+            &format!("joint compatibility, 30 readings × 3 candidates, {name}, 10,000 nodes"),
+            |b| b.iter(|| black_box(joint_compatibility(&candidates, &belief, &gates, 10_000))),
+        );
+    }
+}
+
 fn steps(c: &mut Criterion) {
     let scenario = paper_world(PaperSim::Two).simulate(1).unwrap();
     let mut group = c.benchmark_group("a lap of Sim II (72 steps), 200 particles");
@@ -109,5 +197,5 @@ fn steps(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, unscented, association, steps);
+criterion_group!(benches, unscented, association, joint, steps);
 criterion_main!(benches);

@@ -16,10 +16,18 @@
 //! than the best so far. The front end passes only readings with a candidate.
 //!
 //! D²_H grows incrementally: S_H's Cholesky factor gains one 2-row block per pairing, so a
-//! node costs O(k²) 2 × 2 products instead of a fresh O(k³) factorization.
+//! node costs O(k²) 2 × 2 products instead of a fresh O(k³) factorization. Where the
+//! landmarks are independent of the pose and of each other ([`Correlations::independent`]:
+//! RAMF's absolute map, a FastSLAM particle), S_H = D + U P Uᵀ with D = blockdiag(S_i −
+//! H_x,i P H_x,iᵀ) and U the stacked H_x,i, and by Woodbury's identity
+//!
+//!   D²_H = νᵀ D⁻¹ ν − bᵀ (I + P A)⁻¹ P b,  A = Uᵀ D⁻¹ U,  b = Uᵀ D⁻¹ ν
+//!
+//! (the form that holds for a singular P: a known start, a rank-2 motion prior): A, b and
+//! νᵀ D⁻¹ ν are sums over the pairings, so a node costs O(1).
 
 use crate::geometry::Pose2;
-use nalgebra::{Matrix2, Matrix2x3, Matrix3, Matrix3x2, Vector2};
+use nalgebra::{Matrix2, Matrix2x3, Matrix3, Matrix3x2, Vector2, Vector3};
 
 /// What the joint test needs from a filter beyond each pairing's (ν, S): the pose belief
 /// the readings were predicted from and the covariances between the pose and the
@@ -40,6 +48,11 @@ pub trait Correlations {
     fn between(&self, _a: usize, _b: usize) -> Matrix2<f64> {
         Matrix2::zeros()
     }
+    /// Whether every [`Correlations::pose_landmark`] and [`Correlations::between`] is
+    /// zero, so the search may score its nodes by Woodbury's identity (module doc).
+    fn independent(&self) -> bool {
+        false
+    }
 }
 
 /// One individually compatible pairing of a reading with a landmark.
@@ -56,6 +69,17 @@ pub struct Pairing {
     p_fx: Matrix2x3<f64>,
     /// P_xx H_xᵀ + P_x,f H_fᵀ: the part of every cross block this pairing brings as j.
     g: Matrix3x2<f64>,
+    /// With independent landmarks, this pairing's terms of the Woodbury sums (module doc),
+    /// None where its D_i = S − H_x P H_xᵀ is not positive definite.
+    independent: Option<Independent>,
+}
+
+/// One pairing's terms of A, b and νᵀ D⁻¹ ν.
+#[derive(Debug, Clone, Copy)]
+struct Independent {
+    a: Matrix3<f64>,
+    b: Vector3<f64>,
+    c: f64,
 }
 
 impl Pairing {
@@ -71,6 +95,21 @@ impl Pairing {
         let (x, p_xx) = correlations.pose();
         let (h_x, h_f) = jacobians(&x, &correlations.landmark_mean(landmark));
         let p_xf = correlations.pose_landmark(landmark);
+        let independent = correlations
+            .independent()
+            .then(|| {
+                let d = s - h_x * p_xx * h_x.transpose();
+                let l = cholesky2(&(0.5 * (d + d.transpose())))?;
+                // D⁻¹ = L⁻ᵀ L⁻¹: whiten H_x and ν by L⁻¹.
+                let w_h = solve_lower_2x3(&l, &h_x);
+                let w_nu = solve_lower_vector(&l, &nu);
+                Some(Independent {
+                    a: w_h.transpose() * w_h,
+                    b: w_h.transpose() * w_nu,
+                    c: w_nu.norm_squared(),
+                })
+            })
+            .flatten();
         Self {
             landmark,
             nu,
@@ -79,6 +118,7 @@ impl Pairing {
             h_f,
             p_fx: p_xf.transpose(),
             g: p_xx * h_x.transpose() + p_xf * h_f.transpose(),
+            independent,
         }
     }
 
@@ -123,6 +163,13 @@ fn solve_lower(l: &Matrix2<f64>, b: &Matrix2<f64>) -> Matrix2<f64> {
     Matrix2::from_rows(&[r0, r1])
 }
 
+/// L⁻¹ B for a lower-triangular 2 × 2 L and a 2 × 3 B.
+fn solve_lower_2x3(l: &Matrix2<f64>, b: &Matrix2x3<f64>) -> Matrix2x3<f64> {
+    let r0 = b.row(0) / l[(0, 0)];
+    let r1 = (b.row(1) - l[(1, 0)] * r0) / l[(1, 1)];
+    Matrix2x3::from_rows(&[r0, r1])
+}
+
 fn solve_lower_vector(l: &Matrix2<f64>, b: &Vector2<f64>) -> Vector2<f64> {
     let w0 = b[0] / l[(0, 0)];
     Vector2::new(w0, (b[1] - l[(1, 0)] * w0) / l[(1, 1)])
@@ -139,14 +186,30 @@ struct Row {
     whitened: Vector2<f64>,
 }
 
+/// What a pairing adds to the current hypothesis's score.
+enum Grown {
+    /// Its block row of S_H's Cholesky factor (boxed: it holds the pairing).
+    Row(Box<Row>),
+    /// The Woodbury sums with it.
+    Sums(Independent),
+}
+
 struct Search<'a, C: Correlations> {
     candidates: &'a [Vec<Pairing>],
     correlations: &'a C,
+    /// P_xx, for Woodbury's identity.
+    pose_cov: Matrix3<f64>,
+    /// Every pairing carries its Woodbury terms: score by them, not by S_H's factor.
+    woodbury: bool,
     /// χ²_{2k}(p) for k = 1, 2, …
     gates: &'a [f64],
     budget: u64,
     nodes: u64,
+    /// The current hypothesis's landmarks, in the readings' order.
+    landmarks: Vec<usize>,
+    /// Its Cholesky rows (general) or running Woodbury sums (independent landmarks).
     rows: Vec<Row>,
+    sums: Vec<Independent>,
     chosen: Vec<Option<usize>>,
     d2: f64,
     best: Option<(usize, f64, Vec<Option<usize>>)>,
@@ -154,9 +217,35 @@ struct Search<'a, C: Correlations> {
 }
 
 impl<C: Correlations> Search<'_, C> {
-    /// The block row pairing `p` adds to the current hypothesis and its D²_H, None if that
+    /// What pairing `p` adds to the current hypothesis and its D²_H, None if that
     /// hypothesis is not jointly compatible.
-    fn extend(&self, p: &Pairing) -> Option<(Row, f64)> {
+    fn extend(&self, p: &Pairing) -> Option<(Grown, f64)> {
+        let (grown, d2) = match (self.woodbury, p.independent) {
+            (true, Some(t)) => {
+                let sum = match self.sums.last() {
+                    Some(s) => Independent {
+                        a: s.a + t.a,
+                        b: s.b + t.b,
+                        c: s.c + t.c,
+                    },
+                    None => t,
+                };
+                let m = Matrix3::identity() + self.pose_cov * sum.a;
+                let x = m.lu().solve(&(self.pose_cov * sum.b))?;
+                let d2 = sum.c - sum.b.dot(&x);
+                (Grown::Sums(sum), d2)
+            }
+            _ => {
+                let (row, whitened) = self.cholesky_row(p)?;
+                (Grown::Row(Box::new(row)), self.d2 + whitened)
+            }
+        };
+        (d2 <= self.gates[self.landmarks.len()]).then_some((grown, d2))
+    }
+
+    /// Pairing `p`'s block row of S_H's Cholesky factor and |w_k|², None if the Schur
+    /// complement is not positive definite.
+    fn cholesky_row(&self, p: &Pairing) -> Option<(Row, f64)> {
         let mut blocks: Vec<Matrix2<f64>> = Vec::with_capacity(self.rows.len());
         // y_s = L_ss⁻¹ (S_s,new - Σ_{t<s} L_{s,t} y_t); the new row's blocks are y_sᵀ.
         let mut ys: Vec<Matrix2<f64>> = Vec::with_capacity(self.rows.len());
@@ -177,21 +266,38 @@ impl<C: Correlations> Search<'_, C> {
         }
         let diagonal = cholesky2(&schur)?;
         let whitened = solve_lower_vector(&diagonal, &rhs);
-        let d2 = self.d2 + whitened.norm_squared();
-        (d2 <= self.gates[self.rows.len()]).then_some((
+        let norm = whitened.norm_squared();
+        Some((
             Row {
                 pairing: *p,
                 blocks,
                 diagonal,
                 whitened,
             },
-            d2,
+            norm,
         ))
+    }
+
+    fn push(&mut self, grown: Grown, landmark: usize) {
+        match grown {
+            Grown::Row(row) => self.rows.push(*row),
+            Grown::Sums(sums) => self.sums.push(sums),
+        }
+        self.landmarks.push(landmark);
+    }
+
+    fn pop(&mut self) {
+        if self.woodbury {
+            self.sums.pop();
+        } else {
+            self.rows.pop();
+        }
+        self.landmarks.pop();
     }
 
     fn visit(&mut self, level: usize) {
         self.nodes += 1;
-        let pairings = self.rows.len();
+        let pairings = self.landmarks.len();
         if level == self.candidates.len() {
             let better = self
                 .best
@@ -203,21 +309,21 @@ impl<C: Correlations> Search<'_, C> {
             return;
         }
         for (c, p) in self.candidates[level].iter().enumerate() {
-            if self.rows.iter().any(|r| r.pairing.landmark == p.landmark) {
+            if self.landmarks.contains(&p.landmark) {
                 continue;
             }
-            if let Some((row, d2)) = self.extend(p) {
+            if let Some((grown, d2)) = self.extend(p) {
                 if self.stop() {
                     return;
                 }
                 let before = self.d2;
-                self.rows.push(row);
+                self.push(grown, p.landmark);
                 self.chosen[level] = Some(c);
                 self.d2 = d2;
                 self.visit(level + 1);
                 self.d2 = before;
                 self.chosen[level] = None;
-                self.rows.pop();
+                self.pop();
             }
         }
         let remaining = self.candidates.len() - level - 1;
@@ -251,13 +357,19 @@ pub fn joint_compatibility(
         gates.len() >= candidates.len(),
         "a χ² gate per possible pairing"
     );
+    let woodbury =
+        correlations.independent() && candidates.iter().flatten().all(|p| p.independent.is_some());
     let mut search = Search {
         candidates,
         correlations,
+        pose_cov: correlations.pose().1,
+        woodbury,
         gates,
         budget,
         nodes: 0,
+        landmarks: Vec::with_capacity(candidates.len()),
         rows: Vec::with_capacity(candidates.len()),
+        sums: Vec::with_capacity(candidates.len()),
         chosen: vec![None; candidates.len()],
         d2: 0.0,
         best: None,

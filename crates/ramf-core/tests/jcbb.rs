@@ -1,6 +1,7 @@
 //! JCBB against an independent oracle: every hypothesis enumerated, its D²_H computed from
 //! the dense joint covariance S_H = H P Hᵀ + R (nalgebra's Cholesky), on random scans of
-//! clustered landmarks with a correlated pose-and-map belief.
+//! clustered landmarks with a correlated pose-and-map belief, and with one whose landmarks
+//! are independent of the pose and of each other (the search's Woodbury path).
 
 use nalgebra::{DMatrix, DVector, Matrix2, Matrix3, Matrix3x2, Vector2};
 use ramf_core::geometry::Pose2;
@@ -17,6 +18,8 @@ const P_GATE: f64 = 0.99;
 struct Belief {
     mean: DVector<f64>,
     cov: DMatrix<f64>,
+    /// The pose-landmark and landmark-landmark blocks are zero, and the search is told so.
+    independent: bool,
 }
 
 impl Correlations for Belief {
@@ -41,6 +44,9 @@ impl Correlations for Belief {
             .fixed_view::<2, 2>(3 + 2 * a, 3 + 2 * b)
             .into_owned()
     }
+    fn independent(&self) -> bool {
+        self.independent
+    }
 }
 
 fn gaussian(rng: &mut ChaCha8Rng, n: usize) -> DVector<f64> {
@@ -57,8 +63,9 @@ struct Problem {
 
 /// Landmarks in clusters 0.5-1.5 m apart, 4-10 m from the robot; the belief is the truth
 /// plus a draw of its own covariance (a random SPD with pose-landmark correlation); each
-/// reading sees one landmark and lists 1-3 candidates, its own among them or not.
-fn problem(rng: &mut ChaCha8Rng, landmarks: usize, readings: usize) -> Problem {
+/// reading sees one landmark and lists 1-3 candidates, its own among them or not. With
+/// `independent` the covariance keeps only its pose block and each landmark's own.
+fn problem(rng: &mut ChaCha8Rng, landmarks: usize, readings: usize, independent: bool) -> Problem {
     let sensor = RangeBearing::new(
         30.0,
         0.0,
@@ -82,10 +89,21 @@ fn problem(rng: &mut ChaCha8Rng, landmarks: usize, readings: usize) -> Problem {
     // A heading error of a few degrees: row and column of θ scaled (still SPD).
     cov.row_mut(2).scale_mut(0.3);
     cov.column_mut(2).scale_mut(0.3);
+    if independent {
+        let block = |i: usize| if i < 3 { 0 } else { 1 + (i - 3) / 2 };
+        cov = DMatrix::from_fn(n, n, |i, j| {
+            if block(i) == block(j) {
+                cov[(i, j)]
+            } else {
+                0.0
+            }
+        });
+    }
     let error = cov.clone().cholesky().unwrap().l() * gaussian(rng, n);
     let belief = Belief {
         mean: &truth + error,
         cov,
+        independent,
     };
     let r = Matrix2::new(0.01, 0.0, 0.0, 0.0004);
     let x = Pose2::new(truth[0], truth[1], truth[2]);
@@ -212,12 +230,21 @@ fn enumerate(
 
 #[test]
 fn jcbb_finds_the_largest_jointly_compatible_hypothesis() {
-    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    largest_jointly_compatible(7, false);
+}
+
+#[test]
+fn jcbb_by_woodburys_identity_finds_the_largest_jointly_compatible_hypothesis() {
+    largest_jointly_compatible(8, true);
+}
+
+fn largest_jointly_compatible(seed: u64, independent: bool) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let (mut full, mut partial, mut incompatible_somewhere) = (0, 0, 0);
     for _ in 0..400 {
         let landmarks = rng.random_range(2..=5);
         let readings = rng.random_range(1..=5);
-        let p = problem(&mut rng, landmarks, readings);
+        let p = problem(&mut rng, landmarks, readings, independent);
         let ps = pairings(&p);
         let mut all = Vec::new();
         enumerate(&p, &ps, 0, &mut Vec::new(), &mut all);
@@ -270,7 +297,7 @@ fn the_node_budget_keeps_the_first_descent_and_is_reported() {
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let mut cut = 0;
     for _ in 0..100 {
-        let p = problem(&mut rng, 5, 6);
+        let p = problem(&mut rng, 5, 6, false);
         let ps = pairings(&p);
         let whole = joint_compatibility(&ps, &p.belief, &gates(6), u64::MAX);
         let one = joint_compatibility(&ps, &p.belief, &gates(6), 1);
@@ -285,4 +312,20 @@ fn the_node_budget_keeps_the_first_descent_and_is_reported() {
         }
     }
     assert!(cut > 10, "{cut} searches went past their first descent");
+}
+
+#[test]
+fn both_scores_of_an_independent_belief_give_one_search() {
+    // The Woodbury path and the Cholesky path on the same independent belief: the same
+    // hypothesis and nodes, D² to round-off.
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    for _ in 0..200 {
+        let mut p = problem(&mut rng, 6, 8, true);
+        let woodbury = joint_compatibility(&pairings(&p), &p.belief, &gates(8), u64::MAX);
+        p.belief.independent = false;
+        let cholesky = joint_compatibility(&pairings(&p), &p.belief, &gates(8), u64::MAX);
+        assert_eq!(woodbury.pairing, cholesky.pairing);
+        assert_eq!(woodbury.nodes, cholesky.nodes);
+        assert!((woodbury.d2 - cholesky.d2).abs() <= 1e-10 * (1.0 + cholesky.d2));
+    }
 }

@@ -89,6 +89,9 @@ impl Correlations for ParticleCorrelations<'_> {
     fn landmark_cov(&self, id: usize) -> Matrix2<f64> {
         self.landmarks[&id].cov
     }
+    fn independent(&self) -> bool {
+        true
+    }
 }
 
 /// FastSLAM 1.0 (`Proposal::Motion`) or 2.0 (`Proposal::Measurement`).

@@ -286,6 +286,9 @@ impl Correlations for MapCorrelations<'_> {
     fn between(&self, a: usize, b: usize) -> Matrix2<f64> {
         self.ramf.amf.between(a, b)
     }
+    fn independent(&self) -> bool {
+        self.ramf.ramf.map_update != MapUpdate::Correlated
+    }
 }
 
 /// What a fusion of some landmarks gave.
