@@ -133,7 +133,6 @@ def report(rows: list[dict]) -> None:
             if isinstance(value, str):
                 message = value.split(": ", 1)[-1]
                 stopped[(key, message[:90])] += 1
-                behind[key]  # listed with 0 when only stops
                 continue
             ate = value["ate_rmse_m"]
             if ate > 2 * dr and ate - dr >= 0.5:

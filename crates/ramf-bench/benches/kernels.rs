@@ -90,14 +90,14 @@ fn association(c: &mut Criterion) {
 
 /// A belief whose landmarks are independent of the pose and of each other; `woodbury`
 /// tells the search so.
-struct Independent {
+struct IndependentBelief {
     pose: ramf_core::geometry::Pose2,
     pose_cov: nalgebra::Matrix3<f64>,
     landmarks: Vec<Vector2<f64>>,
     woodbury: bool,
 }
 
-impl Correlations for Independent {
+impl Correlations for IndependentBelief {
     fn pose(&self) -> (ramf_core::geometry::Pose2, nalgebra::Matrix3<f64>) {
         (self.pose, self.pose_cov)
     }
@@ -141,7 +141,7 @@ fn joint(c: &mut Criterion) {
         })
         .collect();
     for woodbury in [true, false] {
-        let belief = Independent {
+        let belief = IndependentBelief {
             pose: Pose2::new(0.1, -0.1, 0.02),
             pose_cov,
             landmarks: landmarks.clone(),

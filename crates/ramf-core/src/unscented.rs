@@ -375,7 +375,8 @@ fn symmetric_eigen(
 /// (dimforge/nalgebra#1109, seen on a badly scaled rank-2 3 × 3, FastSLAM 2.0's proposal
 /// on Victoria Park), and its closed-form 2 × 2 step loses eight digits of an eigenvector
 /// when two eigenvalues nearly coincide (a rank-2 unicycle motion prior, relative error
-/// 2e-8; `tests/test_fuzz_worlds.py`'s regression).
+/// 2e-8; `experiments/random_worlds.py` world 157, the regression test in
+/// `crates/ramf-core/tests/core_math.rs`).
 fn reproduces<D: Dim>(
     vectors: &OMatrix<f64, D, D>,
     values: &OVector<f64, D>,
@@ -388,9 +389,8 @@ where
     (back - sym).amax() <= 1e-8 * sym.amax().max(f64::MIN_POSITIVE)
 }
 
-/// The decomposition by faer's self-adjoint eigensolver (LAPACK's algorithms, backward
-/// stable), where nalgebra's fails [`reproduces`]; refused if even it does not reproduce
-/// the matrix.
+/// The decomposition by faer's self-adjoint eigensolver (backward stable), where
+/// nalgebra's fails [`reproduces`]; refused if even it does not reproduce the matrix.
 fn accurate_eigen(
     what: &'static str,
     sym: &DMatrix<f64>,

@@ -392,7 +392,7 @@ fn psd_root_of_the_matrix_nalgebras_eigensolver_mispairs() {
 #[test]
 fn psd_root_of_a_motion_prior_with_two_nearly_equal_eigenvalues() {
     // FastSLAM 2.0's unicycle motion prior F_u M F_uᵀ (rank 2, eigenvalues 0.01003 and
-    // 0.00994) on a random world of the fuzz survey: nalgebra's closed-form 2 × 2 step
+    // 0.00994) on `experiments/random_worlds.py` world 157: nalgebra's closed-form 2 × 2 step
     // reproduces it only to 2e-8 of its largest entry, which the check refused, so the
     // run stopped ("covariance is not positive definite"). The root must reproduce Σ to
     // round-off.
